@@ -2,7 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 
-.PHONY: reproduce test bench lint install-cvode clean
+.PHONY: reproduce test bench reports lint install-cvode clean
 
 $(VENV)/.bootstrapped: pyproject.toml scripts/bootstrap.sh
 	bash scripts/bootstrap.sh
@@ -19,13 +19,19 @@ test: $(VENV)/.bootstrapped
 bench: $(VENV)/.bootstrapped
 	$(PY) benchmarks/gear_bench.py
 
+## regenerate every committed report under results/ (about 25 minutes; resumes where it stopped)
+reports: $(VENV)/.bootstrapped
+	bash scripts/reports.sh
+
 ## lint the code
 lint: $(VENV)/.bootstrapped
 	$(VENV)/bin/ruff check .
 
-## build scikits.odes once SUNDIALS (libsundials-dev) is installed
-install-cvode: $(VENV)/.bootstrapped
-	$(PY) -m pip install 'scikits.odes>=2.7,<2.8'
+## build the CVODE binding (scikits.odes 2.7.0, patched to double precision: see scripts/bootstrap.sh)
+## once SUNDIALS (libsundials-dev) is installed
+install-cvode:
+	rm -f $(VENV)/.bootstrapped
+	bash scripts/bootstrap.sh
 
 clean:
 	rm -rf $(VENV) results/harness.sqlite* results/.cache

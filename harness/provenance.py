@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import platform
+import re
 import subprocess
 from functools import lru_cache
 from importlib.metadata import PackageNotFoundError, version
@@ -55,6 +57,37 @@ def sundials_version() -> str | None:
 
 
 @lru_cache(maxsize=1)
+def scikits_odes_realtype() -> str | None:
+    """The C type the installed scikits.odes declares for SUNDIALS' ``sunrealtype`` ("double" for the build
+    that scripts/bootstrap.sh makes, "float" for PyPI's 2.7.0, which rounds to single precision), read from its
+    ``c_sundials.pxd``; None when scikits.odes is not installed or the declaration is not found."""
+    try:
+        spec = importlib.util.find_spec("scikits.odes.sundials")
+    except (ImportError, ValueError):
+        return None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    for folder in spec.submodule_search_locations:
+        try:
+            text = (Path(folder) / "c_sundials.pxd").read_text()
+        except OSError:
+            continue
+        found = re.search(r"^\s*ctypedef\s+(.+?)\s+sunrealtype\s*$", text, re.MULTILINE)
+        if found:
+            return found.group(1)
+    return None
+
+
+def scikits_odes_build() -> str | None:
+    """scikits.odes' version with the precision it was built for, for instance ``2.7.0 (sunrealtype double)``."""
+    installed = _version("scikits.odes")
+    if installed is None:
+        return None
+    realtype = scikits_odes_realtype()
+    return f"{installed} (sunrealtype {realtype})" if realtype else installed
+
+
+@lru_cache(maxsize=1)
 def provenance() -> dict[str, Any]:
     """A dict of versions and machine facts, recorded with every run."""
     return {
@@ -64,7 +97,7 @@ def provenance() -> dict[str, Any]:
         "numpy": _version("numpy"),
         "scipy": _version("scipy"),
         "pandas": _version("pandas"),
-        "scikits_odes": _version("scikits.odes"),
+        "scikits_odes": scikits_odes_build(),
         "sundials": sundials_version(),
         "cpu": _cpu(),
         "cores": os.cpu_count(),

@@ -1,8 +1,18 @@
 #!/usr/bin/env bash
 # Builds .venv for gear-harness on a Debian/Ubuntu machine: SUNDIALS from Debian when we are root,
-# then the project (editable, with its dev tools) and scikits.odes 2.7 when SUNDIALS is there.
-# Without SUNDIALS (not root, apt step skipped) everything but the CVODE methods works; they are
+# then the project (editable, with its dev tools) and the CVODE binding, scikits.odes 2.7.0, when SUNDIALS
+# is there. Without SUNDIALS (not root, apt step skipped) everything but the CVODE methods works; they are
 # listed as unavailable with the install hint. In CI (CI=true) a missing SUNDIALS is an error.
+#
+# Why scikits.odes is built here from its sdist, patched: scikits.odes 2.7.0 declares
+# `ctypedef float sunrealtype` in scikits/odes/sundials/c_sundials.pxd, while Debian's SUNDIALS 6.4 is built
+# in double precision. Cython then converts every value the binding hands to CVODE through a C float: each
+# Jacobian entry, scalar rtol/atol, output and stop times, root values (issue 7 measured E5's err_final off by
+# up to 1e8 against CVODE driven from C). The one-line patch declares `double`, which is what the library uses;
+# with it, the binding reproduces a C driver of CVODE bit for bit (tests/test_cvode_fidelity.py). scikits.odes
+# 3.x needs SUNDIALS 7, which Debian 12 does not ship; move to it (and drop the patch) once the platform does.
+# CVODE_BINDING=pypi installs the unpatched package from PyPI instead: the methods then refuse to run (their
+# load-time self-check in methods/cvode.py sees the rounding).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -10,7 +20,42 @@ PYTHON=${PYTHON:-python3}
 VENV=.venv
 SUNDIALS_HEADER=${SUNDIALS_HEADER:-/usr/include/cvode/cvode.h}  # overridable, to try the path without SUNDIALS
 # scikits.odes 2.7.x builds against SUNDIALS 6.x (Debian 12: 6.4); 3.x needs SUNDIALS 7 and fails here
-SCIKITS_ODES='scikits.odes>=2.7,<2.8'
+SCIKITS_ODES_VERSION=2.7.0
+SCIKITS_ODES_SHA256=a71e19e1485893754ae8c050668232fcc694f17b83602e75fbebf7bf9f975e1e  # its sdist on PyPI
+CVODE_BINDING=${CVODE_BINDING:-patched}
+
+# The patched binding: download the sdist, check its hash, declare sunrealtype double, build and install it.
+install_patched_scikits_odes() (
+  set -euo pipefail
+  work=$(mktemp -d)
+  trap 'rm -rf "$work"' EXIT
+  "$VENV/bin/python" -m pip download --quiet --no-deps --no-binary :all: \
+    "scikits.odes==$SCIKITS_ODES_VERSION" -d "$work" || return 1
+  sdist="$work/scikits.odes-$SCIKITS_ODES_VERSION.tar.gz"
+  if ! echo "$SCIKITS_ODES_SHA256  $sdist" | sha256sum --check --quiet; then
+    echo "bootstrap: the scikits.odes $SCIKITS_ODES_VERSION sdist does not have the expected sha256" >&2
+    return 1
+  fi
+  tar -xzf "$sdist" -C "$work" || return 1
+  tree="$work/scikits.odes-$SCIKITS_ODES_VERSION"
+  pxd="$tree/scikits/odes/sundials/c_sundials.pxd"
+  sed -i 's/^\(\s*\)ctypedef float sunrealtype$/\1ctypedef double sunrealtype/' "$pxd"
+  if ! grep -q '^\s*ctypedef double sunrealtype$' "$pxd" || grep -q 'ctypedef float sunrealtype' "$pxd"; then
+    echo "bootstrap: could not patch sunrealtype to double in $pxd" >&2
+    return 1
+  fi
+  echo "bootstrap: patched $pxd: ctypedef float sunrealtype -> ctypedef double sunrealtype"
+  "$VENV/bin/python" -m pip install --quiet "$tree"
+)
+
+# The binding is (re)built when it is missing or still declares float (an earlier, unpatched install).
+binding_needs_build() {
+  local pxd
+  pxd=$("$VENV/bin/python" -c 'import pathlib, scikits.odes.sundials as s; print(pathlib.Path(s.__file__).parent / "c_sundials.pxd")' 2>/dev/null) || return 0
+  "$VENV/bin/python" -c 'import scikits.odes.sundials.cvode' 2>/dev/null || return 0
+  [[ $CVODE_BINDING == patched ]] && grep -q 'ctypedef float sunrealtype' "$pxd" && return 0
+  return 1
+}
 
 if [[ ! -f $SUNDIALS_HEADER ]]; then
   if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
@@ -33,16 +78,28 @@ if [[ ! -x $VENV/bin/python ]]; then
 fi
 "$VENV/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
 "$VENV/bin/python" -m pip install --quiet -e '.[dev]'
-if [[ -f $SUNDIALS_HEADER ]]; then
-  if ! "$VENV/bin/python" -c 'import scikits.odes.sundials.cvode' 2>/dev/null; then
-    echo "bootstrap: building $SCIKITS_ODES against SUNDIALS (a few minutes, once)"
-    if ! "$VENV/bin/python" -m pip install --quiet "$SCIKITS_ODES"; then
-      if [[ ${CI:-} == true ]]; then
-        echo "bootstrap: $SCIKITS_ODES failed to build in CI" >&2
-        exit 1
-      fi
-      echo "bootstrap: $SCIKITS_ODES failed to build (SUNDIALS 6.x is needed); going on without CVODE"
+if [[ -f $SUNDIALS_HEADER ]] && binding_needs_build; then
+  echo "bootstrap: building scikits.odes $SCIKITS_ODES_VERSION ($CVODE_BINDING) against SUNDIALS (a few minutes, once)"
+  if [[ $CVODE_BINDING == pypi ]]; then
+    built() { "$VENV/bin/python" -m pip install --quiet --force-reinstall --no-deps "scikits.odes==$SCIKITS_ODES_VERSION"; }
+  else
+    built() { install_patched_scikits_odes; }
+  fi
+  if ! built; then
+    if [[ ${CI:-} == true ]]; then
+      echo "bootstrap: scikits.odes $SCIKITS_ODES_VERSION failed to build in CI" >&2
+      exit 1
     fi
+    echo "bootstrap: scikits.odes $SCIKITS_ODES_VERSION failed to build (SUNDIALS 6.x is needed); going on without CVODE"
+  fi
+fi
+if [[ -f $SUNDIALS_HEADER ]]; then
+  # the methods' own load-time self-check (a binding that rounds to float32 is refused)
+  status=$("$VENV/bin/python" -c 'from methods.cvode import cvode_bdf; print(cvode_bdf.availability() or "ok")' 2>&1 | tail -1)
+  echo "bootstrap: cvode-bdf: $status"
+  if [[ ${CI:-} == true && $status != ok ]]; then
+    echo "bootstrap: the CVODE methods must be available in CI" >&2
+    exit 1
   fi
 fi
 touch "$VENV/.bootstrapped"

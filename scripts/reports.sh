@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Regenerates every committed report under results/ (`make reports`): the paper's pendulum comparison, the
+# stiff test set, the gear pair, and the three benchmarks. Cells are stored in results/harness.sqlite as
+# they finish, so an interrupted run resumes where it stopped (`make clean` empties the store first).
+# About 25 minutes on 2 cores; commit from a clean work tree, so that the reports' provenance names the commit.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+GH=.venv/bin/gear-harness
+PY=.venv/bin/python
+RTOLS=1e-4,1e-6,1e-8,1e-10
+STIFF=(-p rober -p hires -p vdpol -p vdpolm -p orego -p e5 -p pollu)
+STIFF_METHODS=(-m scipy-radau -m scipy-bdf -m scipy-lsoda -m cvode-bdf -m gear)
+
+echo "reports: the paper's pendulum comparison (results/pendulum)"
+$GH reproduce
+
+echo "reports: the stiff test set (results/stiff)"
+$GH run "${STIFF[@]}" "${STIFF_METHODS[@]}" --rtol "$RTOLS" --repeats 3
+$GH report --name stiff "${STIFF[@]}" "${STIFF_METHODS[@]}" \
+  --title "The IVP Test Set's stiff problems against their published references"
+
+echo "reports: the gear pair, both backlash models (results/gear-pair)"
+$GH run -p gear-pair -p gear-pair:backlash=exact --rtol "$RTOLS" --h 0.1,0.01 --repeats 3
+$GH report --name gear-pair -p gear-pair --title "The paper's gear pair (eq. 9): poly7 and the exact dead zone"
+
+echo "reports: benchmarks (results/benchmarks)"
+$PY benchmarks/gear_bench.py
+$PY benchmarks/tolerance_bench.py
+$PY benchmarks/brusselator_bench.py
