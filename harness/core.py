@@ -17,17 +17,15 @@ from __future__ import annotations
 
 import abc
 import enum
-import functools
-import hashlib
-import inspect
 import math
-import types
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+from .fingerprint import definition_hash
 
 ArrayFunction = Callable[[float, np.ndarray], np.ndarray]
 
@@ -226,7 +224,7 @@ class Problem:
     def fingerprint(self) -> str:
         """A hash of the problem's definition: its code, parameters, initial values, span and switches.
 
-        Results stored under another fingerprint are stale.
+        Results stored under another fingerprint are stale (see :mod:`harness.fingerprint`).
         """
         switches = [(e.name, e.direction) for e in self.switches]
         return definition_hash(self.rhs, self.jac, self.name, dict(self.params), self.y0.tolist(), self.t_span,
@@ -485,66 +483,3 @@ class Method(abc.ABC):
 
     def __repr__(self) -> str:
         return f"<method {self.name}>"
-
-
-# ---------------------------------------------------------------------------------------------
-# Hashing of definitions
-# ---------------------------------------------------------------------------------------------
-
-
-@functools.cache
-def _module_source(module: types.ModuleType) -> str:
-    try:
-        return inspect.getsource(module)
-    except (OSError, TypeError):
-        return module.__name__
-
-
-def _package_of(module: types.ModuleType) -> str:
-    return module.__name__.partition(".")[0]
-
-
-@functools.cache
-def _module_closure(module: types.ModuleType) -> tuple[types.ModuleType, ...]:
-    """``module`` and every module of its own top-level package that it uses, directly or not.
-
-    A module "uses" another when its namespace holds that module, or a class or function defined in it
-    (``import pkg.kernels`` or ``from pkg.kernels import step``). So a method's hash changes when its base
-    class or the kernels it calls change, not only when its own file does.
-    """
-    package = _package_of(module)
-    seen: dict[str, types.ModuleType] = {}
-    todo = [module]
-    while todo:
-        current = todo.pop()
-        if current.__name__ in seen:
-            continue
-        seen[current.__name__] = current
-        for value in vars(current).values():
-            used = value if isinstance(value, types.ModuleType) else inspect.getmodule(value)
-            if used is not None and _package_of(used) == package and used.__name__ not in seen:
-                todo.append(used)
-    return tuple(seen[name] for name in sorted(seen))
-
-
-def _source_of(obj: Any) -> str:
-    """The source text of the modules that define ``obj`` (a function, bound method or class) and of the
-    modules of the same package it uses (see :func:`_module_closure`)."""
-    target = getattr(obj, "__func__", obj)
-    target = getattr(target, "__wrapped__", target)
-    module = inspect.getmodule(target) or inspect.getmodule(type(target))
-    if module is None:
-        return repr(target)
-    return "\n".join(_module_source(m) for m in _module_closure(module))
-
-
-def definition_hash(*parts: Any) -> str:
-    """A short hash of code and data: callables and classes contribute their modules' source."""
-    digest = hashlib.sha256()
-    for part in parts:
-        if callable(part) or inspect.isclass(part):
-            digest.update(_source_of(part).encode())
-        else:
-            digest.update(repr(part).encode())
-        digest.update(b"\x00")
-    return digest.hexdigest()[:16]

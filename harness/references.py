@@ -27,10 +27,13 @@ How a computed reference is made:
    the problem's fingerprint, the spec's solvers and atol scale, the fingerprints of the usable methods
    and :data:`CACHE_FORMAT`. A changed problem, parameter or method is computed afresh; an unreadable
    cache file is recomputed and replaced.
+6. Its identity, stored with every row measured against it (see :mod:`harness.fingerprint`), is the cache
+   key and a hash of the stored arrays (:func:`identity`): rows measured against another reference are stale.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import tempfile
@@ -41,7 +44,8 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
-from .core import Method, Problem, Reference, Request, Solution, Status, definition_hash
+from .core import Method, Problem, Reference, Request, Solution, Status
+from .fingerprint import computed_reference_identity, definition_hash, reference_identity
 from .registry import Unavailable, UnknownNameError, get_method
 
 #: the environment variable naming the cache root; references go to its ``references`` folder
@@ -94,7 +98,8 @@ class ComputedReference:
 
     ``t``/``y``: the trajectory grid and the values there (shape ``(101, n)``); ``y_end``: the value at
     ``t_end``; ``error``/``grid_error``: the disagreement of the two solvers at ``t_end`` and on the grid
-    (NaN when only one ran); ``solvers``: the ``(method name, rtol)`` pairs used, the first gave the values.
+    (NaN when only one ran); ``solvers``: the ``(method name, rtol)`` pairs used, the first gave the values;
+    ``identity``: its cache key and the hash of its data (see :func:`identity`).
     """
 
     t: np.ndarray
@@ -104,6 +109,7 @@ class ComputedReference:
     grid_error: float
     solvers: tuple[tuple[str, float], ...]
     source: str
+    identity: str
     kind: str = "computed"
 
     def final(self) -> np.ndarray:
@@ -135,8 +141,40 @@ def cache_dir() -> Path:
     return (Path(root) if root else DEFAULT_CACHE_ROOT) / "references"
 
 
+def identity(problem: Problem, compute: bool = True) -> str:
+    """The identity of the reference ``resolve(problem)`` gives (the format is in :mod:`harness.fingerprint`).
+
+    For a computed reference: its cache key and the hash of its data, computed and cached first when
+    ``compute``; without ``compute`` (as a report, which never solves) a reference missing from the cache,
+    and with it one that no solver can compute, has an empty data hash.
+    """
+    spec = problem.reference
+    if not isinstance(spec, ComputedReferenceSpec):
+        return reference_identity(spec)
+    if compute:
+        try:
+            return computed_reference(problem, spec).identity
+        except ReferenceUnavailable:
+            pass
+    key, path, _, _ = _cache_entry(problem, spec)
+    stored = _load(path)
+    return computed_reference_identity(key, _data_hash(stored) if stored is not None else "")
+
+
 def computed_reference(problem: Problem, spec: ComputedReferenceSpec) -> ComputedReference:
     """The reference ``spec`` describes for ``problem``, read from :func:`cache_dir` or computed and stored there."""
+    key, path, usable, notes = _cache_entry(problem, spec)
+    stored = _load(path)
+    if stored is None:
+        stored = _compute(problem, spec, usable, notes)
+        _save(path, stored)
+    return _as_reference(stored, spec, computed_reference_identity(key, _data_hash(stored)))
+
+
+def _cache_entry(problem: Problem, spec: ComputedReferenceSpec) -> tuple[str, Path, list[tuple[Method, float]],
+                                                                           list[str]]:
+    """The cache key of ``spec``'s reference for ``problem``, its cache file, and the usable methods with
+    notes on the skipped ones."""
     usable, notes = _usable_methods(spec)
     key = definition_hash(
         problem.fingerprint,
@@ -146,12 +184,18 @@ def computed_reference(problem: Problem, spec: ComputedReferenceSpec) -> Compute
         spec.atol_scale,
         [(method.name, method.fingerprint, rtol) for method, rtol in usable],
     )
-    path = cache_dir() / f"{problem.name}-{key}.npz"
-    stored = _load(path)
-    if stored is None:
-        stored = _compute(problem, spec, usable, notes)
-        _save(path, stored)
-    return _as_reference(stored, spec)
+    return key, cache_dir() / f"{problem.name}-{key}.npz", usable, notes
+
+
+def _data_hash(stored: dict[str, np.ndarray]) -> str:
+    """A hash of the stored arrays (their names, types, shapes and bytes), the same before and after a
+    round trip through the cache file."""
+    digest = hashlib.sha256()
+    for name in STORED_FIELDS:
+        array = np.asarray(stored[name])
+        digest.update(f"{name}:{array.dtype.str}:{array.shape}:".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()[:16]
 
 
 def _usable_methods(spec: ComputedReferenceSpec) -> tuple[list[tuple[Method, float]], list[str]]:
@@ -292,7 +336,7 @@ def _load(path: Path) -> dict[str, np.ndarray] | None:
         return None
 
 
-def _as_reference(stored: dict[str, np.ndarray], spec: ComputedReferenceSpec) -> ComputedReference:
+def _as_reference(stored: dict[str, np.ndarray], spec: ComputedReferenceSpec, identity: str) -> ComputedReference:
     solvers = tuple((text.rsplit("@", 1)[0], float(text.rsplit("@", 1)[1])) for text in stored["solvers"].tolist())
     parts = [f"computed with {solvers[0][0]} at rtol {solvers[0][1]:g} (values)"]
     if len(solvers) > 1:
@@ -308,4 +352,5 @@ def _as_reference(stored: dict[str, np.ndarray], spec: ComputedReferenceSpec) ->
         grid_error=float(stored["grid_error"]),
         solvers=solvers,
         source="; ".join(parts),
+        identity=identity,
     )

@@ -7,14 +7,17 @@ A report reads stored rows only; it never runs a solver. ``write_report(name)`` 
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import re
+import shlex
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from .fingerprint import Fingerprints, changed, definition_hashes
 from .registry import NAME_PATTERN, parse_spec
 from .store import DEFAULT_DB, Store
 
@@ -182,27 +185,70 @@ def paper_table(frame: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def stale_rows(frame: pd.DataFrame) -> pd.Series:
-    """True for each row computed from another definition of its problem or method than the current one.
-    A row whose problem or method is not registered here cannot be judged and is kept (not stale).
-    Only definitions are read; nothing is solved."""
-    import json
+def _stored(row: pd.Series, column: str) -> str | None:
+    value = row.get(column)
+    return value if isinstance(value, str) else None
 
-    from .runner import definition_hashes
 
-    current: dict[tuple[str, str, str], tuple[str | None, str | None]] = {}
-    stale = []
+def stale_reasons(frame: pd.DataFrame) -> pd.Series:
+    """For each row, what changed since it was computed (``"method"``, ``"problem, reference"`` …), or ``""``
+    when it is current: the runner's rule (:func:`harness.fingerprint.changed`), so a resumed run computes
+    every row named here again. A part that cannot be judged here (a problem or method not registered, a
+    computed reference not in the cache) is not held against a row. Nothing is solved."""
+    current: dict[tuple[str, str, str], Fingerprints] = {}
+    reasons = []
     for _, row in frame.iterrows():
         key = (row["problem"], row["params"], row["method"])
         if key not in current:
             current[key] = definition_hashes(row["problem"], json.loads(row["params"]), row["method"])
-        current_problem, current_method = current[key]
-        problem_changed = current_problem is not None and row.get("problem_hash") != current_problem
-        stored_method = row.get("method_hash")
-        method_changed = (current_method is not None and isinstance(stored_method, str)
-                          and stored_method != current_method)
-        stale.append(problem_changed or method_changed)
-    return pd.Series(stale, index=frame.index, dtype=bool)
+        stored = Fingerprints(_stored(row, "problem_hash"), _stored(row, "method_hash"),
+                              _stored(row, "reference_hash"))
+        reasons.append(", ".join(changed(stored, current[key])))
+    return pd.Series(reasons, index=frame.index, dtype=object)
+
+
+def _spec_text(problem: str, params: str) -> str:
+    """The problem spec (``name:key=value,…``) of a row's problem and parameters, as the command line takes it."""
+    items = [f"{k}={_value_text(v)}" for k, v in sorted(json.loads(params).items())]
+    return problem + (":" + ",".join(items) if items else "")
+
+
+def _value_text(value: object) -> str:
+    """A parameter value as :meth:`harness.core.Parameter.coerce` reads it back exactly."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _numbers(values: pd.Series) -> list[float]:
+    return sorted({float(v) for v in pd.to_numeric(values, errors="coerce") if math.isfinite(v)}, reverse=True)
+
+
+def rerun_commands(rows: pd.DataFrame, db: str | Path | None = None) -> list[str]:
+    """``gear-harness run`` commands that compute ``rows`` (stale ones) again: one per problem with its
+    parameters, atol, tolerances and steps, naming the methods that share them."""
+    groups: dict[tuple, list[str]] = {}
+    rows = rows.assign(_atol=_numeric(rows, "atol"))
+    for (problem, params, atol, method), cells in rows.groupby(["problem", "params", "_atol", "method"], sort=True,
+                                                               dropna=False):
+        atol = float(atol) if math.isfinite(atol) else None  # NaN: the problem's suggestion (NaN != NaN as a key)
+        key = (_spec_text(problem, params), atol, tuple(_numbers(cells["rtol"])), tuple(_numbers(cells["h"])))
+        groups.setdefault(key, []).append(method)
+    commands = []
+    for (spec, atol, rtols, steps), methods in groups.items():
+        words = ["gear-harness", "run", "-p", spec]
+        for method in methods:
+            words += ["-m", method]
+        if rtols:
+            words += ["--rtol", ",".join(map(repr, rtols))]
+        if steps:
+            words += ["--h", ",".join(map(repr, steps))]
+        if atol is not None:
+            words += ["--atol", repr(atol)]
+        if db is not None:
+            words += ["--db", str(db)]
+        commands.append(re.sub(r"\s+", " ", shlex.join(words)))
+    return commands
 
 
 def _provenance_footer(frame: pd.DataFrame, store: Store) -> str:
@@ -243,20 +289,20 @@ def write_report(
             frame = frame[frame["method"].isin(methods)]
         if frame.empty:
             raise ValueError(f"no stored results for problems={problems!r}, methods={methods!r}")
-        stale = stale_rows(frame)
+        reasons = stale_reasons(frame)
+        stale = reasons != ""
         old, frame = frame[stale], frame[~stale]
         if frame.empty:
-            raise ValueError(f"all {len(old)} matching rows are stale (their method or problem has changed since); "
-                             "run `gear-harness run` again to refresh them")
+            raise ValueError(f"all {len(old)} matching rows are stale (their problem, method or reference has "
+                             "changed since); these commands compute them again: "
+                             + "; ".join(rerun_commands(old, db)))
         out_dir.mkdir(parents=True, exist_ok=True)
         parts = [f"# {plain(title or 'gear-harness report: ' + name)}", ""]
         parts += [f"{len(frame)} cells: {int((frame['status'] == 'ok').sum())} ok, "
                   f"{int((frame['status'] != 'ok').sum())} not ok. Errors: see `harness/metrics.py` for the "
                   "definitions (err_final and scd as in the IVP Test Set; err_traj on 101 equally spaced times).", ""]
         if not old.empty:
-            parts += [f"{len(old)} stored rows are left out as stale (computed before their method or problem "
-                      "changed): " + ", ".join(sorted({escape(f"{r.problem}/{r.method}") for r in old.itertuples()}))
-                      + ". Run the same `gear-harness run` again to refresh them.", ""]
+            parts += _stale_section(old, reasons[stale], db)
         for problem, group in frame.groupby("problem", sort=True):
             parts += _problem_section(problem, group, out_dir)
         parts.append(_provenance_footer(frame, store))
@@ -265,10 +311,22 @@ def write_report(
     return path
 
 
+def _stale_section(old: pd.DataFrame, reasons: pd.Series, db: str | Path | None) -> list[str]:
+    """What is left out as stale, why, and the commands that compute it again."""
+    table = (old.assign(changed=reasons).groupby(["problem", "method", "changed"], sort=True).size()
+             .reset_index(name="rows"))
+    parts = [f"{len(old)} stored rows are left out as stale: their problem, method or reference changed after "
+             "they were computed (see `harness/fingerprint.py`). These commands compute them again, and the "
+             "next report shows them (from Python, `harness.run` with the same problems, methods, tolerances "
+             "and steps does the same):", ""]
+    parts += [f"    {command}" for command in rerun_commands(old, db)]
+    parts += [""] + [f"- {plain(r.problem)} / {plain(r.method)}: {r.rows} row{'s' if r.rows != 1 else ''}, "
+                     f"changed: {plain(r.changed)}" for r in table.itertuples()]
+    return parts + [""]
+
+
 def _differing_params(group: pd.DataFrame) -> dict[str, str]:
     """For each parameter set of a problem's rows, the parameters in which the sets differ (``key=value``)."""
-    import json
-
     sets = {text: json.loads(text) for text in group["params"].unique()}
     keys = sorted({k for values in sets.values() for k in values})
     varying = [k for k in keys if len({json.dumps(v.get(k), sort_keys=True) for v in sets.values()}) > 1]

@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from . import metrics, references
-from .core import Counters, Method, Problem, Request, Setting, Solution, Status
+from .core import Counters, Method, Problem, Reference, Request, Setting, Solution, Status
+from .fingerprint import Fingerprints, changed, definition_hashes, method_fingerprint, problem_fingerprints
 from .instrument import CallCounter, CellTimeout, instrument
 from .interpolate import hermite_dense, locate_events
 from .registry import Unavailable, get_method, get_problem, parse_spec
@@ -293,6 +294,14 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     row["params"] = json.dumps(dict(problem.params), sort_keys=True, default=str)
     row.update(problem_hash=problem.fingerprint, problem_description=problem.description,
                problem_citation=problem.citation)
+    try:
+        reference: Reference | None | Exception = references.resolve(problem)
+    except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
+        reference = exc
+    try:  # after resolve: the cache holds a computed reference now, unless it cannot be computed here
+        row["reference_hash"] = references.identity(problem, compute=False)
+    except Exception:  # noqa: BLE001 - an unknown reference identity is not judged (harness.fingerprint)
+        row["reference_hash"] = None
     if isinstance(method, Unavailable):
         return {**row, "status": str(Status.UNAVAILABLE), "message": method.reason}
     row.update(method_hash=method.fingerprint, method_description=method.description)
@@ -326,7 +335,9 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     row.update(_counters(solution, counter))
     row.update(status=str(solution.status), message=solution.message, t_final=solution.t_final)
     try:  # a failure from here on is the harness's or the reference's, not the method's: keep the row
-        row.update(_accuracy(problem, method, solution, grid, setting, atol))
+        if isinstance(reference, Exception):
+            raise reference
+        row.update(_accuracy(problem, reference, method, solution, grid, setting, atol))
     except Exception as exc:  # noqa: BLE001
         row["metrics_message"] = f"metrics not computed: {type(exc).__name__}: {exc}"
     if solution.status is Status.OK:
@@ -339,11 +350,10 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     return row
 
 
-def _accuracy(problem: Problem, method: Method, solution: Solution, grid: np.ndarray, setting: Setting,
-              atol) -> dict[str, Any]:
+def _accuracy(problem: Problem, reference: Reference | None, method: Method, solution: Solution, grid: np.ndarray,
+              setting: Setting, atol) -> dict[str, Any]:
     """The metrics of an accuracy run, with where the reference and the quantities of interest come from."""
     out: dict[str, Any] = {}
-    reference = references.resolve(problem)
     if reference is not None:
         out.update(ref_kind=reference.kind, ref_error=reference.error, ref_source=reference.source)
     if problem.qoi:
@@ -390,27 +400,13 @@ def _jsonable(value: Any) -> Any:
     return str(value)
 
 
-def definition_hashes(problem: str, params: Any, method: str) -> tuple[str | None, str | None]:
-    """The current fingerprints of a problem (name and parameters, a mapping or ``(key, value)`` pairs)
-    and of a method; ``None`` for one that cannot be built or loaded here. Only definitions are read."""
-    try:
-        problem_hash = get_problem(problem, **dict(params)).fingerprint
-    except Exception:  # noqa: BLE001 - a problem that cannot be built here has no current hash
-        problem_hash = None
-    try:
-        found = get_method(method)
-        method_hash = None if isinstance(found, Unavailable) else found.fingerprint
-    except Exception:  # noqa: BLE001
-        method_hash = None
-    return problem_hash, method_hash
-
-
 def _fallback_row(cell: Cell, status: Status, message: str) -> dict[str, Any]:
-    """The row of a cell whose process died or was killed, with the definition hashes, so that a resumed
-    run sees it as finished (not stale) and does not run it again."""
-    problem_hash, method_hash = definition_hashes(cell.problem, cell.params, cell.method)
-    return {**_row_base(cell), "status": str(status), "message": message, "problem_hash": problem_hash,
-            "method_hash": method_hash}
+    """The row of a cell whose process died or was killed, with its fingerprints, so that a resumed run
+    sees it as finished (not stale) and does not run it again. (The reference is read from the cache,
+    where :func:`run_matrix` put it before the cells ran.)"""
+    current = definition_hashes(cell.problem, cell.params, cell.method)
+    return {**_row_base(cell), "status": str(status), "message": message, "problem_hash": current.problem,
+            "method_hash": current.method, "reference_hash": current.reference}
 
 
 #: the child processes of cells in flight, killed when a run is interrupted
@@ -543,35 +539,44 @@ def run_matrix(
 ):
     """Run every cell of ``matrix`` not yet finished in the store at ``db`` and return the DataFrame of
     all the matrix's rows (old and new). Each row is committed as its cell ends; ``force`` reruns
-    finished cells. A finished cell whose problem or method definition changed since is rerun."""
+    finished cells. A finished cell that is stale (its problem, method or reference changed since, see
+    :mod:`harness.fingerprint`) is rerun."""
     from .provenance import provenance
     from .store import DEFAULT_DB, RETRY_STATUSES, Store
 
     cells = matrix.cells()
+    current = _current_fingerprints(cells)
     with Store(db or DEFAULT_DB) as store:
         done = store.finished()
         todo = []
         for cell in cells:
             stored = done.get(cell.key)
-            if force or stored is None or stored[2] in RETRY_STATUSES or _is_stale(cell, stored):
+            if force or stored is None or stored[1] in RETRY_STATUSES or _is_stale(stored[0], current[cell.key]):
                 todo.append(cell)
-        for spec in {c.problem + json.dumps(c.params, default=str): c for c in todo}.values():
-            _prepare_reference(spec)
         run_id = store.start_run(provenance())
         execute(todo, options, lambda row: store.put(row, run_id), jobs=jobs, executor=executor, progress=progress)
         return store.frame(keys=[c.key for c in cells])
 
 
-def _is_stale(cell: Cell, stored: tuple[str | None, str | None, str]) -> bool:
-    """True when the stored row was computed from another definition of the problem or the method (or
-    when either cannot be built here: the cell runs again and reports why)."""
-    current = definition_hashes(cell.problem, cell.params, cell.method)
-    return None in current or current != stored[:2]
+def _current_fingerprints(cells: Sequence[Cell]) -> dict[str, Fingerprints]:
+    """Each cell's current fingerprints (by cell key). Each problem's computed reference is computed and
+    cached here, once, before its cells run (in parallel, perhaps): a reference is part of what makes a
+    stored row current."""
+    problems: dict[tuple[str, tuple], tuple[str | None, str | None]] = {}
+    methods: dict[str, str | None] = {}
+    out = {}
+    for cell in cells:
+        if (cell.problem, cell.params) not in problems:
+            problems[cell.problem, cell.params] = problem_fingerprints(cell.problem, cell.params,
+                                                                       compute_reference=True)
+        if cell.method not in methods:
+            methods[cell.method] = method_fingerprint(cell.method)
+        problem_hash, reference = problems[cell.problem, cell.params]
+        out[cell.key] = Fingerprints(problem_hash, methods[cell.method], reference)
+    return out
 
 
-def _prepare_reference(cell: Cell) -> None:
-    """Compute (and cache) a problem's computed reference once, before its cells run in parallel."""
-    try:
-        references.resolve(get_problem(cell.problem, **dict(cell.params)))
-    except Exception:  # noqa: BLE001 - the cells will report the error when they run
-        pass
+def _is_stale(stored: Fingerprints, current: Fingerprints) -> bool:
+    """True when the stored row was computed from other definitions than the current ones, or when the
+    problem or the method cannot be built here (the cell runs again and its row says why)."""
+    return current.problem is None or current.method is None or bool(changed(stored, current))

@@ -22,9 +22,9 @@ def test_specs_that_resolve_to_the_same_parameters_are_one_cell():
 
 def test_a_method_hash_covers_the_modules_it_builds_on():
     import methods.gear_k
-    from harness.core import _module_closure
+    from harness.fingerprint import module_closure
 
-    names = {m.__name__ for m in _module_closure(methods.gear_k)}
+    names = {m.name for m in module_closure(methods.gear_k)}
     assert {"methods.gear_k", "methods.fixed_step"} <= names
 
 
