@@ -40,7 +40,17 @@ of y then feeds the history, and some steps later the error test fails at every 
 longer shrinks with h). Measured on the stiff test set (vdpol, rober, hires, orego, e5, pollu at rtol
 1e-3 … 1e-9, 60 solves): with CVODE's rules 5 solves (e5, orego) ended with "the error test failed
 repeatedly"; with MSBJ = 20, MSBP = 10 and the floor none did, with 12 % fewer steps than CVODE's
-(geometric mean) and a Jacobian about every twentieth step.
+(geometric mean) and a Jacobian about every twentieth step. (Measured with CVODE's error constant; with
+the present one, below, e5 fails at 1e-3 as CVODE does, with 6 % fewer steps than CVODE's on the other
+41 solves. The failure mode is not gone at loose tolerances: over 25 tolerances from 1e-2 to 1e-5, e5
+fails at 4 and orego at none, against 5 and 2 with CVODE's constants.)
+
+Two departures from CVODE bring the error at a given tolerance to the level of SciPy's BDF and LSODE; with
+CVODE's choices GearBDF missed SciPy's own bound on its rational test problem (5.1 tolerance units
+backwards at rtol 1e-3 against SciPy's < 5; CVODE itself reaches 6.2 there): the error test counts
+what a step adds to the global error, not the local error of y_n alone (``tq``, LSODE's constants,
+l[1] = 1 … 2.28 times CVODE's; see :func:`methods.nordsieck.error_constant_exact`), and the first
+step aims at a hundredth of the tolerance, not a quarter (H0_ERROR).
 
 Step size and order change only every L = q+1 steps (LSODE's rule; ``qwait`` counts down), since the
 fixed-coefficient form is the constant-step formula applied to an interpolated history and must not
@@ -136,8 +146,9 @@ ETA_MAX_ERR_FAIL = 0.2
 LONG_WAIT = 10
 
 # --- step-size and order selection -----------------------------------------------------------
-#: the largest step ratio after the first step, and after any other
-ETA_MAX_FIRST = 1.0e4
+#: the largest step ratio of a decision, the first one included (CVODE and LSODE allow 1e4 at the first:
+#: from a first step as small as H0_ERROR asks for, that raised the error on 60 variants of SciPy's
+#: rational problem backwards at rtol 1e-3 from 0.95 to 1.27 tolerance units (median), 2.4 to 3.3 at worst)
 ETA_MAX = 10.0
 #: a step ratio below this keeps the step size (successful steps never shrink h)
 ETA_KEEP_BELOW = 1.5
@@ -147,8 +158,12 @@ BIAS_SAME = 6.0
 BIAS_UP = 10.0
 ETA_ADDON = 1.0e-6
 
-# --- initial step (CVODE's cvHin) -------------------------------------------------------------
-H0_BIAS = 0.5
+# --- initial step (CVODE's cvHin, aimed lower) ------------------------------------------------
+#: the local error the first step aims at, in tolerance units (the starting rule of Hairer, Nørsett &
+#: Wanner I, II.4, and SciPy's select_initial_step; cvHin aims at 1/4, with H_BIAS = 0.5). The first L = 2
+#: steps are taken at order 1 with this h, and what they commit is carried to the end: aimed at 1/4,
+#: they alone made 0.5 of the 5.1 tolerance units of SciPy's rational problem backwards at rtol 1e-3
+H0_ERROR = 0.01
 H0_ITERS = 4
 #: the trial step is cut by this when f is not finite at it
 H0_RETRY = 0.2
@@ -359,7 +374,7 @@ class StepControl:
     eta: float = 1.0
     q_next: int = 1
     qwait: int = 2  # L at q = 1
-    etamax: float = ETA_MAX_FIRST
+    etamax: float = ETA_MAX
     acor_saved: np.ndarray | None = None
 
 
@@ -439,7 +454,9 @@ class GearBDF(OdeSolver):
             h0 = self._initial_step(f0)
         else:
             h0 = validate_first_step(first_step, t0, t_bound)
-        h0 = min(h0, self.max_step)
+        # the first step is at least the smallest step t resolves, as in SciPy's solvers: a max_step below
+        # that is applied from the second step on, which then fails with STEP_UNDERFLOW
+        h0 = max(min(h0, self.max_step), MIN_STEP_ULPS * math.ulp(float(t0)))
         self.h = self.direction * h0
         self.zn = np.zeros((self.qmax + 1, self.n), dtype=self.y.dtype)
         self.zp = np.empty_like(self.zn)
@@ -456,8 +473,10 @@ class GearBDF(OdeSolver):
     # --- the initial step ------------------------------------------------------------------
 
     def _initial_step(self, f0: np.ndarray) -> float:
-        """|h0| by CVODE's rule: the geometric mean of a lower and an upper bound, refined a few times
-        with an estimate of ‖y''‖ so that h0² ‖y''‖ / 2 ≈ 1, then halved (H0_BIAS)."""
+        """|h0| by CVODE's rule, aimed at a local error of H0_ERROR: the geometric mean of a lower and
+        an upper bound, refined a few times with an estimate of ‖y''‖ so that the local error of order
+        1, h0² ‖y''‖ / 2, is H0_ERROR (cvHin aims at 1 and halves the result); where even the upper
+        bound commits less, towards the upper bound."""
         t0, y0 = self.t, self.y
         tdist = abs(self.t_bound - t0)
         if tdist == 0.0:
@@ -481,7 +500,7 @@ class GearBDF(OdeSolver):
             if not math.isfinite(ydd):  # f failed out there: try closer in
                 hg = hnew = hg * H0_RETRY
                 continue
-            hnew = math.sqrt(2.0 / ydd) if ydd * hub * hub > 2.0 else math.sqrt(hg * hub)
+            hnew = math.sqrt(2.0 * H0_ERROR / ydd) if ydd * hub * hub > 2.0 * H0_ERROR else math.sqrt(hg * hub)
             if count == H0_ITERS:
                 break
             ratio = hnew / hg
@@ -491,12 +510,12 @@ class GearBDF(OdeSolver):
                 hnew = hg
                 break
             hg = hnew
-        return min(max(H0_BIAS * hnew, hlb), hub)
+        return min(max(hnew, hlb), hub)
 
     # --- the step ----------------------------------------------------------------------------
 
     def _step_impl(self):
-        if (self.ctl.eta != 1.0 or self.ctl.q_next != self.order or abs(self.h) > self.max_step
+        if (self.ctl.eta != 1.0 or self.ctl.q_next != self.order or (self.nsteps and abs(self.h) > self.max_step)
                 or self.direction * (self.t + self.h - self.t_bound) > 0):
             self._adjust()
         t = self.t

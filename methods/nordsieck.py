@@ -11,12 +11,12 @@ Glossary (the symbols of Gear 1971, Byrne & Hindmarsh 1975 and the CVODE documen
 ``l``        the corrector vector: after a step, ``zn = zn(0) + l ⊗ acor`` with ``l[0] = 1``.
 ``acor``     the accumulated correction ``y_n − y_n(0)`` (corrected minus predicted value).
 ``gamma``    ``h / l[1]``; the iteration matrix of the Newton corrector is ``M = I − gamma J``.
-``tq``       test quantities: local error at order q−1, q and q+1 per norm of its estimator
-             (``zn[q]``, ``acor``, and the difference of two successive ``acor``), see
-             :class:`Coefficients`.
+``tq``       test quantities: the error one step at order q−1, q and q+1 adds to the global error,
+             per norm of its estimator (``zn[q]``, ``acor``, and the difference of two successive
+             ``acor``), see :class:`Coefficients` and :func:`error_constant_exact`.
 ``eta``      the ratio of a new step size to the old one; ``rescale`` multiplies ``zn[j]`` by ``eta^j``.
 ``ewt``      the error weights ``1 / (rtol |y| + atol)``; norms are weighted RMS norms with them.
-``dsm``      the weighted norm of the estimated local error at order q; a step passes when dsm ≤ 1.
+``dsm``      the weighted norm of the estimated error of the step at order q; a step passes when dsm ≤ 1.
 ``S``        the step matrix ``P − l ⊗ P[1] / l[1]``: what a perturbation of ``zn`` becomes after one
              step (converged corrector, ``h J → 0``); see :func:`history_growth`.
 
@@ -33,7 +33,9 @@ References
 * A. C. Hindmarsh et al., *User Documentation for CVODE*, SUNDIALS, section "Mathematical
   considerations" (Nordsieck array, error test, step and order selection).
 * E. Hairer & G. Wanner, *Solving ODEs II*, 2nd ed., Springer 1996, sec. III.1 and V.1 (BDF);
-  Hairer, Nørsett & Wanner, *Solving ODEs I*, sec. III.1 (Adams, coefficients γ_j and γ*_j).
+  Hairer, Nørsett & Wanner, *Solving ODEs I*, sec. III.1 (Adams, coefficients γ_j and γ*_j) and
+  III.2 (the error constant C_{p+1}/σ(1) and the global error).
+* A. C. Hindmarsh, "ODEPACK", 1983: LSODE's test coefficients ``tesco`` (the same constants).
 """
 
 from __future__ import annotations
@@ -113,9 +115,19 @@ def adams_l_exact(q: int) -> list[Fraction]:
 
 
 def error_constant_exact(family: Family, q: int) -> Fraction:
-    """|C_q|: the local error of order q is ``C_q h^{q+1} y^{(q+1)}`` (in units of y)."""
+    """|C|: one step of order q adds ``C h^{q+1} y^{(q+1)}`` to the global error (in units of y).
+
+    This is the error constant of the multistep formula divided by σ(1), the sum of its β (HNW I,
+    III.2): the constant of the leading term of the global error. BDF: ``1/(q+1)``, as in LSODE's
+    ``tesco`` and SciPy's BDF. The local error of y_n from an exact past is smaller, ``C/l[1]`` (the
+    formula's own C_{q+1} scaled to α_q = 1, which CVODE's error test uses); the rest of what the step
+    commits comes back through the history in the following steps (for BDF2 a third of each error
+    is repeated in the next step, and so on: 1 + 1/3 + 1/9 + … = 3/2 = l[1]). Measured on SciPy's
+    rational problem at order 2, the error a step added to the solution was 1.6–2.0 times the local
+    error estimate. Adams–Moulton has σ(1) = 1: the two are the same.
+    """
     if family is Family.BDF:
-        return 1 / ((q + 1) * bdf_l_exact(q)[1])
+        return Fraction(1, q + 1)
     return abs(adams_moulton_gamma_star(q))
 
 
@@ -161,9 +173,10 @@ class Coefficients:
     """The constants of one family at one order ``q`` (CVODE's ``l`` and ``tq``).
 
     ``l``: corrector vector (length q+1, ``l[0] = 1``); ``gamma_factor = 1/l[1]`` (gamma = h/l[1]);
-    ``tq_down``: LTE at order q−1 ≈ ``tq_down · zn[q]``;
-    ``tq``: LTE at order q ≈ ``tq · acor``;
-    ``tq_up``: LTE at order q+1 ≈ ``tq_up · (acor_n − acor_{n−1})`` (with equal steps);
+    ``tq_down``: the error of a step at order q−1 ≈ ``tq_down · zn[q]``;
+    ``tq``: the error of a step at order q ≈ ``tq · acor``;
+    ``tq_up``: the error of a step at order q+1 ≈ ``tq_up · (acor_n − acor_{n−1})`` (with equal steps);
+    (errors as they enter the global error, :func:`error_constant_exact`);
     ``increase``: on a change to order q+1 the new column is ``zn[q+1] = increase · acor`` (the jump
     of the top column, ``l[q] acor``, spread over q+1: Gear's and LSODE's rule);
     ``damped_when_h_shrinks``: a perturbation of the history dies out even when h is cut at every

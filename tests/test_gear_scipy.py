@@ -1,19 +1,19 @@
 """GearBDF and GearAdams used straight from SciPy: ``solve_ivp(..., method=GearBDF)``.
 
-The cases are those SciPy's own ``scipy/integrate/_ivp/tests/test_ivp.py`` runs for its solvers
-(rational test problem forwards and backwards, Jacobian forms, complex, sparse differences, events,
-t_eval, dense output, max_step, first_step, degenerate spans, t_bound respected), with the same
-assertions, except where noted.
+SciPy's own cases for BDF run unchanged with GearBDF in BDF's place in ``test_gear_scipy_suite.py``.
+Here are the cases of SciPy's ``scipy/integrate/_ivp/tests/test_ivp.py`` that SciPy runs with its other
+solvers only (t_eval, duplicate timestamps, integer terminal events, array rtol, t_bound respected on
+larger spans), written for GearBDF, and its cases for all solvers written for GearAdams (rational test
+problem forwards and backwards, events, max_step, first_step, degenerate spans), with SciPy's
+assertions and error bound (5 tolerance units), except where noted:
 
-Error bounds: SciPy's BDF controls the residual of the BDF formula, which is l[1] = 1 … 2.28 times the
-local error GearBDF (like CVODE) controls, so at the same rtol its errors are smaller. Where SciPy
-asserts ``e < 5`` in tolerance units GearBDF is held to ``ERROR_BOUND`` = 10 (the backward rational
-problem reaches 8). On the linear problem, whose second component crosses zero near t = 1.017, the
-pointwise relative error is meaningless there (CVODE reaches 101 at its output points, GearBDF 35,
-SciPy's BDF 7); it is measured against the amplitude of each component instead (GearBDF reaches 5.7).
-The y_events check of the cannon (a linear velocity) asks for 1e-9 in SciPy, where its BDF is exact
-because it refactors M at every step-size change; GearBDF reuses M with an old gamma and stops the
-iteration at a tenth of the tolerance, so it is held to the tolerance.
+* the linear problem with a constant Jacobian: its second component crosses zero near t = 1.017, where
+  the pointwise relative error measures the phase of the error more than its size (GearBDF reaches 52
+  on the dense output there and SciPy's BDF 11, though GearBDF's largest absolute error, 3.4e-3, is
+  half SciPy's); it is measured against the amplitude of each component instead;
+* the y_events check of the cannon (a linear velocity) asks for 1e-9 in SciPy, where its BDF is exact
+  because it refactors M at every step-size change; GearBDF reuses M with an old gamma and stops the
+  iteration at a tenth of the tolerance, so it is held to the tolerance.
 """
 
 from __future__ import annotations
@@ -25,12 +25,15 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_equal
 from scipy.integrate import solve_ivp
-from scipy.sparse import coo_matrix, csc_matrix
+from scipy.sparse import csc_matrix
 
 from methods.gear import GearAdams, GearBDF
 
-ERROR_BOUND = 10.0
+ERROR_BOUND = 5.0
+#: both solvers, for the cases SciPy runs with its other solvers only
 SOLVERS = [GearBDF, GearAdams]
+#: GearAdams alone, for SciPy's cases that run BDF (test_gear_scipy_suite.py runs those with GearBDF)
+ADAMS = [GearAdams]
 
 
 def fun_zero(t, y):
@@ -69,93 +72,30 @@ def sol_rational(t):
     return np.asarray((t / (t + 10), 10 * t / (t + 10) ** 2))
 
 
-def fun_medazko(t, y):
-    n = y.shape[0] // 2
-    k, c = 100, 4
-    phi = 2 if t <= 5 else 0
-    y = np.hstack((phi, 0, y, y[-2]))
-    d = 1 / n
-    j = np.arange(n) + 1
-    alpha = 2 * (j * d - 1) ** 3 / c**2
-    beta = (j * d - 1) ** 4 / c**2
-    j_2_p1, j_2_m3, j_2_m1, j_2 = 2 * j + 2, 2 * j - 2, 2 * j, 2 * j + 1
-    f = np.empty(2 * n)
-    f[::2] = (alpha * (y[j_2_p1] - y[j_2_m3]) / (2 * d) + beta * (y[j_2_m3] - 2 * y[j_2_m1] + y[j_2_p1]) / d**2
-              - k * y[j_2_m1] * y[j_2])
-    f[1::2] = -k * y[j_2] * y[j_2_m1]
-    return f
-
-
-def medazko_sparsity(n):
-    i = np.arange(n) * 2
-    cols = [i[1:], i, i, i[:-1]]
-    rows = [i[1:] - 2, i, i + 1, i[:-1] + 2]
-    i = np.arange(n) * 2 + 1
-    cols += [i, i]
-    rows += [i, i - 1]
-    cols, rows = np.hstack(cols), np.hstack(rows)
-    return coo_matrix((np.ones_like(cols), (cols, rows)))
-
-
 def compute_error(y, y_true, rtol, atol):
     e = (y - y_true) / (atol + rtol * np.abs(y_true))
     return np.linalg.norm(e, axis=0) / np.sqrt(e.shape[0])
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 @pytest.mark.parametrize("t_span", [[5, 9], [5, 1]])
 @pytest.mark.parametrize("vectorized", [False, True])
 def test_integration(solver, t_span, vectorized):
     rtol, atol = 1e-3, 1e-6
     fun = fun_rational_vectorized if vectorized else fun_rational
-    jacs = [None, jac_rational, jac_rational_sparse] if solver is GearBDF else [None]
-    for jac in jacs:
-        res = solve_ivp(fun, t_span, [1 / 3, 2 / 9], rtol=rtol, atol=atol, method=solver, dense_output=True,
-                        jac=jac, vectorized=vectorized)
-        assert_equal(res.t[0], t_span[0])
-        assert res.t_events is None and res.y_events is None
-        assert res.success and res.status == 0
-        assert res.nfev < 40
-        if solver is GearBDF:
-            assert 0 < res.njev < 3 and 0 < res.nlu < 10
-        else:
-            assert res.njev == 0 and res.nlu == 0
-        assert np.all(compute_error(res.y, sol_rational(res.t), rtol, atol) < ERROR_BOUND)
-        tc = np.linspace(*t_span)
-        assert np.all(compute_error(res.sol(tc), sol_rational(tc), rtol, atol) < ERROR_BOUND)
-        tc = (t_span[0] + t_span[-1]) / 2
-        assert np.all(compute_error(res.sol(tc), sol_rational(tc), rtol, atol) < ERROR_BOUND)
-        assert_allclose(res.sol(res.t), res.y, rtol=1e-15, atol=1e-15)
-
-
-@pytest.mark.parametrize("jac", [None, lambda t, y: -np.eye(1), lambda t, y: csc_matrix(-np.eye(1))])
-def test_integration_complex(jac):
-    rtol, atol = 1e-3, 1e-6
-    res = solve_ivp(lambda t, y: -y, [0, 1], [0.5 + 1j], method=GearBDF, dense_output=True, rtol=rtol, atol=atol,
-                    jac=jac)
+    res = solve_ivp(fun, t_span, [1 / 3, 2 / 9], rtol=rtol, atol=atol, method=solver, dense_output=True,
+                    vectorized=vectorized)
+    assert_equal(res.t[0], t_span[0])
+    assert res.t_events is None and res.y_events is None
     assert res.success and res.status == 0
-    assert res.nfev < 25
-    assert res.njev == 1 and res.nlu < 6
-    sol = lambda t: ((0.5 + 1j) * np.exp(-t)).reshape((1, -1))  # noqa: E731
-    assert np.all(compute_error(res.y, sol(res.t), rtol, atol) < 5)
-    tc = np.linspace(0, 1)
-    assert np.all(compute_error(res.sol(tc), sol(tc), rtol, atol) < 5)
-
-
-def test_integration_sparse_difference():
-    n = 200
-    y0 = np.zeros(2 * n)
-    y0[1::2] = 1
-    res = solve_ivp(fun_medazko, [0, 20], y0, method=GearBDF, jac_sparsity=medazko_sparsity(n))
-    assert res.success and res.status == 0
-    assert_allclose(res.y[78, -1], 0.233994e-3, rtol=1e-2)
-    assert_allclose(res.y[79, -1], 0, atol=1e-3)
-    assert_allclose(res.y[148, -1], 0.359561e-3, rtol=1e-2)
-    assert_allclose(res.y[149, -1], 0, atol=1e-3)
-    assert_allclose(res.y[198, -1], 0.117374129e-3, rtol=1e-2)
-    assert_allclose(res.y[199, -1], 0.6190807e-5, atol=1e-3)
-    assert_allclose(res.y[238, -1], 0, atol=1e-3)
-    assert_allclose(res.y[239, -1], 0.9999997, rtol=1e-2)
+    assert res.nfev < 40
+    assert res.njev == 0 and res.nlu == 0
+    assert np.all(compute_error(res.y, sol_rational(res.t), rtol, atol) < ERROR_BOUND)
+    tc = np.linspace(*t_span)
+    assert np.all(compute_error(res.sol(tc), sol_rational(tc), rtol, atol) < ERROR_BOUND)
+    tc = (t_span[0] + t_span[-1]) / 2
+    assert np.all(compute_error(res.sol(tc), sol_rational(tc), rtol, atol) < ERROR_BOUND)
+    assert_allclose(res.sol(res.t), res.y, rtol=1e-15, atol=1e-15)
 
 
 @pytest.mark.parametrize("sparse", [False, True])
@@ -173,15 +113,6 @@ def test_integration_const_jac(sparse):
     assert_allclose(res.sol(res.t), res.y, rtol=1e-14, atol=1e-14)
 
 
-def test_integration_stiff():
-    def fun_robertson(t, state):
-        x, y, z = state
-        return [-0.04 * x + 1e4 * y * z, 0.04 * x - 1e4 * y * z - 3e7 * y * y, 3e7 * y * y]
-
-    res = solve_ivp(fun_robertson, [0, 1e8], [1e4, 0, 0], rtol=1e-6, atol=1e-6, method=GearBDF)
-    assert res.nfev < 5000 and res.njev < 200
-
-
 def _rational_events():
     def event_rational_1(t, y):
         return y[0] - y[1] ** 0.7
@@ -196,7 +127,7 @@ def _rational_events():
     return event_rational_1, event_rational_2, event_rational_3
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_events_forward(solver):
     e1, e2, e3 = _rational_events()
     res = solve_ivp(fun_rational, [5, 8], [1 / 3, 2 / 9], method=solver, events=(e1, e2))
@@ -234,7 +165,7 @@ def test_events_forward(solver):
     assert np.allclose(sol_rational(res.t_events[0][0]), res.y_events[0][0], rtol=1e-3, atol=1e-6)
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_events_backward(solver):
     e1, e2, e3 = _rational_events()
     res = solve_ivp(fun_rational, [8, 5], [4 / 9, 20 / 81], method=solver, events=(e1, e2))
@@ -291,7 +222,7 @@ def test_duplicate_timestamps():
     assert sol.success and sol.status == 1
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 @pytest.mark.parametrize("t_span", [[5, 9], [5, 1]])
 def test_max_step(solver, t_span):
     rtol, atol = 1e-3, 1e-6
@@ -307,19 +238,17 @@ def test_max_step(solver, t_span):
     assert_allclose(res.sol(res.t), res.y, rtol=1e-15, atol=1e-15)
     with pytest.raises(ValueError):
         solver(fun_rational, t_span[0], y0, t_span[1], max_step=-1)
-    # a step size limit below the spacing of numbers fails cleanly (SciPy's BDF takes one step first)
+    # a step size limit below the spacing of numbers: the first step succeeds, the second fails
     tiny = solver(fun_rational, t_span[0], y0, t_span[1], rtol=rtol, atol=atol, max_step=1e-20)
-    for _ in range(2):
-        message = tiny.step()
-        if tiny.status == "failed":
-            break
+    assert tiny.step() is None and tiny.status == "running"
+    message = tiny.step()
     assert tiny.status == "failed"
     assert "step size is less" in message
     with pytest.raises(RuntimeError):
         tiny.step()
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 @pytest.mark.parametrize("t_span", [[5, 9], [5, 1]])
 def test_first_step(solver, t_span):
     rtol, atol = 1e-3, 1e-6
@@ -370,26 +299,14 @@ def test_t_eval_dense_output():
     assert res_d.t_events is None and res_d.success and res_d.status == 0
 
 
-def test_t_eval_early_event():
-    def early_event(t, y):
-        return t - 7
-
-    early_event.terminal = True
-    res = solve_ivp(fun_rational, [5, 9], [1 / 3, 2 / 9], rtol=1e-3, atol=1e-6, method=GearBDF,
-                    t_eval=np.linspace(7.5, 9, 16), events=early_event, jac=jac_rational)
-    assert res.success and res.message == "A termination event occurred." and res.status == 1
-    assert not res.t and not res.y
-    assert len(res.t_events) == 1 and res.t_events[0].size == 1 and res.t_events[0][0] == 7
-
-
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_no_integration(solver):
     sol = solve_ivp(lambda t, y: -y, [4, 4], [2, 3], method=solver, dense_output=True)
     assert_equal(sol.sol(4), [2, 3])
     assert_equal(sol.sol([4, 5, 6]), [[2, 2, 2], [3, 3, 3]])
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_no_integration_class(solver):
     s = solver(lambda t, y: -y, 0.0, [10.0, 0.0], 0.0)
     s.step()
@@ -403,7 +320,7 @@ def test_no_integration_class(solver):
     assert_equal(s.dense_output()([0, 1, 2]), np.empty((0, 3)))
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_empty(solver):
     def fun(t, y):
         return np.zeros((0,))
@@ -416,7 +333,7 @@ def test_empty(solver):
         assert_equal(sol.sol([1, 2, 3]), np.zeros((0, 3)))
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_integration_zero_rhs(solver):
     result = solve_ivp(fun_zero, [0, 10], np.ones(3), method=solver)
     assert result.success and result.status == 0
@@ -432,14 +349,14 @@ def test_array_rtol():
     assert err2 < err1
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_zero_interval(solver):
     res = solve_ivp(lambda t, y: 2 * y, (0.0, 0.0), np.array([1.0]), method=solver)
     assert res.success
     assert_allclose(res.y[0, -1], 1.0)
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", ADAMS)
 def test_tbound_respected_small_interval(solver):
     def f(t, y):
         if t > 1e-4:
