@@ -14,7 +14,7 @@ Three measurements, side by side in one run (they are reported, not asserted):
    ``cvode-bdf``) needs for the same error, read off their work-precision curves by log-log
    interpolation between the tolerances run (target ≤ 0.5 against SciPy; the ratio to CVODE is reported);
 3. **scale** — brusselator-2d at N = 64 (8 192 unknowns, sparse Jacobian) at rtol 1e-6: wall time and
-   peak memory (``ru_maxrss`` of a fresh interpreter per solve) of ``gear`` and ``scipy-bdf`` with its
+   peak memory (VmHWM of a fresh interpreter per solve) of ``gear`` and ``scipy-bdf`` with its
    sparse Jacobian (targets: memory < 1 GB, time ≤ SciPy's).
 
 The solves go through ``harness.run`` (isolated cells, warm-up, median of repeats, the store in
@@ -162,9 +162,18 @@ def brusselator_child(method_name: str) -> dict:
         "n": problem.n,
         "nfev": counter.nfev,
         **{k: v for k, v in solution.counters.as_dict().items() if k != "nfev"},
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mb": _peak_rss_mb(),
         "y_final": None if solution.y_final is None else solution.y_final.tolist(),
     }
+
+
+def _peak_rss_mb() -> float:
+    """This process's high-water resident set (VmHWM): unlike ``ru_maxrss``, not inherited through fork and exec."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def run_brusselator(repeats: int) -> pd.DataFrame:
@@ -344,7 +353,8 @@ def write_report(frame: pd.DataFrame, ratios: pd.DataFrame, bruss: pd.DataFrame,
         lines.append(bruss[bcols].to_markdown(index=False, floatfmt=".3g"))
         if "max_difference" in bruss.attrs:
             lines += ["", f"Largest difference between the two final states: {bruss.attrs['max_difference']:.2e} "
-                          "(u and v are of order 1–5; no reference exists)."]
+                          "(u and v are of order 1–5; errors against the N = 64 reference, and CVODE's Krylov rows: "
+                          "[brusselator.md](brusselator.md))."]
     lines += ["", "## Where the time goes (cProfile of `gear`, rtol 1e-6)", ""]
     labels = [label for label, _ in CATEGORIES] + ["numpy and other"]
     lines.append("| problem | n | steps | µs per step | profiled µs per step | " + " | ".join(labels) + " |")

@@ -287,13 +287,16 @@ class ProblemFactory:
     """A family of problems: ``build(**params) -> Problem`` with declared parameters (:class:`Parameter`).
 
     Calling the factory validates the parameters (an unknown name or a bad value raises ``ValueError``
-    naming the allowed ones), fills in defaults, and builds the problem.
+    naming the allowed ones), fills in defaults, and builds the problem. ``quick_params``: the parameters of
+    a small member of the family, for checks that should take seconds (the conformance kit builds it
+    instead of the default when the default is costly, as the 8 192-unknown Brusselator is).
     """
 
     name: str
     build: Callable[..., Problem]
     parameters: tuple[Parameter, ...] = ()
     summary: str = ""
+    quick_params: Mapping[str, Any] = field(default_factory=dict)
 
     def __call__(self, **params: Any) -> Problem:
         declared = {p.name: p for p in self.parameters}

@@ -181,9 +181,10 @@ def _fd_jacobian(rhs, t: float, y: np.ndarray) -> np.ndarray:
 
 
 def check_problem(problem: Problem | ProblemFactory, jacobian_rtol: float = 1e-5) -> None:
-    """Check a problem's data against the contract of :class:`harness.core.Problem`."""
+    """Check a problem's data against the contract of :class:`harness.core.Problem`; of a factory, its member
+    built with the factory's ``quick_params`` (its default member when it declares none)."""
     if isinstance(problem, ProblemFactory):
-        problem = problem()
+        problem = problem(**problem.quick_params)
     assert isinstance(problem, Problem), f"{problem!r} is not a harness.Problem"
     name = problem.name
     assert name and isinstance(name, str), "a problem needs a non-empty name"

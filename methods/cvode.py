@@ -1,26 +1,58 @@
 """SUNDIALS CVODE, BDF and Adams, through scikits.odes 2.7 (``scikits.odes.ode('cvode', …)``).
 
-``cvode-bdf``: variable-order (1–5) BDF with a modified Newton iteration and a dense direct linear
+``cvode-bdf``: variable-order (1–5) BDF with a modified Newton iteration and CVODE's dense direct linear
 solver; the problem's analytic Jacobian is passed on when it has one (a sparse one is densified),
-otherwise CVODE forms difference quotients. ``cvode-adams``: Adams–Moulton orders 1–12 with
-fixed-point iteration, CVODE's nonstiff mode.
+otherwise CVODE forms difference quotients. It refuses problems whose dense n × n matrices would not be
+affordable (:data:`DENSE_MATRIX_LIMIT`). ``cvode-bdf-spgmr``: the same BDF with a Newton–Krylov
+iteration, CVODE's SPGMR (GMRES) with difference-quotient Jacobian-vector products and no preconditioner:
+matrix-free, no Jacobian is ever formed. ``cvode-bdf-spgmr-lu``: SPGMR preconditioned on the left by
+P = I − γJ, J the problem's analytic Jacobian (sparse or dense), factored by SuperLU
+(``scipy.sparse.linalg.splu``) at each of CVODE's preconditioner setups; J itself is evaluated only when
+CVODE asks for a fresh one (``jok`` false), otherwise the last J is refactored with the new γ. With P
+that close to the Newton matrix GMRES needs about one iteration per Newton iteration, mending the change
+of γ since the last setup: in effect CVODE with a sparse direct solver, which scikits.odes 2.7 does not
+expose (its linear solvers are dense, band, diag and the three Krylov ones; no KLU). On a problem without
+an analytic Jacobian it runs unpreconditioned, as ``cvode-bdf-spgmr``. ``cvode-adams``:
+Adams–Moulton orders 1–12 with fixed-point iteration, CVODE's nonstiff mode.
 
-How CVODE's counters map to ours. scikits.odes' ``get_info()`` reads ``CVodeGetIntegratorStats``; its
-key ``CurrentStep`` is filled twice and ends up holding the current *time*, so it is not used. The
-Jacobian count (``CVodeGetNumJacEvals``) and convergence failures are not exposed.
+The binding's self-check. scikits.odes 2.7.0 as published declares ``ctypedef float sunrealtype`` while
+SUNDIALS is built in double, so Cython rounds to float32 each Jacobian entry, scalar rtol/atol and more on
+the way to CVODE (issue 7). Before any CVODE method is used, :func:`binding_check` (once per process)
+solves a stiff 2 × 2 linear system, once as given and once each with the analytic Jacobian, the scalar
+rtol and the scalar atol multiplied by 1 + 2⁻³⁰. All of them are exact in float32, and the change is
+below float32's resolution: in double precision each changes CVODE's answer (in its 9th to 11th digit),
+through a rounding binding none does. Whatever reached CVODE rounded makes every CVODE method
+unavailable, with a message naming it and the fix.
 
-=============  ===============================================================================
-ours           CVODE (via ``get_info()``)
-=============  ===============================================================================
-nfev_backend   ``NumRhsEvals`` (nfe: difference-quotient Jacobian calls are not in it; the
-               harness's ``nfev`` also counts one check call scikits.odes makes before solving)
-njev           analytic Jacobian: the harness's count (scikits.odes makes one check call); with
-               difference quotients: ``None`` (not exposed); Adams/fixed point: 0
-nlu            ``NumLinSolvSetups`` (each setup factors I − γJ; Adams/fixed point: 0)
-nsteps         ``NumSteps`` (CVODE's ``max_steps`` counts per output time; the wrapper also fails a
-               run whose total exceeds ``Request.max_steps``)
-nreject        ``NumErrTestFails`` (error-test failures only; convergence failures not exposed)
-=============  ===============================================================================
+How CVODE's counters map to ours. scikits.odes' ``get_info()`` reads ``CVodeGetIntegratorStats`` and,
+for the Krylov solvers, ``CVodeGetNumPrecEvals``, ``…NumPrecSolves``, ``…NumJtimesEvals`` and
+``…NumLinIters``. Its key ``CurrentStep`` is filled twice and ends up holding the current *time*, and its
+``NumRhsEvalsJtimesFD`` is ``CVodeGetNumRhsEvals`` again (nfe, not nfeLS); neither is used. The Jacobian
+count (``CVodeGetNumJacEvals``), convergence failures and linear convergence failures are not exposed.
+The Krylov counters that have no name of ours are returned by :meth:`CVODE.solve_with_info`.
+
+=============  ===================================================  =========================================
+ours           ``cvode-bdf``, ``cvode-adams``                       ``cvode-bdf-spgmr``, ``cvode-bdf-spgmr-lu``
+=============  ===================================================  =========================================
+nfev_backend   ``NumRhsEvals`` (nfe: difference-quotient Jacobian   ``NumRhsEvals`` (nfe: the difference-
+               calls are not in it; the harness's ``nfev`` also     quotient Jv products, one rhs call each,
+               counts one check call scikits.odes makes before      are not in it: the harness's ``nfev`` is
+               solving)                                             nfe + ``NumJtimesEvals`` + the check call)
+njev           analytic Jacobian: the harness's count (scikits.     spgmr: 0 (no Jacobian is formed);
+               odes makes one check call); with difference          spgmr-lu: ``NumPrecEvals`` (setups that
+               quotients: ``None`` (not exposed); Adams: 0          evaluate J; the harness counts the same)
+nlu            ``NumLinSolvSetups`` (each setup factors I − γJ;     spgmr: 0; spgmr-lu: ``NumLinSolvSetups``
+               Adams/fixed point: 0)                                (each setup factors I − γJ by SuperLU;
+                                                                    0 without an analytic Jacobian)
+nsteps         ``NumSteps`` (CVODE's ``max_steps`` counts per       ``NumSteps``
+               output time; the wrapper also fails a run whose
+               total exceeds ``Request.max_steps``)
+nreject        ``NumErrTestFails`` (error-test failures only;       ``NumErrTestFails``
+               convergence failures not exposed)
+–              –                                                    ``NumLinIters`` (GMRES iterations),
+                                                                    ``NumJtimesEvals``, ``NumPrecSolves``:
+                                                                    in ``solve_with_info``'s info only
+=============  ===================================================  =========================================
 
 Events: CVODE's root finding (``rootfn``) on its own interpolant. scikits.odes cannot set the root
 direction, so the direction of each root is read from the sign of ∇g·f there, by a central difference
@@ -29,15 +61,24 @@ along f (one extra ``rhs`` call per root found).
 
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass, field
+from typing import Any
+
 import numpy as np
 import scipy.sparse
+from scipy.sparse.linalg import splu
 
 from harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
-from harness.provenance import sundials_version
+from harness.provenance import scikits_odes_build, scikits_odes_realtype, sundials_version
 
+FIX_HINT = (
+    "`make install-cvode` (scripts/bootstrap.sh) builds scikits.odes 2.7.0 from its sdist with "
+    "`ctypedef double sunrealtype`"
+)
 INSTALL_HINT = (
-    "install SUNDIALS and scikits.odes 2.7: `sudo apt-get install libsundials-dev` then `make install-cvode` "
-    "(which runs `.venv/bin/pip install 'scikits.odes>=2.7,<2.8'`)"
+    "install SUNDIALS and the CVODE binding: `sudo apt-get install libsundials-dev`, then " + FIX_HINT
+    + " (a plain `pip install 'scikits.odes>=2.7,<2.8'` gives PyPI's float32 build, which the self-check refuses)"
 )
 CITATION = (
     "Hindmarsh et al., SUNDIALS, ACM TOMS 31 (2005); Cohen & Hindmarsh, CVODE, Computers in Physics 10 "
@@ -55,29 +96,215 @@ except Exception as exc:  # noqa: BLE001 - any import failure means "unavailable
 
 #: a root belongs to every event function within this factor of the smallest |g| there
 ROOT_OWNER_FACTOR = 10.0
+#: the dense solver refuses a problem whose n × n matrix of doubles is larger than this: CVODE keeps it and
+#: a saved Jacobian, the binding one more copy, a densified sparse Jacobian one more, and each setup is a
+#: dense LU of n³/3 multiply-adds (at n = 8192: 512 MB a copy, minutes a factorization)
+DENSE_MATRIX_LIMIT = 2**28
+#: SPGMR's largest Krylov subspace (SUNDIALS' default is 5). Without a preconditioner 5 is too few on
+#: stiff diffusion: on brusselator-2d N = 64 at rtol 1e-6 the linear solves then fail to converge so
+#: often that CVODE takes 1023 steps instead of 548 (20 vectors of n doubles are cheap)
+KRYLOV_MAXL = 20
+#: SuperLU's column ordering for I − γJ: its minimum degree on the pattern of A + Aᵀ suits the structurally
+#: symmetric Jacobians of diffusion problems (on brusselator-2d N = 64 its factors are half COLAMD's)
+SPARSE_ORDERING = "MMD_AT_PLUS_A"
+
+# The self-check (see the module docstring): y' = A y on [0, 1] with A and the tolerances exact in float32,
+# each perturbed by a relative 2^-30, below float32's resolution (2^-24) and far above double's (2^-53).
+PROBE_MATRIX = np.array([[-1000.0, 1.0], [0.0, -1.0]])
+PROBE_Y0 = (1.0, 1.0)
+PROBE_TIMES = (0.0, 1.0)
+PROBE_RTOL = 2.0**-14
+PROBE_ATOL = 2.0**-20
+PROBE_PERTURBATION = 2.0**-30
 
 
 class NonFiniteSlope(FloatingPointError):
     """The right-hand side returned NaN or Inf; the run stops as diverged."""
 
 
-class CVODE(Method):
-    """CVODE with linear multistep family ``lmm`` ("BDF" or "ADAMS")."""
+# ---------------------------------------------------------------------------------------------
+# The binding's self-check
+# ---------------------------------------------------------------------------------------------
 
-    def __init__(self, name: str, lmm: str, capabilities: Capabilities, description: str):
+
+@dataclass(frozen=True)
+class BindingCheck:
+    """What the self-check found: the values that reach CVODE rounded to single precision (``rounded``), or
+    why the check could not run (``error``). ``declared`` is the ``sunrealtype`` that the installed
+    scikits.odes declares in its ``c_sundials.pxd`` (supporting evidence only: the probe decides)."""
+
+    rounded: tuple[str, ...] = ()
+    error: str | None = None
+    declared: str | None = None
+
+    def refusal(self) -> str | None:
+        """``None`` when the binding hands CVODE double precision, else why the CVODE methods are unavailable."""
+        if self.error is not None:
+            return f"the self-check of the CVODE binding could not run ({self.error}); {INSTALL_HINT}"
+        if not self.rounded:
+            return None
+        declared = (f"; the installed c_sundials.pxd declares `ctypedef {self.declared} sunrealtype`"
+                    if self.declared not in (None, "double") else "")
+        return (
+            f"scikits.odes rounds to single precision (float32) what it hands CVODE: {', '.join(self.rounded)} "
+            f"(load-time self-check: changing them by a factor 1 + 2^{np.log2(PROBE_PERTURBATION):.0f} leaves "
+            f"CVODE's answer bit for bit the same){declared}; not used, its results would not be double-precision "
+            f"CVODE's. Fix: {FIX_HINT}"
+        )
+
+
+def check_binding(ode) -> BindingCheck:
+    """The self-check of ``ode`` (scikits.odes' ``ode``, or a stand-in with its call signature): solve the
+    probe system as given and with each probed value perturbed; a value whose perturbation leaves the
+    answer bit for bit the same reached CVODE rounded."""
+    perturbed = 1.0 + PROBE_PERTURBATION
+    probes = {
+        "the analytic Jacobian's entries": {"jac_scale": perturbed},
+        "scalar rtol": {"rtol": PROBE_RTOL * perturbed},
+        "scalar atol": {"atol": PROBE_ATOL * perturbed},
+    }
+    try:
+        base = _probe_solve(ode)
+        rounded = tuple(what for what, change in probes.items() if np.array_equal(_probe_solve(ode, **change), base))
+    except Exception as exc:  # noqa: BLE001 - a binding that cannot solve the probe is not usable either
+        return BindingCheck(error=f"{type(exc).__name__}: {exc}", declared=scikits_odes_realtype())
+    return BindingCheck(rounded=rounded, declared=scikits_odes_realtype())
+
+
+def _probe_solve(ode, jac_scale: float = 1.0, rtol: float = PROBE_RTOL, atol: float = PROBE_ATOL) -> np.ndarray:
+    def rhs(t, y, ydot):
+        ydot[:] = PROBE_MATRIX @ y
+        return 0
+
+    def jacfn(t, y, fy, J):
+        J[:, :] = PROBE_MATRIX * jac_scale
+        return 0
+
+    solver = ode("cvode", rhs, jacfn=jacfn, lmm_type="BDF", rtol=rtol, atol=atol, old_api=False,
+                 err_handler=lambda *args: None)
+    out = solver.solve(np.array(PROBE_TIMES), np.array(PROBE_Y0))
+    if out.flag < 0:
+        raise RuntimeError(f"CVODE flag {out.flag} on the probe system: {out.message}")
+    return np.array(out.values.y[-1], dtype=float)
+
+
+@functools.cache
+def binding_check(ode) -> BindingCheck:
+    """:func:`check_binding` of ``ode``, run once per process (and per binding)."""
+    return check_binding(ode)
+
+
+# ---------------------------------------------------------------------------------------------
+# The linear solvers of the Newton iteration
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LinearSolver:
+    """How CVODE solves the linear systems (I − γJ) x = r of its Newton iteration.
+
+    ``kind``: scikits.odes' ``linsolver``, ``"dense"`` or ``"spgmr"``; ``preconditioner``: (spgmr only)
+    precondition on the left with the SuperLU factors of I − γJ; ``maxl``: (spgmr only) the largest
+    Krylov subspace.
+    """
+
+    kind: str
+    preconditioner: bool = False
+    maxl: int = 0
+
+    @property
+    def krylov(self) -> bool:
+        return self.kind == "spgmr"
+
+
+DENSE = LinearSolver("dense")
+SPGMR = LinearSolver("spgmr", maxl=KRYLOV_MAXL)
+SPGMR_LU = LinearSolver("spgmr", preconditioner=True, maxl=KRYLOV_MAXL)
+
+
+@dataclass
+class SparseLUPreconditioner:
+    """CVODE's preconditioner callbacks for P = I − γJ (``prec_setupfn``/``prec_solvefn`` of scikits.odes).
+
+    ``setup`` evaluates J = ``jac(t, y)`` when CVODE says the last one will not do (``jok`` false) and
+    tells it so through ``jcur``; in every setup it factors I − γJ by SuperLU. ``solve`` applies P⁻¹.
+    An exception is kept in ``raised`` (shared with the right-hand side) and stops the solve.
+    """
+
+    jac: Any
+    n: int
+    raised: list[BaseException]
+    J: scipy.sparse.csc_matrix | None = None
+    lu: Any = None
+    identity: scipy.sparse.csc_matrix = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.identity = scipy.sparse.identity(self.n, format="csc")
+
+    def setup(self, t, y, jok, jcur, gamma):
+        if self.raised:
+            return -1
+        try:
+            if not jok or self.J is None:
+                self.J = scipy.sparse.csc_matrix(self.jac(t, y))
+                jcur.value = True
+            else:
+                jcur.value = False
+            self.lu = splu((self.identity - gamma * self.J).tocsc(), permc_spec=SPARSE_ORDERING)
+        except RuntimeError as exc:
+            if "singular" in str(exc):
+                return 1  # recoverable: CVODE retries with a smaller step
+            self.raised.append(exc)
+            return -1
+        except Exception as exc:  # noqa: BLE001 - reported with the solution
+            self.raised.append(exc)
+            return -1
+        return 0
+
+    def solve(self, t, y, r, z, gamma, delta, lr):
+        z[:] = self.lu.solve(r)
+        return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# The methods
+# ---------------------------------------------------------------------------------------------
+
+
+class CVODE(Method):
+    """CVODE with linear multistep family ``lmm`` ("BDF" or "ADAMS") and, for BDF, ``linear_solver``."""
+
+    def __init__(self, name: str, lmm: str, capabilities: Capabilities, description: str,
+                 linear_solver: LinearSolver | None = None):
         self.name = name
         self.lmm = lmm
+        self.linear_solver = linear_solver
         self.capabilities = capabilities
         self.description = description
         self.citation = CITATION
-        self.version = f"sundials-{sundials_version()}"
+        # the binding's build is part of the version: rows computed through PyPI's float32 build are stale
+        self.version = f"sundials-{sundials_version()}/scikits.odes-{scikits_odes_build()}"
 
     def availability(self) -> str | None:
         if _IMPORT_ERROR is not None:
             return f"scikits.odes is not importable ({type(_IMPORT_ERROR).__name__}: {_IMPORT_ERROR}); {INSTALL_HINT}"
-        return None
+        return binding_check(_ode).refusal()
 
-    def _options(self, problem: Problem, request: Request) -> dict:
+    def unsupported_reason(self, problem: Problem) -> str | None:
+        reason = super().unsupported_reason(problem)
+        dense = self.linear_solver is not None and self.linear_solver.kind == "dense"
+        if reason is None and dense and 8 * problem.n**2 > DENSE_MATRIX_LIMIT:
+            reason = (
+                f"{self.name} would hold dense {problem.n} x {problem.n} matrices ({8 * problem.n**2 / 2**20:.0f} MB "
+                f"each, several copies) and factor one densely at every setup; for large sparse problems use "
+                f"{cvode_bdf_spgmr.name} or {cvode_bdf_spgmr_lu.name}"
+            )
+        return reason
+
+    def _preconditioned(self, problem: Problem) -> bool:
+        return self.linear_solver is not None and self.linear_solver.preconditioner and problem.jac is not None
+
+    def _options(self, problem: Problem, request: Request, raised: list[BaseException]) -> dict:
         atol = request.atol
         options = dict(
             lmm_type=self.lmm,
@@ -87,8 +314,15 @@ class CVODE(Method):
             old_api=False,
             err_handler=lambda *args: None,  # messages come back in the solution; keep stderr quiet
         )
+        solver = self.linear_solver
         if self.lmm == "ADAMS":
             options["nonlinsolver"] = "fixedpoint"
+        elif solver.krylov:
+            options.update(linsolver=solver.kind, maxl=solver.maxl)
+            if self._preconditioned(problem):
+                preconditioner = SparseLUPreconditioner(problem.jac, problem.n, raised)
+                options.update(precond_type="left", prec_setupfn=preconditioner.setup,
+                               prec_solvefn=preconditioner.solve)
         elif problem.jac is not None:
             jac = problem.jac
 
@@ -110,8 +344,13 @@ class CVODE(Method):
         return options
 
     def solve(self, problem: Problem, request: Request) -> Solution:
+        return self.solve_with_info(problem, request)[0]
+
+    def solve_with_info(self, problem: Problem, request: Request) -> tuple[Solution, dict[str, Any]]:
+        """:meth:`solve`, and scikits.odes' ``get_info()`` of the run (with the Krylov solvers' counters that
+        have no name of ours: ``NumLinIters``, ``NumJtimesEvals``, ``NumPrecSolves``); ``{}`` when unavailable."""
         if _ode is None:
-            return Solution.failure(Status.UNAVAILABLE, self.availability() or "")
+            return Solution.failure(Status.UNAVAILABLE, self.availability() or ""), {}
         rhs = problem.rhs
         raised: list[BaseException] = []
 
@@ -132,16 +371,10 @@ class CVODE(Method):
 
         t_eval = None if request.t_eval is None else np.asarray(request.t_eval, dtype=float)
         tspan = np.array([problem.t0, problem.t_end]) if t_eval is None else _with_start(t_eval, problem.t0)
-        solver = _ode("cvode", rhs_inplace, **self._options(problem, request))
+        solver = _ode("cvode", rhs_inplace, **self._options(problem, request, raised))
         out = solver.solve(tspan, np.array(problem.y0))
-        info = solver.get_info()
-        counters = Counters(
-            nfev_backend=int(info["NumRhsEvals"]),
-            nlu=int(info["NumLinSolvSetups"]),
-            nsteps=int(info["NumSteps"]),
-            nreject=int(info["NumErrTestFails"]),
-            njev=0 if self.lmm == "ADAMS" else None,
-        )
+        info = dict(solver.get_info())
+        counters = self._counters(info, self._preconditioned(problem))
         ts, ys = np.asarray(out.values.t, dtype=float), np.asarray(out.values.y, dtype=float)
         failed = out.flag < 0
         t_final = float(out.errors.t) if failed and out.errors.t is not None else float(ts[-1])
@@ -163,7 +396,7 @@ class CVODE(Method):
             status, message = Status.FAILED, f"CVODE flag {out.flag}: {out.message}"
         elif not np.all(np.isfinite(y_final)):
             status, message = Status.DIVERGED, "non-finite state at t_end"
-        return Solution(
+        solution = Solution(
             status=status,
             message=message,
             t_final=t_final,
@@ -172,6 +405,25 @@ class CVODE(Method):
             t_events=t_events,
             y_events=y_events,
             counters=counters,
+        )
+        return solution, info
+
+    def _counters(self, info: dict[str, Any], preconditioned: bool) -> Counters:
+        """Our counters from ``get_info()``, as the table in the module docstring says."""
+        if self.lmm == "ADAMS":
+            njev, nlu = 0, int(info["NumLinSolvSetups"])
+        elif not self.linear_solver.krylov:
+            njev, nlu = None, int(info["NumLinSolvSetups"])
+        elif preconditioned:
+            njev, nlu = int(info["NumPrecEvals"]), int(info["NumLinSolvSetups"])
+        else:
+            njev, nlu = 0, 0
+        return Counters(
+            nfev_backend=int(info["NumRhsEvals"]),
+            njev=njev,
+            nlu=nlu,
+            nsteps=int(info["NumSteps"]),
+            nreject=int(info["NumErrTestFails"]),
         )
 
     @staticmethod
@@ -208,7 +460,22 @@ def _with_start(t_eval: np.ndarray, t0: float) -> np.ndarray:
 
 
 _BDF = Capabilities(adaptive=True, max_order=5, implicit=True, uses_jacobian=True, events=True)
+_BDF_MATRIX_FREE = Capabilities(adaptive=True, max_order=5, implicit=True, events=True)
+_BDF_SPARSE = Capabilities(adaptive=True, max_order=5, implicit=True, uses_jacobian=True, sparse_jacobian=True,
+                           events=True)
 _ADAMS = Capabilities(adaptive=True, max_order=12, events=True)
 
-cvode_bdf = CVODE("cvode-bdf", "BDF", _BDF, "SUNDIALS CVODE BDF (orders 1-5), Newton iteration, dense LU (C)")
+cvode_bdf = CVODE("cvode-bdf", "BDF", _BDF, "SUNDIALS CVODE BDF (orders 1-5), Newton iteration, dense LU (C)", DENSE)
+cvode_bdf_spgmr = CVODE(
+    "cvode-bdf-spgmr", "BDF", _BDF_MATRIX_FREE,
+    f"SUNDIALS CVODE BDF (orders 1-5), Newton-Krylov: SPGMR (maxl {KRYLOV_MAXL}) with difference-quotient "
+    "Jacobian-vector products, no preconditioner, matrix-free (C)",
+    SPGMR,
+)
+cvode_bdf_spgmr_lu = CVODE(
+    "cvode-bdf-spgmr-lu", "BDF", _BDF_SPARSE,
+    f"SUNDIALS CVODE BDF (orders 1-5), Newton-Krylov: SPGMR (maxl {KRYLOV_MAXL}) with difference-quotient "
+    "Jacobian-vector products, left preconditioner I - gamma J factored by SuperLU from the analytic Jacobian (C)",
+    SPGMR_LU,
+)
 cvode_adams = CVODE("cvode-adams", "ADAMS", _ADAMS, "SUNDIALS CVODE Adams-Moulton (orders 1-12), fixed-point (C)")

@@ -45,9 +45,27 @@ SOURCE_SLACK = 1e-12
 T_END_HW = 11.5
 #: the smallest grid whose points reach the source disk (at N = 4 no point lies in it)
 N_MIN = 5
-#: up to this N (n = 512) the problem carries a computed reference (Radau at 1e-13 takes about 10 s at
-#: N = 16); above it, none: CVODE's dense linear solver and Radau at 1e-13 would take many minutes
+#: up to this N (n = 512) the computed reference is the default one (Radau at rtol 1e-13 and CVODE with its
+#: dense linear solver at 1e-12; Radau takes about 10 s at N = 16)
 REFERENCE_MAX_N = 16
+#: above REFERENCE_MAX_N and up to this N the reference comes from two solvers that suit large sparse systems
+#: (see LARGE_REFERENCE); above it there is none
+LARGE_REFERENCE_MAX_N = 64
+#: LARGE_REFERENCE: CVODE BDF with the SuperLU-preconditioned Krylov solver at rtol 1e-12 gives the values
+#: (about 30 s at N = 64), the handwritten Gear BDF at 1e-11 the error estimate (about 20 s and 1.4 GB), once.
+#: Why these tolerances: at N = 64 the two BDF codes, both at 1e-10, agreed with each other to 9e-10 while both
+#: were 3.5e-8 off (an error common to both), so two BDFs at one tolerance can understate the error. With the
+#: second ten times looser the disagreement is about the second's own error (4.5e-9), an overestimate of the
+#: values' error (Radau with the sparse Jacobian at rtol 1e-10, run once, 7 min and 1.1 GB: 6.9e-10 from the
+#: values). Radau would be the independent family, but it is too slow to be the reference.
+LARGE_REFERENCE = ComputedReferenceSpec(
+    solvers=(("cvode-bdf-spgmr-lu", 1e-12), ("gear", 1e-11)),
+    source=(
+        "for large grids: CVODE BDF (SuperLU-preconditioned SPGMR) at rtol 1e-12, the Gear BDF at 1e-11 for the "
+        "error estimate; at N = 64 scipy-radau at rtol 1e-10 (run once, not part of the reference) agreed with "
+        "the values to 6.9e-10"
+    ),
+)
 
 CITATION = (
     "Hairer & Wanner, Solving Ordinary Differential Equations II, 2nd ed., Springer 1996, sec. IV.10 "
@@ -63,6 +81,17 @@ def periodic_laplacian(N: int) -> sp.csr_matrix:
     ring = ring.tocsr()
     eye = sp.identity(N, format="csr")
     return (N * N * (sp.kron(ring, eye) + sp.kron(eye, ring))).tocsr()
+
+
+def _reference(N: int) -> tuple[ComputedReferenceSpec | None, str]:
+    """The reference of the N × N grid, and the description's note on it."""
+    if N <= REFERENCE_MAX_N:
+        return ComputedReferenceSpec(), "Computed reference (Radau at rtol 1e-13, CVODE BDF at 1e-12)"
+    if N <= LARGE_REFERENCE_MAX_N:
+        return LARGE_REFERENCE, ("Computed reference (CVODE BDF with SuperLU-preconditioned SPGMR at rtol 1e-12, "
+                                 "the Gear BDF at 1e-11)")
+    return None, (f"No reference above N = {LARGE_REFERENCE_MAX_N}: its solvers at rtol 1e-12 and 1e-11 would "
+                  "take many minutes")
 
 
 def _check_n(value: int) -> str | None:
@@ -84,6 +113,7 @@ def build(N: int, t_end: float, alpha: float) -> Problem:
     in_disk = ((i - SOURCE_CENTRE[0] * N) ** 2 + (j - SOURCE_CENTRE[1] * N) ** 2
                <= (SOURCE_RADIUS * N) ** 2 * (1 + SOURCE_SLACK)).ravel()
     source = np.where(in_disk, SOURCE_STRENGTH, 0.0)
+    reference, reference_note = _reference(N)
     diffusion = (alpha * periodic_laplacian(N)).tocsr()
     linear = sp.block_diag([diffusion, diffusion], format="csr")
     u0 = 22.0 * y * (1.0 - y) ** 1.5
@@ -121,16 +151,11 @@ def build(N: int, t_end: float, alpha: float) -> Problem:
         t_span=(0.0, t_end),
         stiff=True,
         tags=frozenset({"stiff", "large", "sparse", "pde"}),
-        reference=ComputedReferenceSpec() if N <= REFERENCE_MAX_N else None,
+        reference=reference,
         description=(
             f"2-D Brusselator with diffusion (alpha = {alpha:g}), periodic {N} x {N} grid, method of lines: "
             f"{2 * M} unknowns, sparse Jacobian; the source switches on at t = {SOURCE_ON:g}; on [0, {t_end:g}]. "
-            + (
-                "Computed reference (Radau at rtol 1e-13, CVODE BDF at 1e-12)"
-                if N <= REFERENCE_MAX_N
-                else f"No reference above N = {REFERENCE_MAX_N}: Radau at rtol 1e-13 and CVODE with its dense "
-                "linear solver would take many minutes"
-            )
+            + reference_note
         ),
         citation=CITATION,
         atol_for=lambda rtol: 1e-2 * rtol,  # u and v are O(1), between 0 (at t = 0) and about 7
@@ -153,4 +178,5 @@ brusselator_2d = ProblemFactory(
         Parameter("alpha", ALPHA_HW, float, "diffusion coefficient (Hairer & Wanner: 0.1)", check=_positive),
     ),
     summary="2-D Brusselator reaction-diffusion, periodic N x N grid (Hairer & Wanner II, sec. IV.10)",
+    quick_params={"N": 8},  # the conformance kit's member: its reference takes seconds, N = 64's about a minute
 )

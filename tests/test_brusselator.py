@@ -6,15 +6,17 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import scipy.sparse
-from conftest import method_or_skip
+from conftest import IN_CI, method_or_skip
 from test_testset import assert_jacobian_matches
 
+import methods.cvode
 from harness import references
 from harness.core import Request, Status
-from harness.metrics import trajectory_grid
+from harness.metrics import err_final, trajectory_grid
 from harness.references import ComputedReferenceSpec
-from harness.registry import get_problem
-from problems.brusselator import REFERENCE_MAX_N, brusselator_2d
+from harness.registry import get_method, get_problem
+from harness.testing import registered
+from problems.brusselator import LARGE_REFERENCE, LARGE_REFERENCE_MAX_N, REFERENCE_MAX_N, brusselator_2d
 
 
 def _rhs_by_loops(t, state, N, alpha):
@@ -45,7 +47,7 @@ def test_default_size_name_tags_and_initial_values():
     u0, v0 = problem.y0[:4096].reshape(64, 64), problem.y0[4096:].reshape(64, 64)
     y = np.arange(64) / 64
     assert np.allclose(u0[5], 22 * y * (1 - y) ** 1.5) and np.allclose(v0[:, 5], 27 * y * (1 - y) ** 1.5)
-    assert problem.reference is None and "No reference" in problem.description
+    assert problem.reference is LARGE_REFERENCE and "Computed reference (CVODE BDF" in problem.description
     assert "Hairer & Wanner" in problem.citation
 
 
@@ -86,8 +88,7 @@ def test_bad_parameters(params, message):
 
 def test_small_grids_carry_a_computed_reference(tmp_path, monkeypatch):
     """Up to REFERENCE_MAX_N; at N = 8 it takes about 4 s, and Radau and CVODE agree to 1e-9."""
-    assert isinstance(brusselator_2d(N=REFERENCE_MAX_N).reference, ComputedReferenceSpec)
-    assert brusselator_2d(N=REFERENCE_MAX_N + 1).reference is None
+    assert brusselator_2d(N=REFERENCE_MAX_N).reference == ComputedReferenceSpec()
     monkeypatch.setenv(references.CACHE_ENV, str(tmp_path))
     problem = brusselator_2d(N=8)
     ref = references.resolve(problem)
@@ -95,6 +96,42 @@ def test_small_grids_carry_a_computed_reference(tmp_path, monkeypatch):
     assert ref.values(trajectory_grid(problem)).shape == (101, 128)
     if len(ref.solvers) == 2:
         assert ref.error < 1e-8
+
+
+def test_large_grids_up_to_n_64_carry_the_large_problem_reference_and_larger_ones_none():
+    assert brusselator_2d(N=REFERENCE_MAX_N + 1).reference is LARGE_REFERENCE
+    assert brusselator_2d(N=LARGE_REFERENCE_MAX_N).reference is LARGE_REFERENCE
+    beyond = brusselator_2d(N=LARGE_REFERENCE_MAX_N + 1)
+    assert beyond.reference is None and "No reference above N = 64" in beyond.description
+    # two solvers that never form a dense n x n matrix, at a tolerance far below the benchmark's
+    for name, rtol in LARGE_REFERENCE.solvers:
+        method = methods.cvode.cvode_bdf_spgmr_lu if name == "cvode-bdf-spgmr-lu" else get_method(name)
+        assert method.capabilities.sparse_jacobian and method.unsupported_reason(beyond) is None and rtol <= 1e-11
+
+
+def test_the_large_problem_reference_solvers_agree_with_the_small_grid_reference(tmp_path, monkeypatch):
+    """On a grid small enough for both references (N = 6, about 2 s), the large-problem solvers reproduce the
+    default reference (Radau at 1e-13) to far better than the tolerances the benchmark runs."""
+    with registered(usable_cvode_krylov()):
+        monkeypatch.setenv(references.CACHE_ENV, str(tmp_path))
+        problem = brusselator_2d(N=6)
+        large = references.computed_reference(problem, LARGE_REFERENCE)
+        small = references.computed_reference(problem, ComputedReferenceSpec(solvers=(("scipy-radau", 1e-13),)))
+    assert large.solvers == LARGE_REFERENCE.solvers  # both solved it
+    assert large.error < 1e-8 and err_final(large.final(), small.final()) < 1e-9
+    assert "agreed with the values to 6.9e-10" in large.source
+
+
+def usable_cvode_krylov():
+    """The CVODE method the large reference takes its values from (registered here: its entry point may be
+    missing in an older install); skipped where CVODE cannot run, except in CI."""
+    method = methods.cvode.cvode_bdf_spgmr_lu
+    reason = method.availability()
+    if reason:
+        if IN_CI:
+            pytest.fail(f"{method.name} is unavailable in CI: {reason}")
+        pytest.skip(f"{method.name} unavailable here: {reason}")
+    return method
 
 
 @pytest.mark.slow

@@ -1,68 +1,275 @@
-"""The CVODE wrapper: counters as mapped in methods/cvode.py, events, failures. Never skipped in CI."""
+"""The CVODE wrapper: the binding's self-check, counters as mapped in methods/cvode.py, the Krylov linear
+solvers, events, failures. Never skipped in CI."""
+
+import dataclasses
 
 import numpy as np
 import pytest
-from conftest import method_or_skip
+from conftest import IN_CI, method_or_skip
 
-from harness.core import Event, Request
+import methods.cvode as cvode
+from harness.core import Event, Request, Setting
 from harness.instrument import CallCounter, instrument
-from harness.metrics import trajectory_grid
+from harness.metrics import err_final, trajectory_grid
 from harness.registry import get_problem
+from harness.runner import Cell, RunOptions, run_cell
+from problems.brusselator import brusselator_2d
+
+#: every CVODE method the module defines (the Krylov ones may not be registered yet)
+CVODE_METHODS = [m for m in vars(cvode).values() if isinstance(m, cvode.CVODE)]
+KRYLOV_METHODS = [m for m in CVODE_METHODS if m.linear_solver is not None and m.linear_solver.krylov]
 
 
-@pytest.fixture(params=["cvode-bdf", "cvode-adams"])
-def cvode(request):
-    return method_or_skip(request.param)
+def usable(method):
+    """``method`` when it can run here; skipped when it cannot, except in CI, where that fails."""
+    reason = method.availability()
+    if reason:
+        if IN_CI:
+            pytest.fail(f"{method.name} is unavailable in CI: {reason}")
+        pytest.skip(f"{method.name} unavailable here: {reason}")
+    return method
+
+
+def scikits_ode():
+    if cvode._ode is None:
+        if IN_CI:
+            pytest.fail(f"scikits.odes is not importable in CI: {cvode._IMPORT_ERROR}")
+        pytest.skip(f"scikits.odes is not importable: {cvode._IMPORT_ERROR}")
+    return cvode._ode
+
+
+@pytest.fixture(params=CVODE_METHODS, ids=lambda m: m.name)
+def any_cvode(request):
+    return usable(request.param)
+
+
+@pytest.fixture(params=KRYLOV_METHODS, ids=lambda m: m.name)
+def krylov(request):
+    return usable(request.param)
 
 
 def solve_counted(method, problem, **kw):
     counter = CallCounter()
-    solution = method.solve(instrument(problem, counter), Request(**kw))
-    return solution, counter
+    solution, info = method.solve_with_info(instrument(problem, counter), Request(**kw))
+    return solution, counter, info
 
 
-def test_counters_map_as_documented(cvode):
+# ---------------------------------------------------------------------------------------------
+# The self-check of the binding
+# ---------------------------------------------------------------------------------------------
+
+#: what the self-check calls each simulated rounding (names as in methods.cvode.check_binding)
+JACOBIAN, RTOL, ATOL = "the analytic Jacobian's entries", "scalar rtol", "scalar atol"
+
+
+def rounding_binding(ode, rounds):
+    """``ode`` as a binding that hands CVODE the values named in ``rounds`` rounded to float32, as
+    scikits.odes 2.7.0 from PyPI does (its ``ctypedef float sunrealtype``)."""
+
+    def make(kind, rhs, **options):
+        for key, what in (("rtol", RTOL), ("atol", ATOL)):
+            if what in rounds and np.ndim(options[key]) == 0:
+                options[key] = float(np.float32(options[key]))
+        jacfn = options.get("jacfn")
+        if JACOBIAN in rounds and jacfn is not None:
+
+            def rounded_jacfn(t, y, fy, J):
+                flag = jacfn(t, y, fy, J)
+                J[:, :] = J.astype(np.float32)
+                return flag
+
+            options["jacfn"] = rounded_jacfn
+        return ode(kind, rhs, **options)
+
+    return make
+
+
+@pytest.mark.parametrize("rounds", [{JACOBIAN}, {RTOL}, {ATOL}, {JACOBIAN, RTOL, ATOL}],
+                         ids=["jacobian", "rtol", "atol", "all"])
+def test_the_self_check_names_what_a_rounding_binding_rounds(rounds):
+    ode = scikits_ode()
+    check = cvode.check_binding(rounding_binding(ode, rounds))
+    # exactly the simulated roundings, and whatever the installed binding rounds itself (nothing, in CI)
+    assert set(check.rounded) == rounds | set(cvode.binding_check(ode).rounded) and check.error is None
+    message = check.refusal()
+    assert all(what in message for what in rounds) and "float32" in message and "make install-cvode" in message
+
+
+def test_a_rounding_binding_makes_every_cvode_method_unavailable(monkeypatch):
+    monkeypatch.setattr(cvode, "_ode", rounding_binding(scikits_ode(), {JACOBIAN, RTOL, ATOL}))
+    for method in CVODE_METHODS:
+        reason = method.availability()
+        assert reason and JACOBIAN in reason and "ctypedef double sunrealtype" in reason, method.name
+    row = run_cell(Cell("pendulum", (), "cvode-bdf", Setting(rtol=1e-6)),
+                   RunOptions(repeats=1, time_budget=0.1, time_limit=30.0, isolate=False))
+    assert row["status"] == "unavailable" and "single precision" in row["message"]
+
+
+def test_the_installed_binding_passes_the_self_check():
+    """In double precision each perturbation of 2^-30 changes CVODE's answer: nothing is reported rounded."""
+    method = method_or_skip("cvode-bdf")  # in CI: the self-check must pass
+    check = cvode.binding_check(cvode._ode)
+    assert check == cvode.BindingCheck(rounded=(), error=None, declared=check.declared)
+    assert check.declared in (None, "double") and method.availability() is None
+
+
+def test_the_self_check_runs_once_per_process():
+    ode = scikits_ode()
+    calls = []
+
+    def counting(kind, rhs, **options):
+        calls.append(options["rtol"])
+        return ode(kind, rhs, **options)
+
+    first = cvode.binding_check(counting)
+    assert len(calls) == 4  # the probe as given, then with the Jacobian, rtol and atol perturbed
+    assert cvode.binding_check(counting) is first and len(calls) == 4
+
+
+def test_a_binding_that_cannot_solve_the_probe_is_unavailable():
+    def broken(kind, rhs, **options):
+        raise ImportError("libsundials_cvode.so.6: undefined symbol")
+
+    check = cvode.check_binding(broken)
+    assert check.rounded == () and "undefined symbol" in check.error
+    assert "could not run" in check.refusal() and "libsundials-dev" in check.refusal()
+
+
+# ---------------------------------------------------------------------------------------------
+# Counters, events and failures of every CVODE method
+# ---------------------------------------------------------------------------------------------
+
+
+def test_counters_map_as_documented(any_cvode):
     problem = get_problem("pendulum")
-    solution, counter = solve_counted(cvode, problem, rtol=1e-8, atol=1e-10)
+    solution, counter, info = solve_counted(any_cvode, problem, rtol=1e-8, atol=1e-10)
     c = solution.counters
-    assert solution.status == "ok" and c.nsteps > 100 and c.nreject is not None
-    # the harness sees one more rhs call than CVODE's nfe: scikits.odes' check call before solving
-    assert counter.nfev == c.nfev_backend + 1
-    if cvode.lmm == "BDF":
-        assert c.nlu > 0 and counter.njev > 0  # the analytic Jacobian is passed on and used
-    else:
+    assert solution.status == "ok" and c.nsteps == info["NumSteps"] > 100 and c.nreject == info["NumErrTestFails"]
+    # the harness sees CVODE's nfe, the difference-quotient Jv products (one rhs call each) and one more:
+    # scikits.odes' check call before solving
+    assert counter.nfev == c.nfev_backend + info.get("NumJtimesEvals", 0) + 1
+    solver = any_cvode.linear_solver
+    if any_cvode.lmm == "ADAMS":
         assert c.nlu == 0 and c.njev == 0 and counter.njev == 0  # Adams: fixed point, no Jacobian
+    elif solver.krylov and not (solver.preconditioner and problem.jac is not None):
+        assert c.nlu == 0 and c.njev == 0 and counter.njev == 0 and info["NumJtimesEvals"] > 0  # matrix-free
+    elif solver.krylov:
+        assert c.njev == counter.njev == info["NumPrecEvals"] > 0 and c.nlu == info["NumLinSolvSetups"] > c.njev
+    else:
+        assert c.nlu > 0 and counter.njev > 0  # the analytic Jacobian is passed on and used
 
 
 def test_bdf_without_an_analytic_jacobian_reports_njev_as_unknown():
     method = method_or_skip("cvode-bdf")
     problem = get_problem("pendulum")
-    import dataclasses
-
-    solution, counter = solve_counted(method, dataclasses.replace(problem, jac=None), rtol=1e-6, atol=1e-8)
+    solution, counter, _ = solve_counted(method, dataclasses.replace(problem, jac=None), rtol=1e-6, atol=1e-8)
     assert solution.status == "ok" and solution.counters.njev is None and counter.njev == 0
 
 
-def test_events_keep_only_the_requested_direction(cvode):
+def test_events_keep_only_the_requested_direction(any_cvode):
     problem = get_problem("pendulum")
     falling = Event("peak", lambda t, y: y[1], direction=-1.0)
     both = Event("turn", lambda t, y: y[1], direction=0.0)
-    solution, _ = solve_counted(cvode, problem, rtol=1e-10, atol=1e-12, events=(falling, both))
+    solution, _, _ = solve_counted(any_cvode, problem, rtol=1e-10, atol=1e-12, events=(falling, both))
     period = 2.0082433  # 4 K(m) / ω0 for the paper's data
     peaks, turns = solution.t_events
     assert np.allclose(peaks, period / 4 + period * np.arange(len(peaks)), atol=1e-6) and len(peaks) == 5
     assert len(turns) == 10  # peaks and troughs
 
 
-def test_peak_angle_at_rtol_1e_10_is_within_1e_8_relative(cvode):
+def test_peak_angle_at_rtol_1e_10_is_within_1e_8_relative(any_cvode):
     problem = get_problem("pendulum")
     qoi = problem.qoi[0]
-    solution, _ = solve_counted(cvode, problem, rtol=1e-10, atol=1e-12, events=(qoi.event,),
-                                t_eval=trajectory_grid(problem))
+    solution, _, _ = solve_counted(any_cvode, problem, rtol=1e-10, atol=1e-12, events=(qoi.event,),
+                                   t_eval=trajectory_grid(problem))
     peak = qoi.value(solution.t_events[0][0], solution.y_events[0][0])
     assert abs(peak - qoi.exact) / qoi.exact < 1e-8
 
 
-def test_step_limit_is_a_failure_with_cvodes_message(cvode):
-    solution, _ = solve_counted(cvode, get_problem("pendulum"), rtol=1e-10, atol=1e-12, max_steps=20)
+def test_step_limit_is_a_failure_with_cvodes_message(any_cvode):
+    solution, _, _ = solve_counted(any_cvode, get_problem("pendulum"), rtol=1e-10, atol=1e-12, max_steps=20)
     assert solution.status == "failed" and "flag -1" in solution.message and solution.t_final < 10.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Large sparse problems: the dense solver's limit and the Krylov solvers
+# ---------------------------------------------------------------------------------------------
+
+
+def test_the_dense_solver_refuses_a_problem_too_large_for_dense_matrices():
+    large, small = brusselator_2d(N=64), brusselator_2d(N=16)
+    reason = cvode.cvode_bdf.unsupported_reason(large)
+    assert "8192 x 8192" in reason and "512 MB" in reason and "cvode-bdf-spgmr" in reason
+    assert cvode.cvode_bdf.unsupported_reason(small) is None
+    assert all(m.unsupported_reason(large) is None for m in KRYLOV_METHODS)
+    usable(cvode.cvode_bdf)  # the runner reports an unavailable method as such first
+    # (N = 65: a grid without a computed reference, which the runner would compute first)
+    row = run_cell(Cell("brusselator-2d", (("N", 65),), "cvode-bdf", Setting(rtol=1e-6)),
+                   RunOptions(repeats=1, time_budget=0.1, time_limit=30.0, isolate=False))
+    assert row["status"] == "unsupported" and "cvode-bdf-spgmr" in row["message"]
+
+
+def test_without_an_analytic_jacobian_the_lu_method_runs_unpreconditioned():
+    method = usable(cvode.cvode_bdf_spgmr_lu)
+    problem = dataclasses.replace(brusselator_2d(N=6), jac=None)
+    assert method.unsupported_reason(problem) is None
+    solution, counter, info = solve_counted(method, problem, rtol=1e-6, atol=1e-8)
+    assert solution.status == "ok" and info["NumPrecSolves"] == 0 and info["NumLinIters"] > 0
+    assert solution.counters.njev == solution.counters.nlu == counter.njev == 0
+
+
+def test_krylov_solvers_agree_with_the_dense_solver_on_a_small_brusselator(krylov):
+    dense = usable(cvode.cvode_bdf)
+    problem = brusselator_2d(N=8)
+    request = dict(rtol=1e-9, atol=problem.atol_for(1e-9))
+    theirs, _, _ = solve_counted(dense, problem, **request)
+    ours, counter, info = solve_counted(krylov, problem, **request)
+    assert ours.status == "ok" and err_final(ours.y_final, theirs.y_final) < 1e-6
+    assert info["NumLinIters"] > 0 and ours.counters.nsteps < 2 * theirs.counters.nsteps
+
+
+def test_the_lu_preconditioner_makes_gmres_converge_in_about_one_iteration():
+    """P = I − γJ is (nearly) the Newton matrix: about one GMRES iteration per linear solve (each solve
+    applies P⁻¹ once, plus once per iteration). Measured 1.14 on this grid; with P = I it is 2.4, with the
+    diagonal of I − γJ 2.1."""
+    problem = brusselator_2d(N=16)
+    _, _, info = solve_counted(usable(cvode.cvode_bdf_spgmr_lu), problem, rtol=1e-6, atol=problem.atol_for(1e-6))
+    solves = info["NumPrecSolves"] - info["NumLinIters"]
+    assert solves > 100 and info["NumLinIters"] <= 1.3 * solves
+
+
+class _Flag:
+    def __init__(self):
+        self.value = None
+
+
+def test_the_preconditioner_reuses_j_when_cvode_allows_and_refactors_for_each_gamma():
+    calls = []
+    J = np.array([[-2.0, 1.0], [0.0, -3.0]])
+    pre = cvode.SparseLUPreconditioner(lambda t, y: calls.append(t) or J, 2, [])
+    r, z, jcur = np.array([1.0, 2.0]), np.zeros(2), _Flag()
+    for jok, gamma in ((False, 0.1), (True, 0.5)):
+        assert pre.setup(0.0, np.zeros(2), jok, jcur, gamma) == 0 and jcur.value is (not jok)
+        assert pre.solve(0.0, np.zeros(2), r, z, gamma, 0.0, 1) == 0
+        np.testing.assert_allclose((np.eye(2) - gamma * J) @ z, r, rtol=1e-14)
+    assert calls == [0.0]  # J was evaluated once, for the setup with jok false
+
+
+def test_a_singular_newton_matrix_is_a_recoverable_preconditioner_failure():
+    raised = []
+    pre = cvode.SparseLUPreconditioner(lambda t, y: 2.0 * np.eye(2), 2, raised)
+    assert pre.setup(0.0, np.zeros(2), False, _Flag(), 0.5) == 1 and not raised  # I − 0.5·2I = 0
+
+
+def test_an_exception_in_the_jacobian_stops_the_preconditioned_solve_with_its_message():
+    problem = brusselator_2d(N=6)
+
+    def jac(t, y):
+        if t > 1.0:
+            raise ValueError("deliberate failure in jac")
+        return problem.jac(t, y)
+
+    solution, _, _ = solve_counted(usable(cvode.cvode_bdf_spgmr_lu), dataclasses.replace(problem, jac=jac),
+                                   rtol=1e-6, atol=1e-8)
+    assert solution.status == "failed" and "deliberate failure in jac" in solution.message
+    assert 1.0 < solution.t_final < problem.t_end

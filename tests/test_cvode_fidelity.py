@@ -92,7 +92,7 @@ def run_driver(binary: Path, problem: str, rtol: float, atol, use_jac: bool, tim
             flag = int(numbers[0])
         elif word == "stats":
             stats = [int(v) for v in numbers]
-    table = np.array(rows)
+    table = np.array(rows) if rows else np.empty((0, 1))  # no row: CVODE failed before the first output time
     return DriverRun(table[:, 0], table[:, 1:], flag, *stats)
 
 
@@ -135,3 +135,18 @@ def test_the_comparison_sees_a_float32_rounding(driver):
     rounded = run_driver(driver, "e5", float(np.float32(rtol)), float(np.float32(problem.suggested_atol(rtol))),
                          True, grid)
     assert (exact.nsteps, exact.nfe) != (rounded.nsteps, rounded.nfe) or not np.array_equal(exact.y, rounded.y)
+
+
+def test_binding_fails_where_cvode_fails(driver):
+    """OREGO at rtol 1e-4 with a single output time: CVODE itself gives up (flag -3, repeated error-test
+    failures), and the binding reports that failure with CVODE's own counters, not a made-up success."""
+    method = method_or_skip("cvode-bdf")
+    problem = get_problem("orego")
+    rtol = 1e-4
+    atol = problem.suggested_atol(rtol)
+    solution = method.solve(problem, Request(rtol=rtol, atol=atol, max_steps=MAX_STEPS))
+    direct = run_driver(driver, "orego", rtol, atol, True, np.array([problem.t0, problem.t_end]))
+    assert direct.flag == -3
+    assert solution.status == "failed" and "flag -3" in solution.message
+    c = solution.counters
+    assert (c.nsteps, c.nfev_backend, c.nlu, c.nreject) == (direct.nsteps, direct.nfe, direct.nlu, direct.netf)

@@ -256,10 +256,16 @@ def test_tolerance_proportionality(method):
     assert 0.7 <= slope <= 1.3, f"slope {slope:.3f}, errors {errors}"
 
 
+#: where CVODE itself fails (flag -3, error-test failures) at the suggested atol without an output grid, as the
+#: C driver of tests/test_cvode_fidelity.py does too (measured: orego, rtol 1e-4, t = 0 -> 360 in one output)
+CVODE_FAILS = {("orego", 1e-4)}
+
+
 @pytest.mark.parametrize("name", STIFF_SET)
 @pytest.mark.parametrize("rtol", [1e-4, 1e-6, 1e-8])
 def test_stiff_accuracy_and_work_match_cvode(name, rtol):
-    """On the stiff test set: err_final within 10× of cvode-bdf's, and nsteps/nfev at most 1.5× its."""
+    """On the stiff test set: err_final within 10× of cvode-bdf's, and nsteps/nfev at most 1.5× its; where
+    CVODE fails honestly (``CVODE_FAILS``), gear must still succeed."""
     cvode = method_or_skip("cvode-bdf")
     problem = get_problem(name)
     atol = problem.suggested_atol(rtol)
@@ -267,8 +273,10 @@ def test_stiff_accuracy_and_work_match_cvode(name, rtol):
     ours, our_calls = _counted_solve(gear, problem, rtol=rtol, atol=atol)
     theirs, their_calls = _counted_solve(cvode, problem, rtol=rtol, atol=atol)
     assert ours.status is Status.OK, ours.message
-    if theirs.status is not Status.OK:  # gear has succeeded where CVODE did not: there is nothing to compare
-        pytest.skip(f"cvode-bdf fails here: {theirs.message}")
+    if (name, rtol) in CVODE_FAILS:
+        assert theirs.status is Status.FAILED and "flag -3" in theirs.message, theirs.message
+        return
+    assert theirs.status is Status.OK, theirs.message
     assert err_final(ours.y_final, ref) <= 10 * err_final(theirs.y_final, ref)
     assert ours.counters.nsteps <= 1.5 * theirs.counters.nsteps
     assert our_calls.nfev <= 1.5 * their_calls.nfev

@@ -42,7 +42,7 @@ def test_without_sundials_cvode_is_unavailable_with_the_install_hint(monkeypatch
     monkeypatch.setattr(cvode, "_ode", None)
     monkeypatch.setattr(cvode, "_IMPORT_ERROR", ImportError("libsundials_cvode.so.6: cannot open shared object"))
     reason = cvode.cvode_bdf.availability()
-    assert "apt-get install libsundials-dev" in reason and "scikits.odes>=2.7,<2.8" in reason
+    assert "apt-get install libsundials-dev" in reason and "make install-cvode" in reason
     row = run_cell(Cell("pendulum", tuple(sorted(harness.get_problem("pendulum").params.items())), "cvode-bdf",
                         Setting(rtol=1e-6)), dataclasses.replace(FAST, isolate=False))
     assert row["status"] == "unavailable" and "libsundials-dev" in row["message"]
