@@ -298,6 +298,9 @@ class ProblemFactory:
     summary: str = ""
     quick_params: Mapping[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "quick_params", MappingProxyType(dict(self.quick_params)))
+
     def __call__(self, **params: Any) -> Problem:
         declared = {p.name: p for p in self.parameters}
         unknown = sorted(set(params) - set(declared))

@@ -40,7 +40,8 @@ nfev_backend   ``NumRhsEvals`` (nfe: difference-quotient Jacobian   ``NumRhsEval
                solving)                                             nfe + ``NumJtimesEvals`` + the check call)
 njev           analytic Jacobian: the harness's count (scikits.     spgmr: 0 (no Jacobian is formed);
                odes makes one check call); with difference          spgmr-lu: ``NumPrecEvals`` (setups that
-               quotients: ``None`` (not exposed); Adams: 0          evaluate J; the harness counts the same)
+               quotients: ``None`` (not exposed); Adams: 0          evaluate J; the harness counts the same;
+                                                                    0 without an analytic Jacobian)
 nlu            ``NumLinSolvSetups`` (each setup factors I − γJ;     spgmr: 0; spgmr-lu: ``NumLinSolvSetups``
                Adams/fixed point: 0)                                (each setup factors I − γJ by SuperLU;
                                                                     0 without an analytic Jacobian)
@@ -349,8 +350,9 @@ class CVODE(Method):
     def solve_with_info(self, problem: Problem, request: Request) -> tuple[Solution, dict[str, Any]]:
         """:meth:`solve`, and scikits.odes' ``get_info()`` of the run (with the Krylov solvers' counters that
         have no name of ours: ``NumLinIters``, ``NumJtimesEvals``, ``NumPrecSolves``); ``{}`` when unavailable."""
-        if _ode is None:
-            return Solution.failure(Status.UNAVAILABLE, self.availability() or ""), {}
+        refusal = self.availability()  # cached: a binding that rounds to float32 is never used, even directly
+        if refusal is not None:
+            return Solution.failure(Status.UNAVAILABLE, refusal), {}
         rhs = problem.rhs
         raised: list[BaseException] = []
 

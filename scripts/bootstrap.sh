@@ -11,8 +11,9 @@
 # up to 1e8 against CVODE driven from C). The one-line patch declares `double`, which is what the library uses;
 # with it, the binding reproduces a C driver of CVODE bit for bit (tests/test_cvode_fidelity.py). scikits.odes
 # 3.x needs SUNDIALS 7, which Debian 12 does not ship; move to it (and drop the patch) once the platform does.
-# CVODE_BINDING=pypi installs the unpatched package from PyPI instead: the methods then refuse to run (their
-# load-time self-check in methods/cvode.py sees the rounding).
+# With SUNDIALS 7 or later installed it takes scikits.odes 3.x from PyPI instead (CVODE_BINDING=newer), unpatched;
+# the methods' load-time self-check (methods/cvode.py) decides whether it is used. CVODE_BINDING=pypi installs
+# PyPI's 2.7.0 as it is: the self-check then refuses it, which is how that check is tried by hand.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,14 +23,16 @@ SUNDIALS_HEADER=${SUNDIALS_HEADER:-/usr/include/cvode/cvode.h}  # overridable, t
 # scikits.odes 2.7.x builds against SUNDIALS 6.x (Debian 12: 6.4); 3.x needs SUNDIALS 7 and fails here
 SCIKITS_ODES_VERSION=2.7.0
 SCIKITS_ODES_SHA256=a71e19e1485893754ae8c050668232fcc694f17b83602e75fbebf7bf9f975e1e  # its sdist on PyPI
-CVODE_BINDING=${CVODE_BINDING:-patched}
+# patched: 2.7.0 from its sdist, sunrealtype declared double (SUNDIALS 6); newer: scikits.odes 3.x (SUNDIALS 7+);
+# pypi: PyPI's 2.7.0 as it is (refused by the self-check). The default follows the installed SUNDIALS.
+sundials_major() { sed -n 's/^#define SUNDIALS_VERSION_MAJOR \([0-9]*\).*/\1/p' /usr/include/sundials/sundials_config.h 2>/dev/null; }
 
 # The patched binding: download the sdist, check its hash, declare sunrealtype double, build and install it.
 install_patched_scikits_odes() (
   set -euo pipefail
   work=$(mktemp -d)
   trap 'rm -rf "$work"' EXIT
-  "$VENV/bin/python" -m pip download --quiet --no-deps --no-binary :all: \
+  "$VENV/bin/python" -m pip download --quiet --no-deps --no-binary scikits.odes \
     "scikits.odes==$SCIKITS_ODES_VERSION" -d "$work" || return 1
   sdist="$work/scikits.odes-$SCIKITS_ODES_VERSION.tar.gz"
   if ! echo "$SCIKITS_ODES_SHA256  $sdist" | sha256sum --check --quiet; then
@@ -78,10 +81,17 @@ if [[ ! -x $VENV/bin/python ]]; then
 fi
 "$VENV/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
 "$VENV/bin/python" -m pip install --quiet -e '.[dev]'
+if [[ -z ${CVODE_BINDING:-} ]]; then
+  major=$(sundials_major)
+  CVODE_BINDING=$([[ -n $major && $major -ge 7 ]] && echo newer || echo patched)
+fi
 if [[ -f $SUNDIALS_HEADER ]] && binding_needs_build; then
   echo "bootstrap: building scikits.odes $SCIKITS_ODES_VERSION ($CVODE_BINDING) against SUNDIALS (a few minutes, once)"
   if [[ $CVODE_BINDING == pypi ]]; then
     built() { "$VENV/bin/python" -m pip install --quiet --force-reinstall --no-deps "scikits.odes==$SCIKITS_ODES_VERSION"; }
+  elif [[ $CVODE_BINDING == newer ]]; then
+    # SUNDIALS 7 or later: scikits.odes 3.x builds there; the self-check below decides whether it is used
+    built() { "$VENV/bin/python" -m pip install --quiet 'scikits.odes>=3'; }
   else
     built() { install_patched_scikits_odes; }
   fi
@@ -90,12 +100,13 @@ if [[ -f $SUNDIALS_HEADER ]] && binding_needs_build; then
       echo "bootstrap: scikits.odes $SCIKITS_ODES_VERSION failed to build in CI" >&2
       exit 1
     fi
-    echo "bootstrap: scikits.odes $SCIKITS_ODES_VERSION failed to build (SUNDIALS 6.x is needed); going on without CVODE"
+    echo "bootstrap: the CVODE binding could not be downloaded, checked or built (see above); going on without CVODE"
   fi
 fi
 if [[ -f $SUNDIALS_HEADER ]]; then
   # the methods' own load-time self-check (a binding that rounds to float32 is refused)
-  status=$("$VENV/bin/python" -c 'from methods.cvode import cvode_bdf; print(cvode_bdf.availability() or "ok")' 2>&1 | tail -1)
+  status=$("$VENV/bin/python" -c 'from methods.cvode import cvode_bdf; print(cvode_bdf.availability() or "ok")' 2>&1 | tail -1) \
+    || status="the self-check crashed: ${status:-no output}"
   echo "bootstrap: cvode-bdf: $status"
   if [[ ${CI:-} == true && $status != ok ]]; then
     echo "bootstrap: the CVODE methods must be available in CI" >&2

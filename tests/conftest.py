@@ -13,15 +13,20 @@ from harness.registry import Unavailable, methods
 IN_CI = os.environ.get("CI", "").lower() == "true"
 
 
-def method_or_skip(name):
-    """The registered method ``name``; skipped when it cannot run here, except in CI, where that fails."""
-    method = methods()[name]
+def usable_or_skip(method):
+    """``method`` (a Method, or the registry's Unavailable) when it can run here; skipped when it cannot,
+    except in CI, where that fails."""
     reason = method.reason if isinstance(method, Unavailable) else method.availability()
     if reason:
         if IN_CI:
-            pytest.fail(f"{name} is unavailable in CI: {reason}")
-        pytest.skip(f"{name} unavailable here: {reason}")
+            pytest.fail(f"{method.name} is unavailable in CI: {reason}")
+        pytest.skip(f"{method.name} unavailable here: {reason}")
     return method
+
+
+def method_or_skip(name):
+    """The registered method ``name``; skipped when it cannot run here, except in CI, where that fails."""
+    return usable_or_skip(methods()[name])
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import scipy.sparse
-from conftest import IN_CI, method_or_skip
+from conftest import method_or_skip, usable_or_skip
 from test_testset import assert_jacobian_matches
 
 import methods.cvode
@@ -125,13 +125,7 @@ def test_the_large_problem_reference_solvers_agree_with_the_small_grid_reference
 def usable_cvode_krylov():
     """The CVODE method the large reference takes its values from (registered here: its entry point may be
     missing in an older install); skipped where CVODE cannot run, except in CI."""
-    method = methods.cvode.cvode_bdf_spgmr_lu
-    reason = method.availability()
-    if reason:
-        if IN_CI:
-            pytest.fail(f"{method.name} is unavailable in CI: {reason}")
-        pytest.skip(f"{method.name} unavailable here: {reason}")
-    return method
+    return usable_or_skip(methods.cvode.cvode_bdf_spgmr_lu)
 
 
 @pytest.mark.slow

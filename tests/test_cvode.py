@@ -5,7 +5,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import IN_CI, method_or_skip
+from conftest import IN_CI, method_or_skip, usable_or_skip
 
 import methods.cvode as cvode
 from harness.core import Event, Request, Setting
@@ -20,14 +20,7 @@ CVODE_METHODS = [m for m in vars(cvode).values() if isinstance(m, cvode.CVODE)]
 KRYLOV_METHODS = [m for m in CVODE_METHODS if m.linear_solver is not None and m.linear_solver.krylov]
 
 
-def usable(method):
-    """``method`` when it can run here; skipped when it cannot, except in CI, where that fails."""
-    reason = method.availability()
-    if reason:
-        if IN_CI:
-            pytest.fail(f"{method.name} is unavailable in CI: {reason}")
-        pytest.skip(f"{method.name} unavailable here: {reason}")
-    return method
+usable = usable_or_skip
 
 
 def scikits_ode():
@@ -103,6 +96,10 @@ def test_a_rounding_binding_makes_every_cvode_method_unavailable(monkeypatch):
     row = run_cell(Cell("pendulum", (), "cvode-bdf", Setting(rtol=1e-6)),
                    RunOptions(repeats=1, time_budget=0.1, time_limit=30.0, isolate=False))
     assert row["status"] == "unavailable" and "single precision" in row["message"]
+    # called directly, past the registry and the runner, it refuses too: never a silently rounded answer
+    for method in CVODE_METHODS:
+        solution = method.solve(get_problem("pendulum"), Request(rtol=1e-6, atol=1e-8))
+        assert solution.status == "unavailable" and "float32" in solution.message, method.name
 
 
 def test_the_installed_binding_passes_the_self_check():

@@ -8,10 +8,10 @@ This is the test that would have caught scikits.odes 2.7.0's ``ctypedef float su
 Jacobian entry and scalar tolerance reached CVODE rounded to float32, and E5's final state was off by a factor
 of up to 1e8 against the C driver (issue 7). It guards every future upgrade of either side.
 
-Compared: the state at every output time (equal to a relative 1e-12: both sides do the same arithmetic in the
-same order, so in practice they agree bit for bit), the last CVode flag, and the counters nsteps, nfe, nlu,
-netf exactly; the harness's own count of right-hand side calls is CVODE's nfe plus the difference-quotient
-calls (nfeLS) plus the binding's one check call before solving.
+Compared: the state at every output time bit for bit (both sides do the same arithmetic in the same order;
+the driver is compiled without fused multiply-adds and calls libm's pow as NumPy does), the last CVode flag,
+and the counters nsteps, nfe, nlu, netf exactly; the harness's own count of right-hand side calls is CVODE's
+nfe plus the difference-quotient calls (nfeLS) plus the binding's one check call before solving.
 """
 
 from __future__ import annotations
@@ -121,8 +121,8 @@ def test_binding_reproduces_the_c_driver(driver, name, rtol, use_jac):
     if use_jac:
         assert counter.njev == direct.nje + 1  # + the binding's check call of the Jacobian
     np.testing.assert_array_equal(direct.t, grid[1:])
-    np.testing.assert_allclose(solution.y_eval[1:], direct.y, rtol=1e-12, atol=0.0)
-    np.testing.assert_allclose(solution.y_final, direct.y[-1], rtol=1e-12, atol=0.0)
+    np.testing.assert_array_equal(solution.y_eval[1:], direct.y)  # bit for bit
+    np.testing.assert_array_equal(solution.y_final, direct.y[-1])
 
 
 def test_the_comparison_sees_a_float32_rounding(driver):

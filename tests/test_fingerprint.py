@@ -92,10 +92,10 @@ elif first == "submodule":
 from harness.fingerprint import definition_hashes
 from harness.registry import Unavailable, get_problem, methods, problems
 
-out = {"problem " + name: get_problem(name).fingerprint for name in sorted(problems())}  # before any method loads
+out = {"cell": definition_hashes("fp-decay", {}, "fp-midpoint"),  # first: before the other plugins load
+       "example cell": definition_hashes("example-decay", {"rate": 3.0}, "example-midpoint")}
+out.update({"problem " + name: get_problem(name).fingerprint for name in sorted(problems())})
 out.update({"method " + name: None if isinstance(m, Unavailable) else m.fingerprint for name, m in methods().items()})
-out["cell"] = definition_hashes("fp-decay", {}, "fp-midpoint")
-out["example cell"] = definition_hashes("example-decay", {"rate": 3.0}, "example-midpoint")
 print(json.dumps(out, sort_keys=True))
 """
 

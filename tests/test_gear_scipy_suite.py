@@ -4,7 +4,8 @@ The cases are the test functions of ``scipy/integrate/_ivp/tests/test_ivp.py`` (
 called with ``solve_ivp(method="BDF")`` and the module's ``BDF`` class both resolving to GearBDF, so
 their own assertions (error bounds in tolerance units, counter budgets, messages, edge cases) judge
 GearBDF as they judge SciPy's BDF. Their loops also run SciPy's other solvers, which are left as they
-are. Every test function of that module is listed below, included or excluded with the reason; a
+are. Every test function of that module is listed below, included, known to fail (run as a strict xfail,
+with the measurement) or excluded with the reason; a
 function SciPy adds later fails :func:`test_every_scipy_case_is_classified` until it is listed.
 """
 
@@ -44,14 +45,18 @@ INCLUDED = {
     "test_tbound_respected_small_interval": "f is never called beyond t_bound",
 }
 
+#: the cases GearBDF fails today, with the measurement: run and expected to fail (strict, so a fix shows)
+KNOWN_FAILURES = {
+    "test_integration_const_jac":
+        "accuracy at rtol 1e-3 on the linear oscillator y' = [[-1, -5], [1, 1]] y: GearBDF's dense output reaches "
+        "52 tolerance units (SciPy's bound 15; SciPy's BDF 11) where the second component crosses zero "
+        "(|y| = 0.014 against an amplitude of 2.2). Against each component's amplitude it is within the bound "
+        "(tests/test_gear_scipy.py::test_integration_const_jac); the pointwise gap is BDF's larger error "
+        "constant against SciPy's NDF at the same tolerance, not yet closed",
+}
+
 #: the cases left out, with the reason
 EXCLUDED = {
-    "test_integration_const_jac":
-        "pointwise error relative to atol + rtol|y| on the linear oscillator, whose second component crosses "
-        "zero near t = 1.017 (|y| = 0.014 against an amplitude of 2.2): the bound (10 at the steps, 15 on the "
-        "dense output) measures where the phase of the error happens to fall at that crossing. Against the "
-        "amplitude of each component GearBDF is within SciPy's bound: "
-        "tests/test_gear_scipy.py::test_integration_const_jac",
     "test_tbound_respected_larger_interval":
         "takes a method parameter but calls solve_ivp without it (RK45); run with GearBDF in test_gear_scipy.py",
     "test_tbound_respected_oscillator":
@@ -107,7 +112,9 @@ def gear_as_bdf(monkeypatch, scipy_cases):
     return CountingGearBDF
 
 
-@pytest.mark.parametrize("name", sorted(INCLUDED))
+@pytest.mark.parametrize("name", sorted(INCLUDED) + [
+    pytest.param(name, marks=pytest.mark.xfail(reason=reason, strict=True)) for name, reason in KNOWN_FAILURES.items()
+])
 def test_scipy_case_with_gear_as_bdf(name, scipy_cases, gear_as_bdf):
     case = getattr(scipy_cases, name, None)
     if case is None:
@@ -118,9 +125,9 @@ def test_scipy_case_with_gear_as_bdf(name, scipy_cases, gear_as_bdf):
 
 
 def test_every_scipy_case_is_classified(scipy_cases):
-    assert not set(INCLUDED) & set(EXCLUDED)
+    assert not set(INCLUDED) & set(EXCLUDED) and not set(KNOWN_FAILURES) & (set(INCLUDED) | set(EXCLUDED))
     names = {name for name, obj in vars(scipy_cases).items() if name.startswith("test_") and callable(obj)}
-    unclassified = names - set(INCLUDED) - set(EXCLUDED)
+    unclassified = names - set(INCLUDED) - set(EXCLUDED) - set(KNOWN_FAILURES)
     assert not unclassified, f"SciPy test cases neither included nor excluded here: {sorted(unclassified)}"
 
 
