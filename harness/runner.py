@@ -294,14 +294,7 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     row["params"] = json.dumps(dict(problem.params), sort_keys=True, default=str)
     row.update(problem_hash=problem.fingerprint, problem_description=problem.description,
                problem_citation=problem.citation)
-    try:
-        reference: Reference | None | Exception = references.resolve(problem)
-    except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
-        reference = exc
-    try:  # after resolve: the cache holds a computed reference now, unless it cannot be computed here
-        row["reference_hash"] = references.identity(problem, compute=False)
-    except Exception:  # noqa: BLE001 - an unknown reference identity is not judged (harness.fingerprint)
-        row["reference_hash"] = None
+    row["reference_hash"] = _reference_identity(problem)  # never computes: for the rows that end early
     if isinstance(method, Unavailable):
         return {**row, "status": str(Status.UNAVAILABLE), "message": method.reason}
     row.update(method_hash=method.fingerprint, method_description=method.description)
@@ -315,6 +308,12 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     if setting.h is not None and not setting.h <= problem.t_end - problem.t0:
         return {**row, "status": str(Status.FAILED),
                 "message": f"h={setting.h:g} is longer than the span {problem.t_end - problem.t0:g}"}
+    # only a cell that will solve resolves its reference (a computed one may take long the first time)
+    try:
+        reference: Reference | None | Exception = references.resolve(problem)
+    except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
+        reference = exc
+    row["reference_hash"] = _reference_identity(problem)  # after resolve: the cache holds the data now
     atol = setting.atol if setting.atol is not None or setting.rtol is None else problem.suggested_atol(setting.rtol)
     row["atol_used"] = json.dumps(np.asarray(atol).tolist()) if atol is not None else None
     counter = CallCounter()
@@ -348,6 +347,15 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
             warnings.simplefilter("ignore")
             row.update(_timings(method, timed, timed_counter, timing_request, options, row["wall_accuracy"]))
     return row
+
+
+def _reference_identity(problem: Problem) -> str | None:
+    """The identity of the reference ``problem``'s rows are measured against, without computing it (see
+    :func:`harness.fingerprint.reference_identity`); None when it cannot be told, which is not judged."""
+    try:
+        return references.identity(problem, compute=False)
+    except Exception:  # noqa: BLE001 - an unknown reference identity is not judged (harness.fingerprint)
+        return None
 
 
 def _accuracy(problem: Problem, reference: Reference | None, method: Method, solution: Solution, grid: np.ndarray,

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from conftest import IN_CI, method_or_skip, usable_or_skip
 
+import harness.runner as runner_module
 import methods.cvode as cvode
 from harness.core import Event, Request, Setting
 from harness.instrument import CallCounter, instrument
@@ -200,10 +201,18 @@ def test_the_dense_solver_refuses_a_problem_too_large_for_dense_matrices():
     assert cvode.cvode_bdf.unsupported_reason(small) is None
     assert all(m.unsupported_reason(large) is None for m in KRYLOV_METHODS)
     usable(cvode.cvode_bdf)  # the runner reports an unavailable method as such first
-    # (N = 65: a grid without a computed reference, which the runner would compute first)
-    row = run_cell(Cell("brusselator-2d", (("N", 65),), "cvode-bdf", Setting(rtol=1e-6)),
+
+
+def test_an_unsupported_cell_is_a_row_without_computing_the_reference(monkeypatch):
+    """The N = 64 reference takes about a minute: a cell that will not solve must not compute it."""
+    usable(cvode.cvode_bdf)
+
+    resolved = []
+    monkeypatch.setattr(runner_module.references, "resolve", lambda problem: resolved.append(problem.name))
+    row = run_cell(Cell("brusselator-2d", (("N", 64),), "cvode-bdf", Setting(rtol=1e-6)),
                    RunOptions(repeats=1, time_budget=0.1, time_limit=30.0, isolate=False))
     assert row["status"] == "unsupported" and "cvode-bdf-spgmr" in row["message"]
+    assert resolved == [], "the reference was resolved for a cell that does not solve"
 
 
 def test_without_an_analytic_jacobian_the_lu_method_runs_unpreconditioned():
