@@ -46,7 +46,7 @@ import harness  # noqa: E402
 from harness import references  # noqa: E402
 from harness.core import Request  # noqa: E402
 from harness.provenance import provenance  # noqa: E402
-from harness.registry import get_method, get_problem, methods  # noqa: E402
+from harness.registry import get_method, get_problem  # noqa: E402
 
 OUT_DIR = ROOT / "results" / "benchmarks"
 REPORT = OUT_DIR / "brusselator.md"
@@ -58,21 +58,9 @@ RTOLS = (1e-4, 1e-6, 1e-8)
 QUICK_GRIDS = (64,)
 QUICK_RTOLS = (1e-6,)
 METHODS = ("gear", "scipy-bdf", "cvode-bdf-spgmr", "cvode-bdf-spgmr-lu", "cvode-bdf")
-#: the Krylov methods' entry points may be missing from an older install; they are registered at run time then
-RUNTIME_METHODS = ("methods.cvode:cvode_bdf_spgmr", "methods.cvode:cvode_bdf_spgmr_lu")
 REPEATS = 3
 TIME_BUDGET = 1.0
 TIME_LIMIT = 300.0
-
-
-def register_krylov_methods() -> None:
-    import importlib
-
-    for path in RUNTIME_METHODS:
-        module, _, name = path.partition(":")
-        method = getattr(importlib.import_module(module), name)
-        if method.name not in methods():
-            harness.register_method(method)
 
 
 def spec(N: int) -> str:
@@ -235,7 +223,6 @@ def main(argv=None) -> int:
     parser.add_argument("--force", action="store_true", help="run cells again even when stored")
     parser.add_argument("--memory-child", nargs=3, metavar=("METHOD", "N", "RTOL"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    register_krylov_methods()
     if args.memory_child:
         method, N, rtol = args.memory_child
         print(json.dumps(memory_child(method, int(N), float(rtol))))

@@ -32,7 +32,6 @@ import math
 import os
 import platform
 import pstats
-import resource
 import subprocess
 import sys
 import time
@@ -43,6 +42,8 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from brusselator_bench import peak_rss_mb  # noqa: E402 - benchmarks/ is on the path of a script run from it
 
 import harness  # noqa: E402
 from harness.core import Request  # noqa: E402
@@ -162,18 +163,9 @@ def brusselator_child(method_name: str) -> dict:
         "n": problem.n,
         "nfev": counter.nfev,
         **{k: v for k, v in solution.counters.as_dict().items() if k != "nfev"},
-        "peak_rss_mb": _peak_rss_mb(),
+        "peak_rss_mb": peak_rss_mb(),
         "y_final": None if solution.y_final is None else solution.y_final.tolist(),
     }
-
-
-def _peak_rss_mb() -> float:
-    """This process's high-water resident set (VmHWM): unlike ``ru_maxrss``, not inherited through fork and exec."""
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024.0
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def run_brusselator(repeats: int) -> pd.DataFrame:

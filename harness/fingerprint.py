@@ -256,18 +256,25 @@ def problem_fingerprints(problem: str, params: Any, *, compute_reference: bool) 
     """The fingerprint of a problem (its name and parameters, a mapping or ``(key, value)`` pairs) and the
     identity of its reference. ``compute_reference=False`` never solves: a computed reference missing
     from the cache then has no data hash."""
-    from . import references
     from .registry import get_problem
 
     try:
         built = get_problem(problem, **dict(params))
     except Exception:  # noqa: BLE001 - a problem that cannot be built here has no current fingerprint
         return None, None
+    return built.fingerprint, reference_identity_of(built, compute=compute_reference)
+
+
+def reference_identity_of(problem: Any, *, compute: bool = False) -> str | None:
+    """The identity of the reference of ``problem`` (a built :class:`~harness.core.Problem`), computing a
+    computed one first when ``compute``; ``None`` when it cannot be told (a reference that fails for another
+    reason than "unavailable"), which :func:`changed` does not judge."""
+    from . import references
+
     try:
-        reference = references.identity(built, compute=compute_reference)
-    except Exception:  # noqa: BLE001 - nor has a reference that fails for another reason than "unavailable"
-        reference = None
-    return built.fingerprint, reference
+        return references.identity(problem, compute=compute)
+    except Exception:  # noqa: BLE001 - an unknown reference identity is not judged
+        return None
 
 
 def method_fingerprint(method: str) -> str | None:
@@ -281,13 +288,32 @@ def method_fingerprint(method: str) -> str | None:
     return None if isinstance(found, Unavailable) else found.fingerprint
 
 
+class CurrentFingerprints:
+    """Today's fingerprints of cells, for one run or one report: each problem (with its parameters) and
+    each method is built and fingerprinted once, however many cells share it. ``compute_reference``: a
+    computed reference missing from the cache is computed (and cached) when its problem is first seen."""
+
+    def __init__(self, *, compute_reference: bool = False) -> None:
+        self.compute_reference = compute_reference
+        self._problems: dict[tuple[str, tuple], tuple[str | None, str | None]] = {}
+        self._methods: dict[str, str | None] = {}
+
+    def __call__(self, problem: str, params: Mapping[str, Any] | Any, method: str) -> Fingerprints:
+        key = (problem, tuple(sorted(dict(params).items())))
+        if key not in self._problems:
+            self._problems[key] = problem_fingerprints(problem, params, compute_reference=self.compute_reference)
+        if method not in self._methods:
+            self._methods[method] = method_fingerprint(method)
+        problem_hash, reference = self._problems[key]
+        return Fingerprints(problem_hash, self._methods[method], reference)
+
+
 def definition_hashes(problem: str, params: Mapping[str, Any] | Any, method: str, *,
                       compute_reference: bool = False) -> Fingerprints:
-    """The current fingerprints of a cell: of its problem, its method and its reference. Only definitions
+    """The current fingerprints of one cell: of its problem, its method and its reference. Only definitions
     and the reference cache are read, unless ``compute_reference`` (then a computed reference missing from
-    the cache is computed and stored)."""
-    problem_hash, reference = problem_fingerprints(problem, params, compute_reference=compute_reference)
-    return Fingerprints(problem_hash, method_fingerprint(method), reference)
+    the cache is computed and stored). For many cells, :class:`CurrentFingerprints`."""
+    return CurrentFingerprints(compute_reference=compute_reference)(problem, params, method)
 
 
 def changed(stored: Fingerprints, current: Fingerprints) -> list[str]:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .fingerprint import Fingerprints, changed, definition_hashes
+from .fingerprint import CurrentFingerprints, Fingerprints, changed
 from .registry import NAME_PATTERN, parse_spec
 from .store import DEFAULT_DB, Store
 
@@ -195,15 +195,12 @@ def stale_reasons(frame: pd.DataFrame) -> pd.Series:
     when it is current: the runner's rule (:func:`harness.fingerprint.changed`), so a resumed run computes
     every row named here again. A part that cannot be judged here (a problem or method not registered, a
     computed reference not in the cache) is not held against a row. Nothing is solved."""
-    current: dict[tuple[str, str, str], Fingerprints] = {}
+    current = CurrentFingerprints()
     reasons = []
     for _, row in frame.iterrows():
-        key = (row["problem"], row["params"], row["method"])
-        if key not in current:
-            current[key] = definition_hashes(row["problem"], json.loads(row["params"]), row["method"])
         stored = Fingerprints(_stored(row, "problem_hash"), _stored(row, "method_hash"),
                               _stored(row, "reference_hash"))
-        reasons.append(", ".join(changed(stored, current[key])))
+        reasons.append(", ".join(changed(stored, current(row["problem"], json.loads(row["params"]), row["method"]))))
     return pd.Series(reasons, index=frame.index, dtype=object)
 
 

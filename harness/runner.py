@@ -39,7 +39,7 @@ import numpy as np
 
 from . import metrics, references
 from .core import Counters, Method, Problem, Reference, Request, Setting, Solution, Status
-from .fingerprint import Fingerprints, changed, definition_hashes, method_fingerprint, problem_fingerprints
+from .fingerprint import CurrentFingerprints, Fingerprints, changed, definition_hashes, reference_identity_of
 from .instrument import CallCounter, CellTimeout, instrument
 from .interpolate import hermite_dense, locate_events
 from .registry import Unavailable, get_method, get_problem, parse_spec
@@ -294,26 +294,29 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     row["params"] = json.dumps(dict(problem.params), sort_keys=True, default=str)
     row.update(problem_hash=problem.fingerprint, problem_description=problem.description,
                problem_citation=problem.citation)
-    row["reference_hash"] = _reference_identity(problem)  # never computes: for the rows that end early
+
+    def ended(status: Status, message: str) -> dict[str, Any]:
+        """The row of a cell that does not solve; its reference is never computed for it."""
+        return {**row, "reference_hash": reference_identity_of(problem), "status": str(status), "message": message}
+
     if isinstance(method, Unavailable):
-        return {**row, "status": str(Status.UNAVAILABLE), "message": method.reason}
+        return ended(Status.UNAVAILABLE, method.reason)
     row.update(method_hash=method.fingerprint, method_description=method.description)
     reason = method.availability()
     if reason:
-        return {**row, "status": str(Status.UNAVAILABLE), "message": reason}
+        return ended(Status.UNAVAILABLE, reason)
     reason = method.unsupported_reason(problem)
     if reason:
-        return {**row, "status": str(Status.UNSUPPORTED), "message": reason}
+        return ended(Status.UNSUPPORTED, reason)
     setting = cell.setting
     if setting.h is not None and not setting.h <= problem.t_end - problem.t0:
-        return {**row, "status": str(Status.FAILED),
-                "message": f"h={setting.h:g} is longer than the span {problem.t_end - problem.t0:g}"}
+        return ended(Status.FAILED, f"h={setting.h:g} is longer than the span {problem.t_end - problem.t0:g}")
     # only a cell that will solve resolves its reference (a computed one may take long the first time)
     try:
         reference: Reference | None | Exception = references.resolve(problem)
     except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
         reference = exc
-    row["reference_hash"] = _reference_identity(problem)  # after resolve: the cache holds the data now
+    row["reference_hash"] = reference_identity_of(problem)  # after resolve: the cache holds the data now
     atol = setting.atol if setting.atol is not None or setting.rtol is None else problem.suggested_atol(setting.rtol)
     row["atol_used"] = json.dumps(np.asarray(atol).tolist()) if atol is not None else None
     counter = CallCounter()
@@ -347,15 +350,6 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
             warnings.simplefilter("ignore")
             row.update(_timings(method, timed, timed_counter, timing_request, options, row["wall_accuracy"]))
     return row
-
-
-def _reference_identity(problem: Problem) -> str | None:
-    """The identity of the reference ``problem``'s rows are measured against, without computing it (see
-    :func:`harness.fingerprint.reference_identity`); None when it cannot be told, which is not judged."""
-    try:
-        return references.identity(problem, compute=False)
-    except Exception:  # noqa: BLE001 - an unknown reference identity is not judged (harness.fingerprint)
-        return None
 
 
 def _accuracy(problem: Problem, reference: Reference | None, method: Method, solution: Solution, grid: np.ndarray,
@@ -553,7 +547,10 @@ def run_matrix(
     from .store import DEFAULT_DB, RETRY_STATUSES, Store
 
     cells = matrix.cells()
-    current = _current_fingerprints(cells)
+    # each problem's computed reference is computed and cached here, once, before its cells run (in
+    # parallel, perhaps): a reference is part of what makes a stored row current
+    fingerprints = CurrentFingerprints(compute_reference=True)
+    current = {cell.key: fingerprints(cell.problem, cell.params, cell.method) for cell in cells}
     with Store(db or DEFAULT_DB) as store:
         done = store.finished()
         todo = []
@@ -564,24 +561,6 @@ def run_matrix(
         run_id = store.start_run(provenance())
         execute(todo, options, lambda row: store.put(row, run_id), jobs=jobs, executor=executor, progress=progress)
         return store.frame(keys=[c.key for c in cells])
-
-
-def _current_fingerprints(cells: Sequence[Cell]) -> dict[str, Fingerprints]:
-    """Each cell's current fingerprints (by cell key). Each problem's computed reference is computed and
-    cached here, once, before its cells run (in parallel, perhaps): a reference is part of what makes a
-    stored row current."""
-    problems: dict[tuple[str, tuple], tuple[str | None, str | None]] = {}
-    methods: dict[str, str | None] = {}
-    out = {}
-    for cell in cells:
-        if (cell.problem, cell.params) not in problems:
-            problems[cell.problem, cell.params] = problem_fingerprints(cell.problem, cell.params,
-                                                                       compute_reference=True)
-        if cell.method not in methods:
-            methods[cell.method] = method_fingerprint(cell.method)
-        problem_hash, reference = problems[cell.problem, cell.params]
-        out[cell.key] = Fingerprints(problem_hash, methods[cell.method], reference)
-    return out
 
 
 def _is_stale(stored: Fingerprints, current: Fingerprints) -> bool:

@@ -6,16 +6,14 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import scipy.sparse
-from conftest import method_or_skip, usable_or_skip
+from conftest import method_or_skip
 from test_testset import assert_jacobian_matches
 
-import methods.cvode
 from harness import references
 from harness.core import Request, Status
 from harness.metrics import err_final, trajectory_grid
 from harness.references import ComputedReferenceSpec
 from harness.registry import get_method, get_problem
-from harness.testing import registered
 from problems.brusselator import LARGE_REFERENCE, LARGE_REFERENCE_MAX_N, REFERENCE_MAX_N, brusselator_2d
 
 
@@ -105,27 +103,21 @@ def test_large_grids_up_to_n_64_carry_the_large_problem_reference_and_larger_one
     assert beyond.reference is None and "No reference above N = 64" in beyond.description
     # two solvers that never form a dense n x n matrix, at a tolerance far below the benchmark's
     for name, rtol in LARGE_REFERENCE.solvers:
-        method = methods.cvode.cvode_bdf_spgmr_lu if name == "cvode-bdf-spgmr-lu" else get_method(name)
+        method = get_method(name)
         assert method.capabilities.sparse_jacobian and method.unsupported_reason(beyond) is None and rtol <= 1e-11
 
 
 def test_the_large_problem_reference_solvers_agree_with_the_small_grid_reference(tmp_path, monkeypatch):
     """On a grid small enough for both references (N = 6, about 2 s), the large-problem solvers reproduce the
     default reference (Radau at 1e-13) to far better than the tolerances the benchmark runs."""
-    with registered(usable_cvode_krylov()):
-        monkeypatch.setenv(references.CACHE_ENV, str(tmp_path))
-        problem = brusselator_2d(N=6)
-        large = references.computed_reference(problem, LARGE_REFERENCE)
-        small = references.computed_reference(problem, ComputedReferenceSpec(solvers=(("scipy-radau", 1e-13),)))
+    method_or_skip("cvode-bdf-spgmr-lu")  # the large reference takes its values from it
+    monkeypatch.setenv(references.CACHE_ENV, str(tmp_path))
+    problem = brusselator_2d(N=6)
+    large = references.computed_reference(problem, LARGE_REFERENCE)
+    small = references.computed_reference(problem, ComputedReferenceSpec(solvers=(("scipy-radau", 1e-13),)))
     assert large.solvers == LARGE_REFERENCE.solvers  # both solved it
     assert large.error < 1e-8 and err_final(large.final(), small.final()) < 1e-9
     assert "agreed with the values to 6.9e-10" in large.source
-
-
-def usable_cvode_krylov():
-    """The CVODE method the large reference takes its values from (registered here: its entry point may be
-    missing in an older install); skipped where CVODE cannot run, except in CI."""
-    return usable_or_skip(methods.cvode.cvode_bdf_spgmr_lu)
 
 
 @pytest.mark.slow

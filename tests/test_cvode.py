@@ -16,12 +16,9 @@ from harness.registry import get_problem
 from harness.runner import Cell, RunOptions, run_cell
 from problems.brusselator import brusselator_2d
 
-#: every CVODE method the module defines (the Krylov ones may not be registered yet)
+#: every CVODE method the module defines
 CVODE_METHODS = [m for m in vars(cvode).values() if isinstance(m, cvode.CVODE)]
 KRYLOV_METHODS = [m for m in CVODE_METHODS if m.linear_solver is not None and m.linear_solver.krylov]
-
-
-usable = usable_or_skip
 
 
 def scikits_ode():
@@ -34,12 +31,12 @@ def scikits_ode():
 
 @pytest.fixture(params=CVODE_METHODS, ids=lambda m: m.name)
 def any_cvode(request):
-    return usable(request.param)
+    return usable_or_skip(request.param)
 
 
 @pytest.fixture(params=KRYLOV_METHODS, ids=lambda m: m.name)
 def krylov(request):
-    return usable(request.param)
+    return usable_or_skip(request.param)
 
 
 def solve_counted(method, problem, **kw):
@@ -200,12 +197,12 @@ def test_the_dense_solver_refuses_a_problem_too_large_for_dense_matrices():
     assert "8192 x 8192" in reason and "512 MB" in reason and "cvode-bdf-spgmr" in reason
     assert cvode.cvode_bdf.unsupported_reason(small) is None
     assert all(m.unsupported_reason(large) is None for m in KRYLOV_METHODS)
-    usable(cvode.cvode_bdf)  # the runner reports an unavailable method as such first
+    usable_or_skip(cvode.cvode_bdf)  # the runner reports an unavailable method as such first
 
 
 def test_an_unsupported_cell_is_a_row_without_computing_the_reference(monkeypatch):
     """The N = 64 reference takes about a minute: a cell that will not solve must not compute it."""
-    usable(cvode.cvode_bdf)
+    usable_or_skip(cvode.cvode_bdf)
 
     resolved = []
     monkeypatch.setattr(runner_module.references, "resolve", lambda problem: resolved.append(problem.name))
@@ -216,7 +213,7 @@ def test_an_unsupported_cell_is_a_row_without_computing_the_reference(monkeypatc
 
 
 def test_without_an_analytic_jacobian_the_lu_method_runs_unpreconditioned():
-    method = usable(cvode.cvode_bdf_spgmr_lu)
+    method = usable_or_skip(cvode.cvode_bdf_spgmr_lu)
     problem = dataclasses.replace(brusselator_2d(N=6), jac=None)
     assert method.unsupported_reason(problem) is None
     solution, counter, info = solve_counted(method, problem, rtol=1e-6, atol=1e-8)
@@ -225,7 +222,7 @@ def test_without_an_analytic_jacobian_the_lu_method_runs_unpreconditioned():
 
 
 def test_krylov_solvers_agree_with_the_dense_solver_on_a_small_brusselator(krylov):
-    dense = usable(cvode.cvode_bdf)
+    dense = usable_or_skip(cvode.cvode_bdf)
     problem = brusselator_2d(N=8)
     request = dict(rtol=1e-9, atol=problem.atol_for(1e-9))
     theirs, _, _ = solve_counted(dense, problem, **request)
@@ -239,7 +236,8 @@ def test_the_lu_preconditioner_makes_gmres_converge_in_about_one_iteration():
     applies P⁻¹ once, plus once per iteration). Measured 1.14 on this grid; with P = I it is 2.4, with the
     diagonal of I − γJ 2.1."""
     problem = brusselator_2d(N=16)
-    _, _, info = solve_counted(usable(cvode.cvode_bdf_spgmr_lu), problem, rtol=1e-6, atol=problem.atol_for(1e-6))
+    method = usable_or_skip(cvode.cvode_bdf_spgmr_lu)
+    _, _, info = solve_counted(method, problem, rtol=1e-6, atol=problem.atol_for(1e-6))
     solves = info["NumPrecSolves"] - info["NumLinIters"]
     assert solves > 100 and info["NumLinIters"] <= 1.3 * solves
 
@@ -275,7 +273,7 @@ def test_an_exception_in_the_jacobian_stops_the_preconditioned_solve_with_its_me
             raise ValueError("deliberate failure in jac")
         return problem.jac(t, y)
 
-    solution, _, _ = solve_counted(usable(cvode.cvode_bdf_spgmr_lu), dataclasses.replace(problem, jac=jac),
+    solution, _, _ = solve_counted(usable_or_skip(cvode.cvode_bdf_spgmr_lu), dataclasses.replace(problem, jac=jac),
                                    rtol=1e-6, atol=1e-8)
     assert solution.status == "failed" and "deliberate failure in jac" in solution.message
     assert 1.0 < solution.t_final < problem.t_end
