@@ -39,6 +39,9 @@ class Status(str, enum.Enum):
     TIMEOUT = "timeout"  #: the per-cell time limit ran out
     UNSUPPORTED = "unsupported"  #: the method's traits do not fit the problem
     UNAVAILABLE = "unavailable"  #: the method could not be loaded (missing dependency)
+    #: the cell's process was ended from outside (kill -9, the OOM killer, a SIGINT that reached only the
+    #: cell): not a result of the method; a resumed run runs the cell again
+    INTERRUPTED = "interrupted"
 
     def __str__(self) -> str:
         return self.value

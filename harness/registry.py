@@ -25,7 +25,7 @@ from typing import Any
 from .core import Method, Problem, ProblemFactory
 
 #: what a method or problem name may be: it becomes part of cache and figure file names
-NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,79}$")
+NAME_PATTERN = re.compile(r"\A[A-Za-z0-9][A-Za-z0-9._-]{0,79}\Z")
 METHOD_GROUP = "gear_harness.methods"
 PROBLEM_GROUP = "gear_harness.problems"
 
@@ -55,6 +55,8 @@ class _Registry:
 
     def __post_init__(self) -> None:
         self.lock = threading.RLock()
+        #: name -> "distribution version" of the package whose entry point registered it
+        self.distributions: dict[str, str] = {}
 
     def load_entry_points(self) -> None:
         with self.lock:
@@ -64,6 +66,9 @@ class _Registry:
             for ep in entry_points(group=self.group):
                 if ep.name in self.entries:
                     continue  # a runtime registration wins over an entry point of the same name
+                dist = getattr(ep, "dist", None)
+                if dist is not None:
+                    self.distributions[ep.name] = f"{dist.metadata['Name']} {dist.version}"
                 try:
                     obj = ep.load()
                     self.entries[ep.name] = self.check(ep.name, obj, f"entry point {ep.value}")
@@ -103,6 +108,7 @@ class _Registry:
             if name in self.entries and not replace:
                 raise ValueError(f"a {self.kind} named {name!r} is registered already; pass replace=True to replace it")
             self.entries[name] = obj
+            self.distributions.pop(name, None)
 
     def get(self, name: str) -> Any:
         self.load_entry_points()
@@ -152,6 +158,15 @@ def restore(kind: str, name: str, entry: Any) -> None:
         registry.entries[name] = entry
 
 
+def distribution(kind: str, name: str) -> str | None:
+    """``"<distribution> <version>"`` of the installed package whose entry point registered the method or
+    problem ``name`` (``kind`` is ``"method"`` or ``"problem"``); ``None`` for a run-time registration."""
+    registry = {"method": _METHODS, "problem": _PROBLEMS}[kind]
+    registry.load_entry_points()
+    with registry.lock:
+        return registry.distributions.get(name)
+
+
 def methods() -> Mapping[str, Method | Unavailable]:
     """All registered methods by name, read-only; unloadable plugins appear as :class:`Unavailable`."""
     return _METHODS.view()
@@ -189,6 +204,8 @@ def parse_spec(spec: str) -> tuple[str, dict[str, str]]:
             key, eq, value = item.partition("=")
             if not eq or not key.strip():
                 raise ValueError(f"bad parameter {item!r} in {spec!r}: expected key=value")
+            if key.strip() in params:
+                raise ValueError(f"parameter {key.strip()!r} is given twice in {spec!r}: give each parameter once")
             params[key.strip()] = value.strip()
     if not name.strip():
         raise ValueError(f"empty problem name in {spec!r}")

@@ -48,29 +48,70 @@ from .registry import Unavailable, get_method, get_problem, parse_spec
 KILL_GRACE = 5.0
 #: distinct warning messages kept in a row
 MAX_WARNINGS = 5
+#: the longest wait the platform can do: ``Connection.poll`` and ``select`` take milliseconds in a C int
+MAX_WAIT = min(threading.TIMEOUT_MAX, (2**31 - 1) / 1000.0)
+#: the smallest memory limit a cell may be given: Python with NumPy and SciPy loaded needs about this much
+MIN_MEMORY_LIMIT = 2**30
+#: the share of the machine's memory the cells in flight may take together, by default
+MEMORY_SHARE = 0.75
+
+
+def physical_memory() -> int | None:
+    """Bytes of physical memory of this machine, or ``None`` when the platform does not say."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def default_memory_limit(jobs: int = 1) -> int | None:
+    """The address space each cell's process may take by default: :data:`MEMORY_SHARE` of the machine's
+    memory shared by ``jobs`` cells, or ``None`` (no limit) when the machine's memory is unknown."""
+    total = physical_memory()
+    return None if total is None else int(MEMORY_SHARE * total / max(1, jobs))
 
 
 @dataclass(frozen=True)
 class RunOptions:
     """How cells are run. ``time_limit`` bounds each single solve (seconds); ``repeats`` is the largest
     number of timing runs and ``time_budget`` the seconds they may take together; ``max_steps`` is
-    passed to every method; ``isolate`` runs each cell in a child process (turn off only to debug)."""
+    passed to every method; ``isolate`` runs each cell in a child process (turn off only to debug).
+    ``memory_limit``: bytes of address space a cell's process may take (``RLIMIT_AS``; a cell past it
+    fails with "memory limit"); ``None`` takes :func:`default_memory_limit`, ``0`` sets no limit.
+
+    The limits must fit what the platform can wait for: the hard limit (:attr:`hard_limit`) at most
+    :data:`MAX_WAIT` seconds."""
 
     repeats: int = 5
     time_budget: float = 2.0
     time_limit: float = 120.0
     max_steps: int = 1_000_000
     isolate: bool = True
+    memory_limit: int | None = None
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.repeats, int) and self.repeats >= 1):
+        if not (isinstance(self.repeats, int) and not isinstance(self.repeats, bool) and self.repeats >= 1):
             raise ValueError(f"repeats={self.repeats!r} must be an integer ≥ 1")
         for name in ("time_budget", "time_limit"):
             value = getattr(self, name)
-            if not (value > 0 and math.isfinite(value)):
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+                    and math.isfinite(value)):
                 raise ValueError(f"{name}={value!r} must be a finite number > 0")
-        if not self.max_steps >= 1:
-            raise ValueError(f"max_steps={self.max_steps!r} must be ≥ 1")
+        if self.hard_limit > MAX_WAIT:
+            most = (MAX_WAIT - 30.0 - self.time_budget) / 2.0
+            raise ValueError(
+                f"time_limit={self.time_limit!r} with time_budget={self.time_budget!r} is more than this platform "
+                f"can wait for (2 × time_limit + time_budget + 30 s must be ≤ {MAX_WAIT:.0f} s); "
+                + (f"allowed: time_limit ≤ {most:.0f}" if most > 0 else f"allowed: time_budget < {MAX_WAIT - 30:.0f}")
+            )
+        if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps >= 1):
+            raise ValueError(f"max_steps={self.max_steps!r} must be an integer ≥ 1")
+        if self.memory_limit is not None and not (
+            isinstance(self.memory_limit, int) and not isinstance(self.memory_limit, bool)
+            and (self.memory_limit == 0 or self.memory_limit >= MIN_MEMORY_LIMIT)
+        ):
+            raise ValueError(f"memory_limit={self.memory_limit!r} must be 0 (no limit) or an integer number of "
+                             f"bytes ≥ {MIN_MEMORY_LIMIT} ({MIN_MEMORY_LIMIT / 2**30:g} GiB)")
 
     @property
     def hard_limit(self) -> float:

@@ -1,0 +1,36 @@
+"""Text that crosses a boundary: into the store, into a report, onto the terminal.
+
+A method's message or a plugin's description is foreign text. It may hold lone surrogates (a
+``bytes.decode(errors="surrogateescape")`` upstream), NUL bytes or other control characters, none of
+which UTF-8 files, SQLite text or a markdown table can carry safely. :func:`clean_text` is applied where
+text enters the store and where it leaves it, so that one bad character never breaks a report.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+#: C0 controls except tab and newline, DEL, the C1 controls, and surrogates (never valid alone in UTF-8)
+_BAD = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\ud800-\udfff]")
+REPLACEMENT = "\ufffd"
+
+
+def clean_text(text: str) -> str:
+    """``text`` encodable as UTF-8 and free of control characters: each lone surrogate becomes U+FFFD
+    (the Unicode replacement character), each NUL or other control character (tab and newline kept) too."""
+    if not isinstance(text, str):
+        raise TypeError(f"clean_text takes a str, not {type(text).__name__}")
+    return _BAD.sub(REPLACEMENT, text)
+
+
+def clean_value(value: Any) -> Any:
+    """:func:`clean_text` applied to a ``str`` (and to the strings of a list, tuple or dict, keys included);
+    any other value unchanged."""
+    if isinstance(value, str):
+        return clean_text(value)
+    if isinstance(value, dict):
+        return {clean_value(k): clean_value(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(clean_value(v) for v in value)
+    return value
