@@ -1,40 +1,116 @@
 """The command line: ``gear-harness list|run|report|reproduce`` (also ``python -m harness``).
 
-Exit codes: 0 success; 1 a run or report could not be made (for instance an empty store); 2 bad input
-(an unknown name, with the closest names suggested, or an invalid number, named in the message).
+Exit codes: 0 success; 1 a run or report could not be made (an empty store, a store the environment keeps
+from being used, an unavailable problem) or an internal error; 2 bad input (an unknown name, with the closest
+names suggested, or an invalid number or option, named in the message with what is allowed); 130 interrupted.
+Every error is one line on stderr, ``gear-harness: error: …``; ``--debug`` shows the traceback of an
+unexpected error instead.
+
+Numbers are read as ASCII literals (:mod:`harness.validate`): ``1_0e-5``, ``١e-4`` or ``１`` are refused.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 from . import registry
 from .registry import Unavailable, UnknownNameError
-from .store import SchemaError
+from .store import StoreError
+from .text import clean_text
+from .validate import number_text, parse_float, parse_int
 
+PROG = "gear-harness"
+EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 #: the paper's comparison (Wang & Wen 2006, Table 1): the pendulum, every method, tolerances and steps
 REPRODUCE_RTOLS = (1e-4, 1e-6, 1e-8, 1e-10)
 REPRODUCE_STEPS = (1e-2, 1e-3, 1e-4)
+#: the steps of fixed-step methods when ``--h`` is not given
+DEFAULT_STEPS = (1e-2, 1e-3)
+#: the most cells run at once, per CPU: more only makes them compete for the CPUs (and memory)
+JOBS_PER_CPU = 4
+#: the largest ``--memory-limit`` in GiB (1 PiB): any machine's memory, and a value RLIMIT_AS can hold
+MAX_MEMORY_GIB = 2**20
+#: the shortest ``--time-limit`` in seconds: the smallest problems take about a millisecond to solve
+MIN_TIME_LIMIT = 1e-3
 
 
 class BadInput(Exception):
     """Input the user can fix; printed without a traceback, exit code 2."""
 
 
-def _floats(text: str, name: str) -> list[float]:
-    values = []
-    for item in text.split(","):
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are :class:`BadInput` (one line, exit code 2, no usage block) instead of
+    a ``SystemExit`` printed by argparse, so that :func:`main` returns the exit code in-process too."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise BadInput(f"{message} (see `{self.prog} --help`)")
+
+
+def _one_line(text: str) -> str:
+    """``text`` printable as one line: clean (:func:`harness.text.clean_text`), line breaks escaped."""
+    text = clean_text(str(text))
+    for char, shown in (("\n", "\\n"), ("\t", " "), ("\u2028", "\\u2028"), ("\u2029", "\\u2029")):
+        text = text.replace(char, shown)
+    return text
+
+
+def _error(message: str, code: int) -> int:
+    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr)
+    return code
+
+
+# ---------------------------------------------------------------------------------------------
+# Options: numbers read as ASCII literals (the ranges are checked by the command)
+# ---------------------------------------------------------------------------------------------
+
+
+def _number(name: str, parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """An argparse ``type`` reading option ``name`` with ``parse``; its error names the value and what is allowed."""
+
+    def convert(text: str) -> Any:
         try:
-            value = float(item)
-        except ValueError:
-            raise BadInput(f"{name}={item!r} is not a number") from None
-        values.append(value)
-    return values
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} {exc}") from None
+
+    convert.__name__ = name
+    return convert
+
+
+def _numbers(name: str) -> Callable[[str], list[float]]:
+    """An argparse ``type`` reading a comma-separated list of numbers (``--rtol``, ``--h``)."""
+
+    def convert(text: str) -> list[float]:
+        values = []
+        for item in text.split(","):
+            try:
+                values.append(_any_float(item))
+            except ValueError as exc:
+                where = f" in {text!r}" if item != text else ""
+                raise argparse.ArgumentTypeError(f"{name}={item!r}{where} {exc}, separated by commas") from None
+        return values
+
+    convert.__name__ = name
+    return convert
+
+
+def _any_float(text: str) -> float:
+    """An ASCII float literal; ``nan`` and ``inf`` are read too, for the range checks to name them."""
+    return parse_float(text, finite=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# Commands
+# ---------------------------------------------------------------------------------------------
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -97,41 +173,105 @@ def _check_names(problems: Sequence[str], methods: Sequence[str]) -> None:
             raise BadInput(str(exc)) from None
 
 
-def _check_steps(problems: Sequence[str], steps: Sequence[float]) -> None:
+def _bound_text(value: float, *, up: bool) -> str:
+    """A short text of ``value`` rounded up (``up``) or down, so that the number typed back stays in range."""
+    for digits in (4, 6, 10):
+        text = number_text(float(f"{value:.{digits}g}"))
+        if (float(text) >= value) if up else (float(text) <= value):
+            return text
+    return repr(value)
+
+
+def _check_steps(problems: Sequence[str], steps: Sequence[float], max_steps: int | None,
+                 fixed_step: Sequence[str]) -> None:
+    """Each step h fits each problem's span: h ≤ span, and at most ``max_steps`` steps (what a solve may take;
+    ``None``: not checked, the runner's rows say so). ``fixed_step``: the methods that take the steps, named
+    in the message."""
     for spec in problems:
         problem = registry.get_problem(spec)
         span = problem.t_end - problem.t0
+        from .runner import RunOptions
+
+        least = _bound_text(span / (max_steps or RunOptions.max_steps), up=True)
+        allowed = (f"allowed: {least} ≤ h ≤ {_bound_text(span, up=False)} "
+                   f"(at most max_steps={max_steps or RunOptions.max_steps} steps), or leave out the fixed-step "
+                   f"methods ({', '.join(fixed_step)})")
         for h in steps:
             if h > span:
-                raise BadInput(
-                    f"h={h:g} is longer than the span {span:g} of problem {spec!r}; allowed: 0 < h ≤ {span:g}"
-                )
+                raise BadInput(f"h={h!r} is longer than the span {span:g} of problem {spec!r}; {allowed}")
+            count = span / h
+            if max_steps is not None and count > max_steps:
+                count_text = f"{count:.3g}" if math.isfinite(count) else "more than 1e308"
+                raise BadInput(f"h={h!r} would take {count_text} steps over the span {span:g} of problem {spec!r}, "
+                               f"more than a solve may take; {allowed}")
+
+
+def _memory_limit(gib: float | None) -> int | None:
+    """``--memory-limit`` (GiB) as RunOptions' ``memory_limit`` in bytes (``None``: the default share)."""
+    from .runner import MIN_MEMORY_LIMIT
+
+    if gib is None:
+        return None
+    least = MIN_MEMORY_LIMIT / 2**30
+    if not (math.isfinite(gib) and (gib == 0 or least <= gib <= MAX_MEMORY_GIB)):
+        raise BadInput(f"memory-limit={gib!r} is not allowed: give 0 (no limit) or GiB of address space per cell "
+                       f"with {number_text(least)} ≤ memory-limit ≤ {MAX_MEMORY_GIB}")
+    return int(gib * 2**30)
+
+
+def _check_jobs(jobs: int) -> None:
+    cpus = os.cpu_count() or 1
+    most = JOBS_PER_CPU * cpus
+    if not (1 <= jobs <= most):
+        raise BadInput(f"jobs={jobs!r} is not allowed; allowed: 1 ≤ jobs ≤ {most} ({JOBS_PER_CPU} × the {cpus} "
+                       "CPUs of this machine)")
+
+
+def _check_db(db: str | None) -> None:
+    if db is None:
+        return
+    if not db.strip():
+        raise BadInput(f"db={db!r} is empty: give the path of a results database file")
+    if Path(db).is_dir():
+        raise BadInput(f"db={db!r} is a folder: give the path of a results database file")
+
+
+def _run_options(args: argparse.Namespace):
+    """The RunOptions of the command's options; ``BadInput`` naming a value the runner cannot take."""
+    from .runner import RunOptions
+
+    memory_limit = _memory_limit(args.memory_limit)
+    if 0 < args.time_limit < MIN_TIME_LIMIT:
+        raise BadInput(f"time-limit={args.time_limit!r} is too short: every solve would time out; allowed: "
+                       f"time-limit ≥ {number_text(MIN_TIME_LIMIT)} (seconds)")
+    try:
+        return RunOptions(repeats=args.repeats, time_budget=args.time_budget, time_limit=args.time_limit,
+                          memory_limit=memory_limit)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
 
 
 def _run(args: argparse.Namespace, problems: Sequence[str], methods: Sequence[str], rtols: Sequence[float],
-         steps: Sequence[float]) -> int:
-    from .runner import Matrix, RunOptions, run_matrix
+         steps: Sequence[float], check_count: bool = True) -> int:
+    from . import runner
     from .validate import check_settings
 
     try:
         check_settings(rtols, steps, args.atol, args.repeats)
-        if not (args.jobs >= 1):
-            raise ValueError(f"jobs={args.jobs!r} is not allowed: jobs must be an integer ≥ 1")
-        for name in ("time_limit", "time_budget"):
-            value = getattr(args, name)
-            if not (value > 0 and math.isfinite(value)):
-                raise ValueError(f"{name.replace('_', '-')}={value!r} is not allowed: it must be a number > 0")
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    _check_jobs(args.jobs)
+    _check_db(args.db)
+    options = _run_options(args)
     _check_names(problems, methods)
     fixed_step = [m for m in methods if getattr(registry.get_method(m), "capabilities", None)
                   and registry.get_method(m).capabilities.fixed_step]
     if fixed_step:
-        _check_steps(problems, steps)
-    matrix = Matrix(problems=problems, methods=methods, rtols=rtols, steps=steps, atol=args.atol)
-    options = RunOptions(repeats=args.repeats, time_budget=args.time_budget, time_limit=args.time_limit)
-    frame = run_matrix(matrix, db=args.db, options=options, jobs=args.jobs, force=args.force,
-                       progress=sys.stderr.isatty())
+        _check_steps(problems, steps, options.max_steps if check_count else None, fixed_step)
+    matrix = runner.Matrix(problems=list(problems), methods=list(methods), rtols=list(rtols), steps=list(steps),
+                           atol=args.atol)
+    frame = runner.run_matrix(matrix, db=args.db, options=options, jobs=args.jobs, force=args.force,
+                              progress=sys.stderr.isatty())
     counts = frame["status"].value_counts().to_dict() if not frame.empty else {}
     print(f"{len(frame)} cells in {args.db or 'results/harness.sqlite'}: "
           + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
@@ -145,20 +285,24 @@ def _all_methods() -> list[str]:
 def _cmd_run(args: argparse.Namespace) -> int:
     problems = args.problem or ["pendulum"]
     methods = args.method or _all_methods()
-    return _run(args, problems, methods, _floats(args.rtol, "rtol"), _floats(args.h, "h"))
+    # the default steps may not suit every problem: those cells become rows that say why; steps the user
+    # gives must suit every problem of the run
+    steps, given = (args.h, True) if args.h is not None else (list(DEFAULT_STEPS), False)
+    return _run(args, problems, methods, args.rtol, steps, check_count=given)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .report import check_name, write_report
+    from . import report
 
     try:
-        check_name(args.name)
+        report.check_name(args.name)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    _check_db(args.db)
     for spec in args.problem or ():
         try:
             registry.get_problem(spec)
-        except (UnknownNameError, ValueError) as exc:
+        except (UnknownNameError, ValueError, TypeError) as exc:
             raise BadInput(str(exc)) from None
     for name in args.method or ():
         try:
@@ -166,10 +310,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
         except UnknownNameError as exc:
             raise BadInput(str(exc)) from None
     try:
-        path = write_report(args.name, db=args.db, problems=args.problem, methods=args.method, title=args.title)
-    except ValueError as exc:
-        print(f"gear-harness: {exc}", file=sys.stderr)
-        return 1
+        path = report.write_report(args.name, db=args.db, problems=args.problem, methods=args.method,
+                                   title=args.title)
+    except StoreError:
+        raise
+    except ValueError as exc:  # no rows to report (an empty store, a filter that matches none, all stale)
+        return _error(str(exc), EXIT_FAILED)
     print(f"wrote {path}")
     return 0
 
@@ -185,17 +331,31 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _common_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--atol", type=float, default=None, help="absolute tolerance (default: each problem's suggestion)")
-    p.add_argument("--repeats", type=int, default=5, help="largest number of timing runs per cell (default 5)")
-    p.add_argument("--time-budget", type=float, default=2.0, help="seconds the timing runs of a cell may take")
-    p.add_argument("--time-limit", type=float, default=120.0, help="seconds one solve may take before it times out")
-    p.add_argument("--jobs", type=int, default=1, help="cells run at once (default 1, best for timing)")
+    p.add_argument("--atol", type=_number("atol", _any_float), default=None,
+                   help="absolute tolerance, a number ≥ 0 (default: each problem's suggestion)")
+    p.add_argument("--repeats", type=_number("repeats", parse_int), default=5,
+                   help="largest number of timing runs per cell, ≥ 1 (default 5)")
+    p.add_argument("--time-budget", type=_number("time-budget", _any_float), default=2.0,
+                   help="seconds the timing runs of a cell may take (default 2)")
+    p.add_argument("--time-limit", type=_number("time-limit", _any_float), default=120.0,
+                   help="seconds one solve may take before it times out (default 120)")
+    p.add_argument("--memory-limit", type=_number("memory-limit", _any_float), default=None, metavar="GIB",
+                   help="GiB of address space each cell may take, ≥ 1; 0: no limit (default: 75%% of the machine's "
+                        "memory shared by the jobs)")
+    p.add_argument("--jobs", type=_number("jobs", parse_int), default=1,
+                   help=f"cells run at once, 1 to {JOBS_PER_CPU} × the CPUs (default 1, best for timing)")
     p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
     p.add_argument("--force", action="store_true", help="rerun cells that are already in the database")
 
 
+def _debug_option(p: argparse.ArgumentParser, default: Any) -> None:
+    p.add_argument("--debug", action="store_true", default=default,
+                   help="show the traceback of an unexpected error (instead of one line)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gear-harness", description=__doc__.splitlines()[0])
+    parser = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    _debug_option(parser, False)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("list", help="list methods or problems")
@@ -206,8 +366,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--problem", "-p", action="append",
                    help="problem, with parameters as name:key=value,key=value (repeatable; default pendulum)")
     p.add_argument("--method", "-m", action="append", help="method name (repeatable; default: all)")
-    p.add_argument("--rtol", default="1e-4,1e-6,1e-8,1e-10", help="comma-separated relative tolerances")
-    p.add_argument("--h", "--step", dest="h", default="1e-2,1e-3", help="comma-separated steps of fixed-step methods")
+    p.add_argument("--rtol", type=_numbers("rtol"), default="1e-4,1e-6,1e-8,1e-10",
+                   help="comma-separated relative tolerances, each in [1e-14, 1)")
+    p.add_argument("--h", "--step", dest="h", type=_numbers("h"), default=None,
+                   help="comma-separated steps of fixed-step methods, each > 0 and at most the span "
+                        "(default 1e-2,1e-3)")
     _common_run_options(p)
     p.set_defaults(func=_cmd_run)
 
@@ -222,23 +385,43 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="the paper's pendulum comparison, run and reported (results/pendulum)")
     _common_run_options(p)
     p.set_defaults(func=_cmd_reproduce)
+
+    for command in sub.choices.values():  # `gear-harness run --debug …` as well as `gear-harness --debug run …`
+        _debug_option(command, argparse.SUPPRESS)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command line ``argv`` (default ``sys.argv[1:]``) and return the exit code; never raises for bad
+    input (with ``--debug``, an unexpected error is raised with its traceback)."""
+    debug = False
     try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help: argparse has printed it
+            return exc.code if isinstance(exc.code, int) else 0
+        debug = bool(getattr(args, "debug", False))
         return args.func(args)
     except BadInput as exc:
-        print(f"gear-harness: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error(str(exc), EXIT_BAD_INPUT)
     except KeyboardInterrupt:
-        print("gear-harness: interrupted; finished cells are stored, run again to finish the rest", file=sys.stderr)
-        return 130
-    except (SchemaError, RuntimeError, OSError) as exc:
-        print(f"gear-harness: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+        print(f"{PROG}: interrupted; finished cells are stored, run again to finish the rest", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except StoreError as exc:
+        if debug:
+            raise
+        return _error(str(exc), getattr(exc, "exit_code", EXIT_FAILED))
+    except (RuntimeError, OSError) as exc:  # an unavailable problem, a file the system refuses
+        if debug:
+            raise
+        return _error(f"{type(exc).__name__}: {exc}", EXIT_FAILED)
+    except Exception as exc:  # noqa: BLE001 - the last resort: one line, never a traceback
+        if debug:
+            raise
+        print(f"{PROG}: internal error: {_one_line(f'{type(exc).__name__}: {exc}')} (run with --debug for the "
+              "traceback)", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

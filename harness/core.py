@@ -16,8 +16,10 @@ Glossary (used the same way throughout the code base)
 from __future__ import annotations
 
 import abc
+import cmath
 import enum
 import math
+import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
@@ -26,6 +28,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from .fingerprint import definition_hash
+from .validate import parse_complex, parse_float, parse_int
 
 ArrayFunction = Callable[[float, np.ndarray], np.ndarray]
 
@@ -234,13 +237,43 @@ class Problem:
                                switches)
 
 
+def _parse_bool(text: str) -> bool:
+    try:
+        return _BOOLEANS[text.strip(" \t").lower()]
+    except KeyError:
+        raise ValueError("is not a bool; allowed: true or false (also yes/no, 1/0)") from None
+
+
+_BOOLEANS = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+
+#: how a value given as text (from the command line) is read, by kind: ASCII literals only (see
+#: :mod:`harness.validate`); each raises ``ValueError`` with what is allowed
 _COERCE: dict[type, Callable[[str], Any]] = {
-    float: float,
-    int: int,
-    complex: complex,
+    float: parse_float,
+    int: parse_int,
+    complex: parse_complex,
     str: str,
-    bool: lambda s: {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}[s.lower()],
+    bool: _parse_bool,
 }
+
+_KIND_TEXT = {float: "a float", int: "an int", complex: "a complex number", bool: "a bool", str: "a str"}
+
+
+def _as_kind(value: Any, kind: type) -> Any:
+    """A Python value as ``kind``, or ``_WRONG_KIND``: a float takes any real number but a bool, an int any
+    integer but a bool (not a float, even 3.0), a complex any number but a bool, a bool only a bool."""
+    if kind is float and isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        return float(value)
+    if kind is int and isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)):
+        return int(value)
+    if kind is complex and isinstance(value, numbers.Complex) and not isinstance(value, (bool, np.bool_)):
+        return complex(value)
+    if kind is bool and isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    return _WRONG_KIND
+
+
+_WRONG_KIND = object()
 
 
 @dataclass(frozen=True)
@@ -248,7 +281,9 @@ class Parameter:
     """A parameter of a problem family: its name, default, type and what values are allowed.
 
     ``choices`` lists the allowed values when they are few; ``check(value)`` returns ``None`` or a
-    message saying what is allowed (for instance "must be < 0").
+    message saying what is allowed (for instance "must be < 0"; :func:`harness.validate.bounded` makes one
+    for a range). A value given as text is read as an ASCII literal of ``kind`` (see
+    :mod:`harness.validate`); a float or complex value must be finite.
     """
 
     name: str
@@ -259,29 +294,34 @@ class Parameter:
     check: Callable[[Any], str | None] | None = None
 
     def coerce(self, value: Any, problem: str) -> Any:
-        """``value`` (a string from the command line, or a Python value) as a valid value of this parameter."""
+        """``value`` (a string from the command line, or a Python value) as a valid value of this parameter;
+        ``ValueError`` naming the parameter, the value and what is allowed otherwise."""
+        where = f"problem {problem!r}: parameter {self.name}"
+        kind = _KIND_TEXT.get(self.kind, f"a {self.kind.__name__}")
         if isinstance(value, str) and self.kind is not str:
+            reader = _COERCE.get(self.kind)
+            if reader is None:
+                raise ValueError(f"{where}={value!r} cannot be given as text (it is {kind})")
             try:
-                value = _COERCE[self.kind](value)
-            except (KeyError, ValueError):
-                raise ValueError(
-                    f"problem {problem!r}: parameter {self.name}={value!r} is not a {self.kind.__name__}"
-                ) from None
-        elif self.kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        elif self.kind is complex and isinstance(value, (int, float)):
-            value = complex(value)
+                value = reader(value)
+            except ValueError as exc:
+                raise ValueError(f"{where}={value!r} is not {kind}: it {exc}") from None
+        elif self.kind in (float, int, complex, bool):
+            converted = _as_kind(value, self.kind)
+            if converted is _WRONG_KIND:
+                raise ValueError(f"{where}={value!r} is not {kind} (it is a {type(value).__name__})")
+            value = converted
         if self.choices is not None and value not in self.choices:
-            raise ValueError(
-                f"problem {problem!r}: parameter {self.name}={value!r} is not allowed; "
-                f"allowed: {', '.join(map(str, self.choices))}"
-            )
-        if self.kind is float and isinstance(value, float) and not math.isfinite(value):
-            raise ValueError(f"problem {problem!r}: parameter {self.name}={value!r} must be finite")
+            raise ValueError(f"{where}={value!r} is not allowed; allowed: {', '.join(map(str, self.choices))}")
+        if isinstance(value, (float, complex)) and not cmath.isfinite(value):
+            raise ValueError(f"{where}={value!r} must be finite")
         if self.check is not None:
-            message = self.check(value)
+            try:
+                message = self.check(value)
+            except (TypeError, ValueError, ArithmeticError) as exc:
+                message = f"is not allowed ({type(exc).__name__}: {exc})"
             if message:
-                raise ValueError(f"problem {problem!r}: parameter {self.name}={value!r} {message}")
+                raise ValueError(f"{where}={value!r} {message}")
         return value
 
 
@@ -293,6 +333,8 @@ class ProblemFactory:
     naming the allowed ones), fills in defaults, and builds the problem. ``quick_params``: the parameters of
     a small member of the family, for checks that should take seconds (the conformance kit builds it
     instead of the default when the default is costly, as the 8 192-unknown Brusselator is).
+    ``check(values)``: a condition on several parameters together (each :class:`Parameter` checks its own
+    value first); it returns ``None`` or a message naming the parameters and what is allowed.
     """
 
     name: str
@@ -300,20 +342,35 @@ class ProblemFactory:
     parameters: tuple[Parameter, ...] = ()
     summary: str = ""
     quick_params: Mapping[str, Any] = field(default_factory=dict)
+    check: Callable[[dict[str, Any]], str | None] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "quick_params", MappingProxyType(dict(self.quick_params)))
 
-    def __call__(self, **params: Any) -> Problem:
+    def values(self, **params: Any) -> dict[str, Any]:
+        """The parameters ``params`` validated and converted, with the defaults filled in, without building
+        the problem; ``ValueError`` naming an unknown parameter or a bad value and what is allowed."""
         declared = {p.name: p for p in self.parameters}
         unknown = sorted(set(params) - set(declared))
         if unknown:
             allowed = ", ".join(declared) or "none"
             raise ValueError(f"problem {self.name!r} has no parameter {', '.join(unknown)}; allowed: {allowed}")
         values = {p.name: p.coerce(params.get(p.name, p.default), self.name) for p in self.parameters}
+        if self.check is not None:
+            message = self.check(values)
+            if message:
+                raise ValueError(f"problem {self.name!r}: {message}")
+        return values
+
+    def __call__(self, **params: Any) -> Problem:
+        values = self.values(**params)
         problem = self.build(**values)
         if not isinstance(problem, Problem):
             raise TypeError(f"problem factory {self.name!r} returned {type(problem).__name__}, not a Problem")
+        if not (math.isfinite(problem.t0) and math.isfinite(problem.t_end) and np.all(np.isfinite(problem.y0))):
+            given = ", ".join(f"{k}={v!r}" for k, v in values.items()) or "no parameters"
+            raise ValueError(f"problem {self.name!r} with {given} has a span {problem.t_span} or initial values that "
+                             "are not finite; a solve cannot start from them")
         return problem
 
     @classmethod

@@ -260,9 +260,34 @@ def problem_fingerprints(problem: str, params: Any, *, compute_reference: bool) 
 
     try:
         built = get_problem(problem, **dict(params))
-    except Exception:  # noqa: BLE001 - a problem that cannot be built here has no current fingerprint
-        return None, None
+    except Exception:  # noqa: BLE001 - a problem that cannot be built here: see unbuilt_fingerprint
+        return unbuilt_fingerprint(problem, params), None
     return built.fingerprint, reference_identity_of(built, compute=compute_reference)
+
+
+#: the prefix of the fingerprint of a problem whose factory raised (see :func:`unbuilt_fingerprint`)
+UNBUILT = "unbuilt"
+
+
+def unbuilt_fingerprint(problem: str, params: Any) -> str | None:
+    """The fingerprint of a problem whose factory is registered but raises when it builds these parameters:
+    ``"unbuilt:<hash>"`` of the factory's code (its module closure), its name and the parameters. A failure
+    row stored with it stays current while the factory is unchanged (a resumed run does not build it again
+    and again) and becomes stale when the factory is changed. ``None`` when the name is not registered or
+    its plugin cannot be loaded (such a cell is run again)."""
+    from .registry import Unavailable, get_problem_factory
+
+    try:
+        factory = get_problem_factory(problem)
+    except Exception:  # noqa: BLE001
+        return None
+    if isinstance(factory, Unavailable):
+        return None
+    try:
+        values = sorted(factory.values(**dict(params)).items())
+    except Exception:  # noqa: BLE001 - parameters that no longer validate: judged by their text
+        values = sorted((str(k), str(v)) for k, v in dict(params).items())
+    return f"{UNBUILT}:" + definition_hash(UNBUILT, factory.name, factory.build, values)
 
 
 def reference_identity_of(problem: Any, *, compute: bool = False) -> str | None:

@@ -38,6 +38,7 @@ import math
 import os
 import tempfile
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,15 +125,31 @@ class ComputedReference:
         return self.y.copy()
 
 
-def resolve(problem: Problem) -> Reference | None:
+#: how a reference's solve is run: ``guard(solve)`` calls ``solve()`` (which returns a Solution) under the
+#: caller's limits and returns its Solution, or a failed one (the runner's guard enforces the time limit)
+Guard = Callable[[Callable[[], Solution]], Solution]
+
+
+def resolve(problem: Problem, guard: Guard | None = None) -> Reference | None:
     """The reference of ``problem`` ready for use, or ``None`` when it has none.
 
     A :class:`ComputedReferenceSpec` is computed (or read from the cache); that can take a while, and
-    raises :class:`ReferenceUnavailable` when no listed solver succeeds.
+    raises :class:`ReferenceUnavailable` when no listed solver succeeds. Each of its solves goes through
+    ``guard`` when one is given (see :data:`Guard`).
     """
     if isinstance(problem.reference, ComputedReferenceSpec):
-        return computed_reference(problem, problem.reference)
+        return computed_reference(problem, problem.reference, guard)
     return problem.reference
+
+
+def is_cached(problem: Problem) -> bool:
+    """True when ``problem`` needs no computing to resolve: its reference is not a computed one, or the
+    computed one is in the cache."""
+    spec = problem.reference
+    if not isinstance(spec, ComputedReferenceSpec):
+        return True
+    _, path, _, _ = _cache_entry(problem, spec)
+    return _load(path) is not None
 
 
 def cache_dir() -> Path:
@@ -161,12 +178,13 @@ def identity(problem: Problem, compute: bool = True) -> str:
     return computed_reference_identity(key, _data_hash(stored) if stored is not None else "")
 
 
-def computed_reference(problem: Problem, spec: ComputedReferenceSpec) -> ComputedReference:
-    """The reference ``spec`` describes for ``problem``, read from :func:`cache_dir` or computed and stored there."""
+def computed_reference(problem: Problem, spec: ComputedReferenceSpec, guard: Guard | None = None) -> ComputedReference:
+    """The reference ``spec`` describes for ``problem``, read from :func:`cache_dir` or computed (each solve
+    through ``guard``, see :data:`Guard`) and stored there."""
     key, path, usable, notes = _cache_entry(problem, spec)
     stored = _load(path)
     if stored is None:
-        stored = _compute(problem, spec, usable, notes)
+        stored = _compute(problem, spec, usable, notes, guard)
         _save(path, stored)
     return _as_reference(stored, spec, computed_reference_identity(key, _data_hash(stored)))
 
@@ -216,7 +234,8 @@ def _usable_methods(spec: ComputedReferenceSpec) -> tuple[list[tuple[Method, flo
 
 
 def _compute(
-    problem: Problem, spec: ComputedReferenceSpec, usable: list[tuple[Method, float]], notes: list[str]
+    problem: Problem, spec: ComputedReferenceSpec, usable: list[tuple[Method, float]], notes: list[str],
+    guard: Guard | None = None,
 ) -> dict[str, np.ndarray]:
     grid = metrics.trajectory_grid(problem)
     runs: list[tuple[str, float, np.ndarray, np.ndarray]] = []
@@ -227,11 +246,13 @@ def _compute(
         if problem.switches and not hasattr(method, "solver"):
             notes.append(f"{method.name} skipped: it cannot stop at the switches to restart there")
             continue
-        try:
+        def attempt(method=method, rtol=rtol, atol=atol) -> Solution:
             if problem.switches:
-                solution = _restarted_solve(problem, method.solver, rtol, atol, grid)
-            else:
-                solution = method.solve(problem, Request(rtol=rtol, atol=atol, t_eval=grid))
+                return _restarted_solve(problem, method.solver, rtol, atol, grid)
+            return method.solve(problem, Request(rtol=rtol, atol=atol, t_eval=grid))
+
+        try:
+            solution = guard(attempt) if guard is not None else attempt()
         except Exception as exc:  # noqa: BLE001 - a method that raises is one that failed
             notes.append(f"{method.name} at rtol {rtol:g} failed: {type(exc).__name__}: {exc}")
             continue

@@ -55,8 +55,8 @@ class _Registry:
 
     def __post_init__(self) -> None:
         self.lock = threading.RLock()
-        #: name -> "distribution version" of the package whose entry point registered it
-        self.distributions: dict[str, str] = {}
+        #: name -> (the entry loaded from an entry point, "distribution version" of the package that has it)
+        self.distributions: dict[str, tuple[Any, str]] = {}
 
     def load_entry_points(self) -> None:
         with self.lock:
@@ -66,9 +66,6 @@ class _Registry:
             for ep in entry_points(group=self.group):
                 if ep.name in self.entries:
                     continue  # a runtime registration wins over an entry point of the same name
-                dist = getattr(ep, "dist", None)
-                if dist is not None:
-                    self.distributions[ep.name] = f"{dist.metadata['Name']} {dist.version}"
                 try:
                     obj = ep.load()
                     self.entries[ep.name] = self.check(ep.name, obj, f"entry point {ep.value}")
@@ -76,6 +73,9 @@ class _Registry:
                     hint = getattr(exc, "install_hint", "")
                     reason = f"{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
                     self.entries[ep.name] = Unavailable(ep.name, reason, ep.value)
+                dist = getattr(ep, "dist", None)
+                if dist is not None:
+                    self.distributions[ep.name] = (self.entries[ep.name], f"{dist.metadata['Name']} {dist.version}")
 
     def check(self, name: str, obj: Any, origin: str) -> Any:
         if not isinstance(name, str) or not NAME_PATTERN.match(name):
@@ -108,7 +108,6 @@ class _Registry:
             if name in self.entries and not replace:
                 raise ValueError(f"a {self.kind} named {name!r} is registered already; pass replace=True to replace it")
             self.entries[name] = obj
-            self.distributions.pop(name, None)
 
     def get(self, name: str) -> Any:
         self.load_entry_points()
@@ -164,7 +163,9 @@ def distribution(kind: str, name: str) -> str | None:
     registry = {"method": _METHODS, "problem": _PROBLEMS}[kind]
     registry.load_entry_points()
     with registry.lock:
-        return registry.distributions.get(name)
+        entry, dist = registry.distributions.get(name, (None, None))
+        # a run-time registration that replaced the entry point's object has no distribution
+        return dist if entry is not None and registry.entries.get(name) is entry else None
 
 
 def methods() -> Mapping[str, Method | Unavailable]:
@@ -180,6 +181,11 @@ def problems() -> Mapping[str, ProblemFactory | Unavailable]:
 def get_method(name: str) -> Method | Unavailable:
     """The method registered as ``name``; :class:`UnknownNameError` with suggestions when there is none."""
     return _METHODS.get(name)
+
+
+def get_problem_factory(name: str) -> ProblemFactory | Unavailable:
+    """The problem family registered as ``name`` (not built); :class:`UnknownNameError` when there is none."""
+    return _PROBLEMS.get(name)
 
 
 def get_problem(spec: str, **params: Any) -> Problem:

@@ -1,17 +1,30 @@
 """Markdown reports from the results store: tables, work-precision diagrams, failures, provenance.
 
-A report reads stored rows only; it never runs a solver. ``write_report(name)`` writes
-``results/<name>/report.md`` and the PNG figures beside it.
+A report reads stored rows only; it never runs a solver, and it opens the store read-only (a missing
+database is an error, never created). ``write_report(name)`` writes ``results/<name>/report.md`` and
+the PNG figures beside it.
+
+Safety of what it writes:
+
+- every file is written under a temporary name in its own folder and put in place by ``os.replace``
+  once the whole report is made, figures first and report.md last: a report that fails part-way leaves
+  the previous one whole, and leaves no temporary file behind;
+- all text that comes from the store (a method's message, a plugin's description …) passes
+  :func:`escape` or :func:`plain`: :func:`harness.text.clean_text` (no lone surrogate, NUL or control
+  character), no HTML, no markdown link or image, no live ``javascript:``/``vbscript:``/``data:`` scheme.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
+import os
 import re
+import secrets
 import shlex
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +33,7 @@ import pandas as pd
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
 from .registry import NAME_PATTERN, parse_spec
 from .store import DEFAULT_DB, Store
+from .text import clean_text
 
 RESULTS_DIR = Path("results")
 
@@ -43,20 +57,45 @@ def check_name(name: str) -> str:
     return name
 
 
-def escape(text: object) -> str:
-    """Text safe inside a markdown table cell: no pipes, newlines, HTML or backtick runs."""
-    s = "" if text is None or (isinstance(text, float) and math.isnan(text)) else str(text)
-    s = s.replace("\\", "\\\\").replace("|", "\\|").replace("`", "\\`")
+#: the longest text kept in a table cell (longer text ends in "…")
+CELL_LIMIT = 300
+#: URL schemes that run code or embed content when a renderer makes a link of them
+_ACTIVE_SCHEME = re.compile(r"(javascript|vbscript|data):", re.IGNORECASE)
+
+
+def _one_line(text: object) -> str:
+    """``text`` as one line of clean text: ``""`` for None or NaN, each run of whitespace (newlines,
+    tabs …) one space, then :func:`harness.text.clean_text` (no lone surrogate, NUL or control character)."""
+    if text is None or text is pd.NA or (isinstance(text, float) and math.isnan(text)):
+        return ""
+    return clean_text(re.sub(r"\s+", " ", str(text))).strip()
+
+
+def _inert(s: str) -> str:
+    """Clean one-line text as markdown that renders as that text: backslashes, pipes, backticks and
+    square brackets backslash-escaped (so no link, image or code span forms, and no ``](``), ``& < >`` as
+    HTML entities (no HTML, no ``<scheme:…>`` autolink), and the colon of a ``javascript:``,
+    ``vbscript:`` or ``data:`` scheme written ``&#58;`` (shown as a colon, never a live scheme)."""
+    s = s.replace("\\", "\\\\")
+    for char in "|`[]":
+        s = s.replace(char, "\\" + char)
+    s = s.replace("](", "]\\(")
     s = s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-    s = re.sub(r"[\r\n\t]+", " ", s).strip()
-    return s[:300] + ("…" if len(s) > 300 else "")
+    return _ACTIVE_SCHEME.sub(lambda m: m.group(1) + "&#58;", s)
+
+
+def escape(text: object, limit: int | None = CELL_LIMIT) -> str:
+    """Foreign text safe inside a markdown table cell: one line, clean (see :func:`_one_line`), with no
+    pipe, HTML, code span, link, image or live scheme (see :func:`_inert`); cut at ``limit`` characters
+    of the text (None: never) with "…". ``""`` for None or NaN."""
+    s = _one_line(text)
+    cut = limit is not None and len(s) > limit
+    return _inert(s[:limit] if cut else s) + ("…" if cut else "")
 
 
 def plain(text: object) -> str:
-    """Text safe as a markdown heading or list item: one line, no HTML."""
-    s = "" if text is None else str(text)
-    s = s.replace("<", "&lt;").replace(">", "&gt;")
-    return re.sub(r"\s+", " ", s).strip()
+    """Foreign text safe as a markdown heading or list item: what :func:`escape` makes of it, uncut."""
+    return escape(text, limit=None)
 
 
 def _fmt(value: object, kind: str = "g") -> str:
@@ -84,8 +123,93 @@ def _numeric(frame: pd.DataFrame, column: str) -> pd.Series:
     return pd.to_numeric(frame[column], errors="coerce")
 
 
+class _Staged:
+    """Files written under temporary names in one folder, put in place together.
+
+    :meth:`write` writes one file to a new temporary name beside its own (``.<name>.<random>.tmp``,
+    created with the usual permissions); :meth:`commit` puts each onto its name with ``os.replace``, in
+    the order written. Leaving the ``with`` block removes every temporary file not yet put in place: a
+    failure before or during the commit leaves the folder's other files as they were, and no temporary
+    file."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self._pending: list[tuple[Path, Path]] = []
+
+    def __enter__(self) -> _Staged:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for temp, _ in self._pending:
+            temp.unlink(missing_ok=True)
+        self._pending = []
+
+    def write(self, name: str, write: Callable[[Path], object]) -> None:
+        """Call ``write(temporary_path)`` to make the file ``name`` (flushed to disk afterwards)."""
+        temp = self._new_temp(name)
+        self._pending.append((temp, self.folder / name))
+        write(temp)
+        fd = os.open(temp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def commit(self) -> None:
+        """Put every file written in place, in the order written."""
+        while self._pending:
+            temp, final = self._pending[0]
+            os.replace(temp, final)
+            self._pending.pop(0)
+
+    def _new_temp(self, name: str) -> Path:
+        while True:
+            temp = self.folder / f".{name}.{secrets.token_hex(4)}.tmp"
+            try:
+                os.close(os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            except FileExistsError:
+                continue
+            return temp
+
+
+def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Make the file ``path`` with ``write(temporary_path)``, then put it in place with ``os.replace``: a
+    failure leaves an older file at ``path`` untouched, and no temporary file. Returns ``path``."""
+    path = Path(path)
+    with _Staged(path.parent) as staged:
+        staged.write(path.name, write)
+        staged.commit()
+    return path
+
+
 def work_precision_figure(frame: pd.DataFrame, problem: str, path: Path) -> Path | None:
-    """Error vs median wall time and error vs nfev, log-log, one line per method, saved as PNG."""
+    """Error vs median wall time and error vs nfev, log-log, one line per method, saved as PNG at ``path``
+    (atomically, see :func:`write_atomic`); None, writing nothing, when no ok row has a positive error."""
+    fig = _work_precision_plot(frame, problem)
+    if fig is None:
+        return None
+    with _closing(fig):
+        return write_atomic(path, lambda target: _save_png(fig, target))
+
+
+def _save_png(fig, target: Path) -> None:
+    fig.savefig(target, dpi=110, format="png")  # the format named: a temporary name ends in .tmp
+
+
+@contextlib.contextmanager
+def _closing(fig):
+    """Close the matplotlib figure ``fig`` on leaving the block (pyplot keeps every open figure)."""
+    try:
+        yield fig
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
+def _work_precision_plot(frame: pd.DataFrame, problem: str):
+    """The work-precision figure of ``frame`` (a matplotlib Figure), or None when no ok row has a
+    positive error."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -104,7 +228,7 @@ def work_precision_figure(frame: pd.DataFrame, problem: str, path: Path) -> Path
     colors = plt.cm.tab20.colors[::2] + plt.cm.tab20.colors[1::2]  # 10 strong colours, then 10 light ones
     for i, (method, group) in enumerate(sorted(ok.groupby("method"), key=lambda kv: kv[0])):
         group = group.sort_values(["rtol", "h"], ascending=False)  # along the tolerance or step axis
-        style = dict(marker=markers[i % len(markers)], color=colors[i % len(colors)], label=method,
+        style = dict(marker=markers[i % len(markers)], color=colors[i % len(colors)], label=_one_line(method),
                      linestyle="-" if len(group) > 1 else "none")
         axes[0].loglog(group["_wall"], group["_err"], **style)
         axes[1].loglog(group["_nfev"], group["_err"], **style)
@@ -114,10 +238,8 @@ def work_precision_figure(frame: pd.DataFrame, problem: str, path: Path) -> Path
         ax.set_ylabel(f"error ({err})")
         ax.grid(True, which="both", alpha=0.3)
     axes[1].legend(fontsize=8, loc="best")
-    fig.suptitle(f"{problem}: work-precision (lower left is better)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    fig.suptitle(f"{_one_line(problem)}: work-precision (lower left is better)")
+    return fig
 
 
 SUMMARY_COLUMNS = (
@@ -139,9 +261,43 @@ SUMMARY_COLUMNS = (
 )
 
 
+#: the error columns that need the reference: "n/a" in the summary of a row whose errors were not measured
+REFERENCE_ERROR_COLUMNS = ("scd", "err_final", "err_traj")
+#: the status shown for a row that solved but whose errors against the reference were not measured
+UNMEASURED_STATUS = "ok, errors not measured"
+
+
+def errors_not_measured(frame: pd.DataFrame) -> pd.Series:
+    """For each row, why its errors against the reference were not measured although it solved, or ``""``.
+
+    A row counts when its status is ok and either its ``reference_status`` is set to something other
+    than ``"ok"`` (the reference could not be computed: the reason is ``reference_message``) or it has a
+    ``metrics_message`` (the reference was there but the metrics raised, e.g. a wrong-shaped reference).
+    A row that did not solve gets ``""``: its own status and message say what happened."""
+    return pd.Series([_unmeasured_reason(row) for _, row in frame.iterrows()], index=frame.index, dtype=object)
+
+
+def _unmeasured_reason(row: pd.Series) -> str:
+    if row.get("status") != "ok":
+        return ""
+    status = _stored(row, "reference_status")
+    if status and status != "ok":
+        message = _stored(row, "reference_message")
+        return f"reference {status}" + (f": {message}" if message else "")
+    return _stored(row, "metrics_message") or ""
+
+
 def summary_table(frame: pd.DataFrame) -> str:
-    """The summary table of one problem as markdown (``DataFrame.to_markdown``)."""
+    """The summary table of one problem as markdown (``DataFrame.to_markdown``). A row whose errors were
+    not measured (:func:`errors_not_measured`) has the status "ok, errors not measured" and "n/a" in the
+    error columns that need the reference."""
     frame = frame.copy()
+    unmeasured = errors_not_measured(frame) != ""
+    if unmeasured.any():
+        frame["status"] = frame["status"].where(~unmeasured, UNMEASURED_STATUS)
+        for column in REFERENCE_ERROR_COLUMNS:
+            values = frame[column].astype(object) if column in frame else pd.Series(None, index=frame.index)
+            frame[column] = values.where(~unmeasured, "n/a")
     frame["wall_median_ms"] = _numeric(frame, "wall_median") * 1e3
     frame["wall_iqr_ms"] = _numeric(frame, "wall_iqr") * 1e3
     # a computed or published reference has an error of its own: an error below it is not "exact"
@@ -150,8 +306,8 @@ def summary_table(frame: pd.DataFrame) -> str:
     columns = [c for c in SUMMARY_COLUMNS if c[1] != "at_ref" or (frame["at_ref"] == "yes").any()]
     qois = sorted(c[: -len("_pct_err")] for c in frame.columns if c.endswith("_pct_err") and frame[c].notna().any())
     for q in qois:
-        columns.insert(6, (f"{q} error [%]", f"{q}_pct_err", "e"))
-        columns.insert(6, (q, f"{q}_value", "full"))
+        columns.insert(6, (f"{escape(q)} error [%]", f"{q}_pct_err", "e"))
+        columns.insert(6, (escape(q), f"{q}_value", "full"))
     table = {}
     for title, column, kind in columns:
         values = frame[column] if column in frame else pd.Series([None] * len(frame), index=frame.index)
@@ -248,6 +404,34 @@ def rerun_commands(rows: pd.DataFrame, db: str | Path | None = None) -> list[str
     return commands
 
 
+#: the row columns naming the distribution (name and version) a method or problem was registered from
+DISTRIBUTION_COLUMNS = (("method_distribution", "method"), ("problem_distribution", "problem"))
+#: what the distribution table says for entries registered at run time (or rows from before it was recorded)
+NO_DISTRIBUTION = "none recorded (registered at run time)"
+
+
+def distribution_table(frame: pd.DataFrame) -> list[str]:
+    """The lines of a table of the distributions (``"name version"`` as the rows record them) whose
+    methods and problems the rows used, naming those methods and problems ("methods a, b; problems c");
+    entries without one are listed as registered at run time. ``[]`` when the rows have neither
+    distribution column."""
+    used: dict[str | None, tuple[set, set]] = {}
+    for i, (column, entry) in enumerate(DISTRIBUTION_COLUMNS):
+        if column in frame:
+            for dist, name in zip(frame[column], frame[entry]):
+                key = dist if isinstance(dist, str) and dist else None
+                used.setdefault(key, (set(), set()))[i].add(str(name))
+    if not used:
+        return []
+    lines = ["", "The distributions that registered the methods and problems of these rows:", "",
+             "| distribution | used for |", "|---|---|"]
+    for dist in sorted(used, key=lambda d: (d is None, d or "")):
+        uses = "; ".join(f"{kind} {', '.join(sorted(names))}" for kind, names in zip(("methods", "problems"),
+                                                                                   used[dist]) if names)
+        lines.append(f"| {escape(dist) if dist else NO_DISTRIBUTION} | {escape(uses, limit=None)} |")
+    return lines
+
+
 def _provenance_footer(frame: pd.DataFrame, store: Store) -> str:
     prov = store.provenance()
     runs = sorted({int(r) for r in frame["run_id"].dropna()})
@@ -259,6 +443,7 @@ def _provenance_footer(frame: pd.DataFrame, store: Store) -> str:
         cells = [p.get(k) for k in ("harness_version", "git_commit", "python", "numpy", "scipy", "scikits_odes",
                                     "sundials", "cpu")]
         lines.append(f"| {rid} | {n} | " + " | ".join(escape(c) for c in cells) + " |")
+    lines += distribution_table(frame)
     lines += ["", "Timings: wall time by `time.perf_counter`, median of the repeats after one warm-up, "
               "garbage collector off while timed; errors from a separate accuracy run."]
     return "\n".join(lines)
@@ -276,36 +461,52 @@ def write_report(
     path of the markdown file. ``problems``/``methods`` restrict the rows used."""
     check_name(name)
     out_dir = Path(results_dir) / name
-    with Store(db or DEFAULT_DB) as store:
-        frame = store.frame()
-        if frame.empty:
-            raise ValueError(f"the store {Path(db or DEFAULT_DB)} holds no results; run `gear-harness run` first")
-        if problems:
-            frame = frame[frame["problem"].isin([parse_spec(spec)[0] for spec in problems])]
-        if methods:
-            frame = frame[frame["method"].isin(methods)]
-        if frame.empty:
-            raise ValueError(f"no stored results for problems={problems!r}, methods={methods!r}")
-        reasons = stale_reasons(frame)
-        stale = reasons != ""
-        old, frame = frame[stale], frame[~stale]
-        if frame.empty:
-            raise ValueError(f"all {len(old)} matching rows are stale (their problem, method or reference has "
-                             "changed since); these commands compute them again: "
-                             + "; ".join(rerun_commands(old, db)))
+    with Store(db or DEFAULT_DB, readonly=True) as store:
+        frame, old, reasons = _rows(store, db, problems, methods)
         out_dir.mkdir(parents=True, exist_ok=True)
-        parts = [f"# {plain(title or 'gear-harness report: ' + name)}", ""]
-        parts += [f"{len(frame)} cells: {int((frame['status'] == 'ok').sum())} ok, "
-                  f"{int((frame['status'] != 'ok').sum())} not ok. Errors: see `harness/metrics.py` for the "
-                  "definitions (err_final and scd as in the IVP Test Set; err_traj on 101 equally spaced times).", ""]
-        if not old.empty:
-            parts += _stale_section(old, reasons[stale], db)
-        for problem, group in frame.groupby("problem", sort=True):
-            parts += _problem_section(problem, group, out_dir)
-        parts.append(_provenance_footer(frame, store))
-    path = out_dir / "report.md"
-    path.write_text("\n".join(parts) + "\n")
-    return path
+        with _Staged(out_dir) as staged:
+            parts = [f"# {plain(title or 'gear-harness report: ' + name)}", "", _headline(frame), ""]
+            if not old.empty:
+                parts += _stale_section(old, reasons, db)
+            for problem, group in frame.groupby("problem", sort=True):
+                parts += _problem_section(problem, group, staged)
+            parts.append(_provenance_footer(frame, store))
+            text = clean_text("\n".join(parts) + "\n")  # a last guard: every part is clean already
+            staged.write("report.md", lambda target: target.write_text(text, encoding="utf-8"))
+            staged.commit()  # the figures, then report.md
+    return out_dir / "report.md"
+
+
+def _rows(store: Store, db: str | Path | None, problems: Sequence[str] | None,
+          methods: Sequence[str] | None) -> tuple[pd.DataFrame, pd.DataFrame, pd.Series]:
+    """The store's rows for ``problems``/``methods``: ``(current, stale, why the stale ones are)``;
+    ``ValueError`` when there are none, or none current."""
+    frame = store.frame()
+    if frame.empty:
+        raise ValueError(f"the store {Path(db or DEFAULT_DB)} holds no results; run `gear-harness run` first")
+    if problems:
+        frame = frame[frame["problem"].isin([parse_spec(spec)[0] for spec in problems])]
+    if methods:
+        frame = frame[frame["method"].isin(methods)]
+    if frame.empty:
+        raise ValueError(f"no stored results for problems={problems!r}, methods={methods!r}")
+    reasons = stale_reasons(frame)
+    stale = reasons != ""
+    if stale.all():
+        raise ValueError(f"all {int(stale.sum())} matching rows are stale (their problem, method or reference "
+                         "has changed since); these commands compute them again: "
+                         + "; ".join(rerun_commands(frame[stale], db)))
+    return frame[~stale], frame[stale], reasons[stale]
+
+
+def _headline(frame: pd.DataFrame) -> str:
+    """How many cells the report shows, how many solved (and of those, how many without measured errors)."""
+    ok = int((frame["status"] == "ok").sum())
+    unmeasured = int((errors_not_measured(frame) != "").sum())
+    counts = f"{ok} ok" if not unmeasured else (
+        f"{ok - unmeasured} ok, {unmeasured} ok but errors not measured (see \"Errors not measured\")")
+    return (f"{len(frame)} cells: {counts}, {len(frame) - ok} not ok. Errors: see `harness/metrics.py` for the "
+            "definitions (err_final and scd as in the IVP Test Set; err_traj on 101 equally spaced times).")
 
 
 def _stale_section(old: pd.DataFrame, reasons: pd.Series, db: str | Path | None) -> list[str]:
@@ -316,7 +517,7 @@ def _stale_section(old: pd.DataFrame, reasons: pd.Series, db: str | Path | None)
              "they were computed (see `harness/fingerprint.py`). These commands compute them again, and the "
              "next report shows them (from Python, `harness.run` with the same problems, methods, tolerances "
              "and steps does the same):", ""]
-    parts += [f"    {command}" for command in rerun_commands(old, db)]
+    parts += [f"    {clean_text(command)}" for command in rerun_commands(old, db)]
     parts += [""] + [f"- {plain(r.problem)} / {plain(r.method)}: {r.rows} row{'s' if r.rows != 1 else ''}, "
                      f"changed: {plain(r.changed)}" for r in table.itertuples()]
     return parts + [""]
@@ -330,7 +531,10 @@ def _differing_params(group: pd.DataFrame) -> dict[str, str]:
     return {text: ", ".join(f"{k}={values.get(k)}" for k in varying) for text, values in sets.items()}
 
 
-def _problem_section(problem: str, group: pd.DataFrame, out_dir: Path) -> list[str]:
+def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged) -> list[str]:
+    """The markdown of one problem: per parameter set its description, work-precision figure (written to
+    ``staged``), summary table, the paper's table (the pendulum), warnings, rows whose errors were not
+    measured, and rows that are not ok."""
     first = group.iloc[0]
     parts = [f"## {plain(problem)}", ""]
     if isinstance(first.get("problem_citation"), str):
@@ -350,9 +554,7 @@ def _problem_section(problem: str, group: pd.DataFrame, out_dir: Path) -> list[s
         slug = problem  # a registry name: already safe in a file name, and unique
         if several:
             slug += "-" + hashlib.sha256(params.encode()).hexdigest()[:8]
-        figure = work_precision_figure(sub, problem, out_dir / f"wp-{slug}.png")
-        if figure is not None:
-            parts += [f"![work-precision diagram of {escape(problem)}]({figure.name})", ""]
+        parts += _figure(sub, problem, f"wp-{slug}.png", staged)
         parts += [summary_table(sub.sort_values(["method", "rtol", "h"], na_position="last")), ""]
         if problem == "pendulum" and "peak_angle_value" in sub:
             parts += [f"{level}# The paper's Table 1 beside our measurement", "",
@@ -365,6 +567,7 @@ def _problem_section(problem: str, group: pd.DataFrame, out_dir: Path) -> list[s
             for _, w in sub[sub["warnings"].notna()].iterrows():
                 parts.append(f"| {escape(w['method'])} | {escape(w['setting'])} | {escape(w['warnings'])} |")
             parts.append("")
+        parts += _unmeasured_part(sub, level)
         bad = sub[sub["status"] != "ok"]
         if not bad.empty:
             parts += [f"{level}# Not ok", "", "| method | setting | status | message |", "|---|---|---|---|"]
@@ -373,3 +576,28 @@ def _problem_section(problem: str, group: pd.DataFrame, out_dir: Path) -> list[s
                              f"{escape(b.get('message'))} |")
             parts.append("")
     return parts
+
+
+def _figure(sub: pd.DataFrame, problem: str, name: str, staged: _Staged) -> list[str]:
+    """The work-precision figure of ``sub`` written to ``staged`` as ``name``, and the markdown showing it
+    (nothing when it has no point to plot)."""
+    fig = _work_precision_plot(sub, problem)
+    if fig is None:
+        return []
+    with _closing(fig):
+        staged.write(name, lambda target: _save_png(fig, target))
+    return [f"![work-precision diagram of {escape(problem)}]({name})", ""]
+
+
+def _unmeasured_part(sub: pd.DataFrame, level: str) -> list[str]:
+    """The table of the rows that solved but whose errors were not measured, with why (nothing when none)."""
+    reasons = errors_not_measured(sub)
+    rows = sub[reasons != ""]
+    if rows.empty:
+        return []
+    parts = [f"{level}# Errors not measured", "",
+             "These cells solved, but their errors against the reference could not be measured:", "",
+             "| method | setting | reason |", "|---|---|---|"]
+    for index, row in rows.iterrows():
+        parts.append(f"| {escape(row['method'])} | {escape(row['setting'])} | {escape(reasons[index])} |")
+    return parts + [""]

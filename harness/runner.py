@@ -39,10 +39,18 @@ import numpy as np
 
 from . import metrics, references
 from .core import Counters, Method, Problem, Reference, Request, Setting, Solution, Status
-from .fingerprint import CurrentFingerprints, Fingerprints, changed, definition_hashes, reference_identity_of
+from .fingerprint import (
+    CurrentFingerprints,
+    Fingerprints,
+    changed,
+    definition_hashes,
+    reference_identity_of,
+    unbuilt_fingerprint,
+)
 from .instrument import CallCounter, CellTimeout, instrument
 from .interpolate import hermite_dense, locate_events
-from .registry import Unavailable, get_method, get_problem, parse_spec
+from .registry import Unavailable, distribution, get_method, get_problem, get_problem_factory, parse_spec
+from .text import clean_text
 
 #: seconds a killed child is given to go before it is killed for good
 KILL_GRACE = 5.0
@@ -157,14 +165,29 @@ class Matrix:
         """
         cells: dict[str, Cell] = {}
         for spec in self.problems:
+            params = tuple(sorted(resolved_params(spec).items()))
             name, _ = parse_spec(spec)
-            params = tuple(sorted(get_problem(spec).params.items()))
             for method_name in self.methods:
                 method = get_method(method_name)
                 for setting in settings_for(method, self.rtols, self.steps, self.atol):
                     cell = Cell(name, params, method_name, setting)
                     cells.setdefault(cell.key, cell)
         return list(cells.values())
+
+
+def resolved_params(spec: str) -> dict[str, Any]:
+    """The parameters of the problem ``spec`` as the problem resolves them (converted, defaults filled in).
+    A bad name or value raises (``UnknownNameError``, ``ValueError``); a factory that raises while it
+    builds valid parameters does not: its validated values stand in, and its cells become failure rows."""
+    name, given = parse_spec(spec)
+    factory = get_problem_factory(name)
+    if isinstance(factory, Unavailable):
+        raise RuntimeError(f"problem {name!r} is unavailable: {factory.reason}")
+    values = factory.values(**given)
+    try:
+        return dict(factory(**given).params)
+    except Exception:  # noqa: BLE001 - the cells' rows say why it cannot be built
+        return values
 
 
 def settings_for(method: Method | Unavailable, rtols, steps, atol) -> list[Setting]:
@@ -183,6 +206,17 @@ def settings_for(method: Method | Unavailable, rtols, steps, atol) -> list[Setti
 # One cell
 # ---------------------------------------------------------------------------------------------
 
+#: the longest message kept in a row (a plugin may return megabytes)
+MAX_MESSAGE = 2000
+
+
+def _short(message: object) -> str:
+    """A message as stored: clean text (:func:`harness.text.clean_text`), at most :data:`MAX_MESSAGE` characters."""
+    text = clean_text(message if isinstance(message, str) else str(message))
+    if len(text) > MAX_MESSAGE:
+        text = text[:MAX_MESSAGE] + f" … ({len(text) - MAX_MESSAGE} more characters)"
+    return text
+
 
 def _row_base(cell: Cell) -> dict[str, Any]:
     """The identity of a cell's row: what every row has, whatever happened to the cell."""
@@ -195,7 +229,17 @@ def _row_base(cell: Cell) -> dict[str, Any]:
         "rtol": cell.setting.rtol,
         "atol": cell.setting.atol,
         "h": cell.setting.h,
+        "method_distribution": _distribution("method", cell.method),
+        "problem_distribution": _distribution("problem", cell.problem),
     }
+
+
+def _distribution(kind: str, name: str) -> str | None:
+    """The plugin distribution and version that registered ``name`` (``None``: registered at run time)."""
+    try:
+        return distribution(kind, name)
+    except Exception:  # noqa: BLE001 - provenance is never a reason to lose a row
+        return None
 
 
 class _Alarm:
@@ -218,12 +262,20 @@ class _Alarm:
 
 
 _ALARM = _Alarm()
+#: the memory limit of this process (bytes), set in a cell's child process; 0 when none
+_MEMORY_LIMIT = 0
+
+
+def _memory_text(limit: int) -> str:
+    return f"{limit / 2**30:.3g} GiB"
 
 
 def _guarded_solve(method: Method, problem: Problem, counter: CallCounter, request: Request, limit: float) -> Solution:
-    """One solve that never raises: exceptions, time-outs and NaNs become a failed Solution."""
+    """One solve that never raises: exceptions, time-outs, NaNs and breaches of the method contract
+    (:func:`_contract_breach`) become a failed Solution."""
     use_alarm = threading.current_thread() is threading.main_thread()
     counter.reset(deadline=time.perf_counter() + limit)
+    y0_before = np.array(problem.y0, copy=True)
     _ALARM.fired = False
     try:
         if use_alarm:
@@ -237,41 +289,109 @@ def _guarded_solve(method: Method, problem: Problem, counter: CallCounter, reque
             return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
         where = traceback.extract_tb(cause.__traceback__)[-1] if cause.__traceback__ else None
         at = f" (at {os.path.basename(where.filename)}:{where.lineno})" if where else ""
+        if isinstance(cause, MemoryError) and _MEMORY_LIMIT:
+            return Solution.failure(Status.FAILED, f"memory limit of {_memory_text(_MEMORY_LIMIT)} reached: "
+                                                   f"MemoryError: {cause}{at}")
         return Solution.failure(Status.FAILED, f"{type(cause).__name__}: {cause}{at}")
     finally:
         if use_alarm:
             _ALARM.stop()
     if isinstance(counter.error, CellTimeout) or _ALARM.fired:
-        return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached", counters=solution.counters)
-    if isinstance(solution, Solution) and solution.status is Status.OK and solution.y_final is not None:
-        if not np.all(np.isfinite(solution.y_final)):
-            return dataclasses.replace(solution, status=Status.DIVERGED, message="non-finite state")
-    broken = _contract_breach(problem, request, solution)
+        counters = solution.counters if isinstance(solution, Solution) and isinstance(solution.counters, Counters) \
+            else Counters()
+        return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached", counters=counters)
+    if (isinstance(solution, Solution) and solution.status is Status.OK and solution.y_final is not None
+            and _non_finite(solution.y_final)):
+        return dataclasses.replace(solution, status=Status.DIVERGED, message="non-finite state")
+    if (isinstance(solution, Solution) and isinstance(solution.status, Status) and solution.status is not Status.OK
+            and counter.error is not None and isinstance(solution.message, str) and not solution.message.strip()):
+        # the backend swallowed the exception its right-hand side callback raised: that is the message
+        solution = dataclasses.replace(solution, message=f"{type(counter.error).__name__}: {counter.error}")
+    broken = _contract_breach(problem, request, solution, y0_before)
     if broken:
-        return Solution.failure(Status.FAILED, f"{method.name} broke its contract: {broken}",
-                                counters=solution.counters if isinstance(solution, Solution) else Counters())
-    if solution.status is not Status.OK and counter.error is not None and not solution.message:
-        return dataclasses.replace(solution, message=f"{type(counter.error).__name__}: {counter.error}")
+        counters = solution.counters if isinstance(solution, Solution) and isinstance(solution.counters, Counters) \
+            and not _counter_breach(solution.counters) else Counters()
+        return Solution.failure(Status.FAILED, f"{method.name} broke its contract: {broken}", counters=counters)
     return solution
 
 
-def _contract_breach(problem: Problem, request: Request, solution: Solution) -> str | None:
-    """What is wrong with the shape of a returned solution, or ``None`` (contract of harness.core.Method)."""
+def _non_finite(values: Any) -> bool:
+    try:
+        return not bool(np.all(np.isfinite(np.asarray(values, dtype=float))))
+    except (TypeError, ValueError):
+        return False  # not numbers: the contract check says so
+
+
+def _counter_breach(counters: Any) -> str | None:
+    """What is wrong with a solution's counters (each ``None`` or an integer ≥ 0), or ``None``."""
+    if not isinstance(counters, Counters):
+        return f"counters are a {type(counters).__name__}, not a harness.Counters"
+    for name, value in counters.as_dict().items():
+        if value is None:
+            continue
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            return f"counter {name}={value!r} is not an integer (a counter it cannot give is None)"
+        if value < 0:
+            return f"counter {name}={value!r} is negative"
+    return None
+
+
+def _contract_breach(problem: Problem, request: Request, solution: Solution, y0_before: np.ndarray) -> str | None:
+    """What is wrong with a returned solution, or ``None`` (the contract of :class:`harness.core.Method`)."""
     if not isinstance(solution, Solution):
         return f"solve() returned a {type(solution).__name__}, not a Solution"
     if not isinstance(solution.status, Status):
         return f"status {solution.status!r} is not a harness.Status"
+    if not (np.shape(problem.y0) == y0_before.shape and np.array_equal(problem.y0, y0_before, equal_nan=True)):
+        return "it wrote into problem.y0 (a method must not change the problem)"
+    if not isinstance(solution.message, str):
+        return f"message {solution.message!r} is not a str"
+    broken = _counter_breach(solution.counters)
+    if broken:
+        return broken
     if solution.status is not Status.OK:
+        if not solution.message.strip():
+            return f"status {solution.status} with an empty message (a failure must say why)"
         return None
     if solution.y_final is None or np.shape(solution.y_final) != (problem.n,):
         return f"y_final has shape {np.shape(solution.y_final)}, expected ({problem.n},)"
+    if not isinstance(solution.t_final, (int, float, np.floating, np.integer)) or isinstance(solution.t_final, bool):
+        return f"t_final={solution.t_final!r} is not a number"
     if not math.isclose(solution.t_final, problem.t_end, rel_tol=1e-12, abs_tol=1e-300):
         return f"status ok but t_final={solution.t_final!r} is not t_end={problem.t_end!r}"
     if request.t_eval is not None:
         expected = (len(request.t_eval), problem.n)
         if solution.y_eval is None or np.shape(solution.y_eval) != expected:
             return f"y_eval has shape {np.shape(solution.y_eval)}, expected {expected}"
+        try:
+            finite = bool(np.all(np.isfinite(np.asarray(solution.y_eval, dtype=float))))
+        except (TypeError, ValueError):
+            return "y_eval does not hold numbers"
+        if not finite and np.all(np.isfinite(solution.y_final)):
+            return "status ok but y_eval holds NaN or Inf (a method that diverged must say so)"
     return None
+
+
+def _limited(limit: float) -> references.Guard:
+    """A guard (:data:`harness.references.Guard`) that stops a reference solve after ``limit`` seconds."""
+
+    def guard(solve: Callable[[], Solution]) -> Solution:
+        use_alarm = threading.current_thread() is threading.main_thread()
+        _ALARM.fired = False
+        try:
+            if use_alarm:
+                _ALARM.start(limit)
+            solution = solve()
+        except CellTimeout:
+            return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+        finally:
+            if use_alarm:
+                _ALARM.stop()
+        if _ALARM.fired:
+            return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+        return solution
+
+    return guard
 
 
 def _events_without_method(problem: Problem, solution: Solution, grid: np.ndarray) -> tuple[Solution, str]:
@@ -307,7 +427,7 @@ def _timings(method: Method, problem: Problem, counter: CallCounter, request: Re
             if gc_was_enabled:
                 gc.enable()
             if solution.status is not Status.OK:
-                return {"timing_message": f"a timing run ended with {solution.status}: {solution.message}"}
+                return {"timing_message": _short(f"a timing run ended with {solution.status}: {solution.message}")}
             walls.append(w1 - w0)
             cpus.append(c1 - c0)
     finally:
@@ -324,25 +444,48 @@ def _timings(method: Method, problem: Problem, counter: CallCounter, request: Re
     }
 
 
-def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
-    """Run one cell in this process and return its row (never raises for a method's failure)."""
+@dataclass(frozen=True)
+class ReferenceFailure:
+    """Why a problem's computed reference could not be made (``status``: ``failed`` or ``timeout``)."""
+
+    status: str
+    message: str
+
+
+def problem_key(problem: str, params: Iterable[tuple[str, Any]] | dict) -> str:
+    """The identity of a problem with its parameters (the key of :func:`prepare_references`' failures)."""
+    return json.dumps([problem, dict(params)], sort_keys=True, default=str)
+
+
+def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailure | None = None) -> dict[str, Any]:
+    """Run one cell in this process and return its row (never raises for a method's or a problem's failure).
+
+    ``reference_failure``: the reference of the cell's problem could not be computed (by
+    :func:`prepare_references`): the cell is solved and timed, its errors are not measured, and the row
+    says why (``reference_status``, ``reference_message``)."""
     row = _row_base(cell)
     try:
-        problem = get_problem(cell.problem, **dict(cell.params))
         method = get_method(cell.method)
     except Exception as exc:  # noqa: BLE001
-        return {**row, "status": str(Status.FAILED), "message": f"{type(exc).__name__}: {exc}"}
+        return {**row, "status": str(Status.FAILED), "message": _short(f"{type(exc).__name__}: {exc}")}
+    if not isinstance(method, Unavailable):
+        row.update(method_hash=method.fingerprint, method_description=_short(method.description))
+    try:
+        problem = get_problem(cell.problem, **dict(cell.params))
+    except Exception as exc:  # noqa: BLE001 - a factory that raises costs its own rows only
+        return {**row, "problem_hash": unbuilt_fingerprint(cell.problem, cell.params), "status": str(Status.FAILED),
+                "message": _short(f"problem {cell.problem!r} could not be built: {type(exc).__name__}: {exc}")}
     row["params"] = json.dumps(dict(problem.params), sort_keys=True, default=str)
-    row.update(problem_hash=problem.fingerprint, problem_description=problem.description,
-               problem_citation=problem.citation)
+    row.update(problem_hash=problem.fingerprint, problem_description=_short(problem.description),
+               problem_citation=_short(problem.citation))
 
     def ended(status: Status, message: str) -> dict[str, Any]:
         """The row of a cell that does not solve; its reference is never computed for it."""
-        return {**row, "reference_hash": reference_identity_of(problem), "status": str(status), "message": message}
+        return {**row, "reference_hash": reference_identity_of(problem), "status": str(status),
+                "message": _short(message)}
 
     if isinstance(method, Unavailable):
         return ended(Status.UNAVAILABLE, method.reason)
-    row.update(method_hash=method.fingerprint, method_description=method.description)
     reason = method.availability()
     if reason:
         return ended(Status.UNAVAILABLE, reason)
@@ -350,14 +493,26 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     if reason:
         return ended(Status.UNSUPPORTED, reason)
     setting = cell.setting
-    if setting.h is not None and not setting.h <= problem.t_end - problem.t0:
-        return ended(Status.FAILED, f"h={setting.h:g} is longer than the span {problem.t_end - problem.t0:g}")
+    span = problem.t_end - problem.t0
+    if setting.h is not None:
+        if not (setting.h > 0 and setting.h <= span):
+            return ended(Status.FAILED, f"h={setting.h:g} is not allowed: 0 < h ≤ the span {span:g}")
+        if span / setting.h > options.max_steps:
+            return ended(Status.FAILED, f"h={setting.h:g} needs {span / setting.h:.3g} steps over the span {span:g}, "
+                                        f"more than max_steps={options.max_steps}; allowed: h ≥ "
+                                        f"{span / options.max_steps:.3g}")
     # only a cell that will solve resolves its reference (a computed one may take long the first time)
-    try:
-        reference: Reference | None | Exception = references.resolve(problem)
-    except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
-        reference = exc
+    reference: Reference | None | ReferenceFailure
+    if reference_failure is not None:
+        reference = reference_failure
+    else:
+        try:
+            reference = references.resolve(problem, guard=_limited(options.time_limit))
+        except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
+            reference = ReferenceFailure(str(Status.FAILED), f"{type(exc).__name__}: {exc}")
     row["reference_hash"] = reference_identity_of(problem)  # after resolve: the cache holds the data now
+    if isinstance(reference, ReferenceFailure):
+        row.update(reference_status=reference.status, reference_message=_short(reference.message))
     atol = setting.atol if setting.atol is not None or setting.rtol is None else problem.suggested_atol(setting.rtol)
     row["atol_used"] = json.dumps(np.asarray(atol).tolist()) if atol is not None else None
     counter = CallCounter()
@@ -373,16 +528,16 @@ def run_cell(cell: Cell, options: RunOptions) -> dict[str, Any]:
     row["wall_accuracy"] = time.perf_counter() - w0
     if caught:
         texts = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
-        row["warnings"] = "; ".join(texts[:MAX_WARNINGS]) + (f" (+{len(texts) - MAX_WARNINGS} more)"
-                                                               if len(texts) > MAX_WARNINGS else "")
+        row["warnings"] = _short("; ".join(texts[:MAX_WARNINGS]) + (f" (+{len(texts) - MAX_WARNINGS} more)"
+                                                                      if len(texts) > MAX_WARNINGS else ""))
     row.update(_counters(solution, counter))
-    row.update(status=str(solution.status), message=solution.message, t_final=solution.t_final)
+    row.update(status=str(solution.status), message=_short(solution.message), t_final=float(solution.t_final))
     try:  # a failure from here on is the harness's or the reference's, not the method's: keep the row
-        if isinstance(reference, Exception):
-            raise reference
+        if isinstance(reference, ReferenceFailure):
+            raise references.ReferenceUnavailable(f"the reference could not be computed: {reference.message}")
         row.update(_accuracy(problem, reference, method, solution, grid, setting, atol))
     except Exception as exc:  # noqa: BLE001
-        row["metrics_message"] = f"metrics not computed: {type(exc).__name__}: {exc}"
+        row["metrics_message"] = _short(f"metrics not computed: {type(exc).__name__}: {exc}")
     if solution.status is Status.OK:
         timing_request = Request(rtol=setting.rtol, atol=atol, h=setting.h, max_steps=options.max_steps)
         # timed on the problem itself: the counting wrapper's overhead would favour methods with few calls
@@ -398,7 +553,7 @@ def _accuracy(problem: Problem, reference: Reference | None, method: Method, sol
     """The metrics of an accuracy run, with where the reference and the quantities of interest come from."""
     out: dict[str, Any] = {}
     if reference is not None:
-        out.update(ref_kind=reference.kind, ref_error=reference.error, ref_source=reference.source)
+        out.update(ref_kind=reference.kind, ref_error=reference.error, ref_source=_short(reference.source))
     if problem.qoi:
         if method.capabilities.events:
             out["qoi_source"] = "method"
@@ -423,15 +578,53 @@ def _counters(solution: Solution, counter: CallCounter) -> dict[str, Any]:
 # Isolation and dispatch
 # ---------------------------------------------------------------------------------------------
 
+#: signals that end a process from outside (a user's kill, the OOM killer, an interrupt, a hang-up): a
+#: cell ended by one of them is *interrupted* and runs again on resume; any other signal is a crash
+EXTERNAL_SIGNALS = frozenset({signal.SIGKILL, signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT})
 
-def _child(conn, cell: Cell, options: RunOptions) -> None:
-    _die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+def _signal_name(number: int) -> str:
     try:
-        row = run_cell(cell, options)
-    except BaseException as exc:  # noqa: BLE001
-        row = {**_row_base(cell), "status": str(Status.FAILED), "message": f"{type(exc).__name__}: {exc}"}
-    conn.send(json.dumps(row, default=_jsonable))
+        return signal.Signals(number).name
+    except ValueError:
+        return f"signal {number}"
+
+
+def _enter_child(options: RunOptions) -> None:
+    """What a cell's (or a reference's) child process does first: die with the parent, lead its own
+    process group (so that processes a plugin starts are ended with the cell), take the memory limit, and
+    let an interrupt end it."""
+    global _MEMORY_LIMIT
+    _die_with_parent()
+    try:
+        os.setpgid(0, 0)
+    except OSError:
+        pass
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    limit = options.memory_limit or 0
+    if limit:
+        import resource
+
+        try:
+            soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+            ceiling = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
+            resource.setrlimit(resource.RLIMIT_AS, (ceiling, hard))
+            _MEMORY_LIMIT = ceiling
+        except (ValueError, OSError):
+            pass
+
+
+def _child(conn, cell: Cell, options: RunOptions, reference_failure: ReferenceFailure | None) -> None:
+    _enter_child(options)
+    try:
+        row = run_cell(cell, options, reference_failure)
+    except BaseException as exc:  # noqa: BLE001 - SystemExit, KeyboardInterrupt … raised by a plugin
+        row = _fallback_row(cell, Status.FAILED, f"{type(exc).__name__} raised in the cell: {exc}")
+    try:
+        text = json.dumps(row, default=_jsonable)
+    except Exception as exc:  # noqa: BLE001 - a value that cannot be stored
+        text = json.dumps(_fallback_row(cell, Status.FAILED, f"the cell's row cannot be stored: {exc}"))
+    conn.send(text)
     conn.close()
 
 
@@ -444,11 +637,15 @@ def _jsonable(value: Any) -> Any:
 
 
 def _fallback_row(cell: Cell, status: Status, message: str) -> dict[str, Any]:
-    """The row of a cell whose process died or was killed, with its fingerprints, so that a resumed run
-    sees it as finished (not stale) and does not run it again. (The reference is read from the cache,
-    where :func:`run_matrix` put it before the cells ran.)"""
-    current = definition_hashes(cell.problem, cell.params, cell.method)
-    return {**_row_base(cell), "status": str(status), "message": message, "problem_hash": current.problem,
+    """The row of a cell that gave no row of its own (its process died or was killed, or the executor
+    failed), with its fingerprints, so that a resumed run judges it like any other row: finished and
+    current, unless its status is one that is retried (see :data:`harness.store.RETRY_STATUSES`). The
+    reference is read from the cache, never computed here."""
+    try:
+        current = definition_hashes(cell.problem, cell.params, cell.method)
+    except Exception:  # noqa: BLE001
+        current = Fingerprints(None, None, None)
+    return {**_row_base(cell), "status": str(status), "message": _short(message), "problem_hash": current.problem,
             "method_hash": current.method, "reference_hash": current.reference}
 
 
@@ -467,40 +664,82 @@ def _die_with_parent() -> None:
         pass
 
 
-def run_cell_isolated(cell: Cell, options: RunOptions) -> dict[str, Any]:
-    """Run one cell in a forked child process; a crash or a hang past the hard limit becomes a row."""
+def _kill_group(process) -> None:
+    """Kill ``process`` and every process of its group (what a plugin started)."""
+    if process.pid is None:
+        return
+    try:
+        os.killpg(process.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError, OSError):
+        pass
+    if process.is_alive():
+        process.kill()
+
+
+def _in_child(target: Callable, args: tuple, hard_limit: float) -> tuple[str, Any]:
+    """Run ``target(conn, *args)`` in a forked child that sends one message on ``conn``. Returns
+    ``("result", message)``, ``("timeout", None)`` when nothing came within ``hard_limit`` seconds (the child
+    is killed), or ``("died", exit code)``. The child's process group is killed when it ends."""
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
-    process = ctx.Process(target=_child, args=(child, cell, options), daemon=True)
+    process = ctx.Process(target=target, args=(child, *args), daemon=True)
     process.start()
+    try:
+        os.setpgid(process.pid, process.pid)  # also done in the child: whichever runs first
+    except OSError:
+        pass
     with _LIVE_LOCK:
         _LIVE.add(process)
     child.close()
     try:
-        if parent.poll(options.hard_limit):
+        if parent.poll(hard_limit):
             try:
-                return json.loads(parent.recv())
+                return "result", parent.recv()
             except EOFError:
                 pass
         else:
-            process.kill()
-            return _fallback_row(cell, Status.TIMEOUT, f"killed after {options.hard_limit:g} s (hard limit)")
+            return "timeout", None
         process.join(KILL_GRACE)
-        return _fallback_row(cell, Status.FAILED, f"the cell's process died (exit code {process.exitcode})")
+        return "died", process.exitcode
     finally:
         parent.close()
-        if process.is_alive():
-            process.kill()
+        _kill_group(process)
         process.join(KILL_GRACE)
         with _LIVE_LOCK:
             _LIVE.discard(process)
 
 
+def _death_row(cell: Cell, exitcode: int | None, options: RunOptions) -> dict[str, Any]:
+    """The row of a cell whose process ended without giving a row: killed from outside (interrupted, run
+    again on resume), crashed on a signal, or exited."""
+    if exitcode is not None and exitcode < 0:
+        name = _signal_name(-exitcode)
+        if -exitcode in EXTERNAL_SIGNALS:
+            return _fallback_row(cell, Status.INTERRUPTED,
+                                 f"interrupted: the cell's process was killed by {name} from outside the harness "
+                                 "(a kill, the OOM killer, an interrupt); a resumed run runs it again")
+        note = ""
+        if options.memory_limit and -exitcode in (signal.SIGABRT, signal.SIGSEGV, signal.SIGBUS):
+            note = f" (with a memory limit of {_memory_text(options.memory_limit)}, a failed allocation can do this)"
+        return _fallback_row(cell, Status.FAILED, f"the cell's process crashed with {name}{note}")
+    return _fallback_row(cell, Status.FAILED, f"the cell's process died (exit code {exitcode}) without giving a result")
+
+
+def run_cell_isolated(cell: Cell, options: RunOptions,
+                      reference_failure: ReferenceFailure | None = None) -> dict[str, Any]:
+    """Run one cell in a forked child process; a crash, a kill or a hang past the hard limit becomes a row."""
+    kind, payload = _in_child(_child, (cell, options, reference_failure), options.hard_limit)
+    if kind == "result":
+        return json.loads(payload)
+    if kind == "timeout":
+        return _fallback_row(cell, Status.TIMEOUT, f"killed after {options.hard_limit:g} s (hard limit)")
+    return _death_row(cell, payload, options)
+
+
 def _kill_live_children() -> None:
     with _LIVE_LOCK:
         for process in list(_LIVE):
-            if process.is_alive():
-                process.kill()
+            _kill_group(process)
 
 
 class SerialExecutor(Executor):
@@ -517,6 +756,14 @@ class SerialExecutor(Executor):
         return future
 
 
+def with_memory_limit(options: RunOptions, jobs: int) -> RunOptions:
+    """``options`` with its memory limit resolved: :func:`default_memory_limit` for ``jobs`` cells when it is
+    ``None``; ``0`` (none) when the machine's memory is unknown."""
+    if options.memory_limit is not None:
+        return options
+    return dataclasses.replace(options, memory_limit=default_memory_limit(jobs) or 0)
+
+
 def execute(
     cells: Iterable[Cell],
     options: RunOptions,
@@ -524,17 +771,24 @@ def execute(
     jobs: int = 1,
     executor: Executor | None = None,
     progress: bool = True,
+    claim: Callable[[Cell], bool] | None = None,
+    reference_failures: dict[str, ReferenceFailure] | None = None,
 ) -> None:
     """Run ``cells`` and hand each finished row to ``on_row`` as soon as it is done.
 
     At most ``jobs`` cells are in flight at once; ``executor`` defaults to :class:`SerialExecutor` for
-    one job and a thread pool (each thread waiting on its cell's child process) for more.
+    one job and a thread pool (each thread waiting on its cell's child process) for more. ``claim(cell)``,
+    when given, is asked just before a cell starts; a cell it refuses (another run holds it, or has
+    finished it) is skipped. ``reference_failures``: :func:`prepare_references`' failures, by
+    :func:`problem_key`.
     """
     from tqdm import tqdm
 
     cells = list(cells)
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
+    options = with_memory_limit(options, jobs)
+    failures = reference_failures or {}
     own = executor is None
     executor = executor or (SerialExecutor() if jobs == 1 else ThreadPoolExecutor(max_workers=jobs))
     work = run_cell_isolated if options.isolate else run_cell
@@ -545,15 +799,21 @@ def execute(
         while queue or pending:
             while queue and len(pending) < jobs:
                 cell = queue.pop()
+                if claim is not None and not claim(cell):
+                    bar.update()
+                    continue
                 bar.set_postfix_str(f"{cell.problem} {cell.method} {cell.setting.label}", refresh=False)
-                pending[executor.submit(work, cell, options)] = cell
+                failure = failures.get(problem_key(cell.problem, cell.params))
+                pending[executor.submit(work, cell, options, failure)] = cell
+            if not pending:
+                break
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
                 cell = pending.pop(future)
                 try:
                     row = future.result()
                 except Exception as exc:  # noqa: BLE001 - an executor failure is still a row
-                    row = {**_row_base(cell), "status": str(Status.FAILED), "message": f"{type(exc).__name__}: {exc}"}
+                    row = _fallback_row(cell, Status.FAILED, f"the executor failed: {type(exc).__name__}: {exc}")
                 on_row(row)
                 bar.update()
     finally:
@@ -564,6 +824,70 @@ def execute(
             _kill_live_children()  # interrupted: the cells in flight are lost, their processes go too
         if own:
             executor.shutdown(wait=False, cancel_futures=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# References, computed once per run before the cells, each in its own process
+# ---------------------------------------------------------------------------------------------
+
+
+def _reference_child(conn, problem: str, params: tuple, options: RunOptions) -> None:
+    _enter_child(options)
+    try:
+        built = get_problem(problem, **dict(params))
+        references.resolve(built, guard=_limited(options.time_limit))
+        message = ("ok", "")
+    except BaseException as exc:  # noqa: BLE001 - whatever a reference does, the run goes on
+        message = ("failed", _short(f"{type(exc).__name__}: {exc}"))
+    conn.send(message)
+    conn.close()
+
+
+def _reference_hard_limit(problem: Problem, options: RunOptions) -> float:
+    """Seconds a reference's process may take: ``time_limit`` per solver it lists, and a margin."""
+    solvers = getattr(problem.reference, "solvers", ()) or ((None, None),)
+    return min(MAX_WAIT, options.time_limit * len(solvers) + 30.0)
+
+
+def prepare_references(cells: Iterable[Cell], options: RunOptions) -> dict[str, ReferenceFailure]:
+    """Compute (and cache) the computed reference of each problem of ``cells`` not yet in the cache, each in
+    its own child process under the cells' limits (``time_limit`` per solve, the memory limit), so that a
+    reference that crashes, hangs or fails costs only the errors of its cells. Returns the failures by
+    :func:`problem_key`; the cells of those problems are still solved and timed."""
+    failures: dict[str, ReferenceFailure] = {}
+    seen: set[str] = set()
+    options = with_memory_limit(options, 1)
+    for cell in cells:
+        key = problem_key(cell.problem, cell.params)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            problem = get_problem(cell.problem, **dict(cell.params))
+            if references.is_cached(problem):
+                continue
+        except Exception:  # noqa: BLE001 - the cells' own rows say why the problem cannot be built
+            continue
+        if not options.isolate:
+            try:
+                references.resolve(problem, guard=_limited(options.time_limit))
+            except Exception as exc:  # noqa: BLE001
+                failures[key] = ReferenceFailure(str(Status.FAILED), _short(f"{type(exc).__name__}: {exc}"))
+            continue
+        limit = _reference_hard_limit(problem, options)
+        kind, payload = _in_child(_reference_child, (cell.problem, cell.params, options), limit)
+        if kind == "result":
+            status, message = payload
+            if status != "ok":
+                failures[key] = ReferenceFailure(str(Status.FAILED), message)
+        elif kind == "timeout":
+            failures[key] = ReferenceFailure(str(Status.TIMEOUT), f"the reference's process was killed after "
+                                                                  f"{limit:g} s (hard limit)")
+        else:
+            how = (f"was killed by {_signal_name(-payload)}" if payload is not None and payload < 0
+                   else f"exited with code {payload}")
+            failures[key] = ReferenceFailure(str(Status.FAILED), f"the reference's process {how} before it finished")
+    return failures
 
 
 # ---------------------------------------------------------------------------------------------
@@ -583,24 +907,40 @@ def run_matrix(
     """Run every cell of ``matrix`` not yet finished in the store at ``db`` and return the DataFrame of
     all the matrix's rows (old and new). Each row is committed as its cell ends; ``force`` reruns
     finished cells. A finished cell that is stale (its problem, method or reference changed since, see
-    :mod:`harness.fingerprint`) is rerun."""
+    :mod:`harness.fingerprint`) is rerun, and so is one whose status is retried (unavailable, interrupted).
+
+    Computed references missing from the cache are computed first, each in its own process
+    (:func:`prepare_references`). Each cell is claimed in the store just before it starts
+    (:meth:`harness.store.Store.claim`): a concurrent run on the same database skips the cells this one
+    holds or has finished, and takes over those whose owner died."""
     from .provenance import provenance
     from .store import DEFAULT_DB, RETRY_STATUSES, Store
 
     cells = matrix.cells()
-    # each problem's computed reference is computed and cached here, once, before its cells run (in
-    # parallel, perhaps): a reference is part of what makes a stored row current
-    fingerprints = CurrentFingerprints(compute_reference=True)
-    current = {cell.key: fingerprints(cell.problem, cell.params, cell.method) for cell in cells}
     with Store(db or DEFAULT_DB) as store:
+        failures = prepare_references(cells, options)
+        # after the references: a reference is part of what makes a stored row current (read from the cache)
+        fingerprints = CurrentFingerprints()
+        current = {cell.key: fingerprints(cell.problem, cell.params, cell.method) for cell in cells}
         done = store.finished()
         todo = []
         for cell in cells:
             stored = done.get(cell.key)
             if force or stored is None or stored[1] in RETRY_STATUSES or _is_stale(stored[0], current[cell.key]):
                 todo.append(cell)
+        since = store.last_run_id()
         run_id = store.start_run(provenance())
-        execute(todo, options, lambda row: store.put(row, run_id), jobs=jobs, executor=executor, progress=progress)
+        try:
+            execute(todo, options, lambda row: store.put(row, run_id), jobs=jobs, executor=executor,
+                    progress=progress, claim=lambda cell: store.claim(cell.key, run_id, since),
+                    reference_failures=failures)
+        except BaseException:
+            try:  # a claim left behind is taken over later anyway: never mask the first error
+                store.release(run_id)
+            except Exception:  # noqa: BLE001
+                pass
+            raise
+        store.release(run_id)
         return store.frame(keys=[c.key for c in cells])
 
 

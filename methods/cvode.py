@@ -435,7 +435,8 @@ class CVODE(Method):
         roots_t = np.atleast_1d(np.asarray(out.roots.t if out.roots.t is not None else [], dtype=float))
         roots_y = np.asarray(out.roots.y if out.roots.y is not None else [], dtype=float).reshape(-1, problem.n)
         # a root belongs to the event functions closest to zero there (CVODE reports it once for all)
-        g_abs = np.array([[abs(e.fun(t, y)) for e in request.events] for t, y in zip(roots_t, roots_y)])
+        g_abs = np.array([[abs(e.fun(t, y)) for e in request.events] for t, y in zip(roots_t, roots_y)],
+                         dtype=float).reshape(len(roots_t), len(request.events))  # (0, k) when no root was found
         owners = g_abs <= ROOT_OWNER_FACTOR * g_abs.min(axis=1, initial=np.inf, keepdims=True) + 1e-300
         t_events, y_events = [], []
         for index, event in enumerate(request.events):

@@ -30,6 +30,7 @@ import scipy.sparse as sp
 
 from harness.core import Parameter, Problem, ProblemFactory
 from harness.references import ComputedReferenceSpec
+from harness.validate import bounded
 
 BRUSS_A = 1.0  # u' = A + u² v − (B + 1) u, v' = B u − u² v in the usual Brusselator notation
 BRUSS_B = 3.4
@@ -94,12 +95,56 @@ def _reference(N: int) -> tuple[ComputedReferenceSpec | None, str]:
                   "take many minutes")
 
 
+#: what the problem and one sparse solve take per grid point: the problem itself (grids, initial values, the
+#: sparse Laplacian, Jacobian and pattern) about 1 KB, and a solve's history and output far more: SciPy's BDF
+#: and the Gear BDF at rtol 1e-6 on [0, 11.5] peaked at 78 KiB per grid point at N = 64 (80 KiB with margin)
+SOLVE_BYTES_PER_POINT = 80 * 1024
+#: the sparse LU factors of I - γJ (SuperLU with COLAMD ordering): nonzeros per unknown, 203 at N = 64, 262 at
+#: N = 128 and 365 at N = 256, growing about like n^0.25; SuperLU took 23 B per nonzero with its working space
+#: at N = 256 (24 with margin); a real and a complex factorization (Radau IIA) may be held at once
+LU_FILL_AT_64 = 205
+LU_FILL_GROWTH = 0.25
+LU_BYTES_PER_NONZERO = 24
+LU_FACTORIZATIONS = 2
+#: the largest N accepted anywhere (n = 8.4 million unknowns), also when the machine's memory is unknown
+N_MAX = 2048
+
+
+def memory_estimate(N: int) -> int:
+    """Bytes the N × N problem and one sparse solve of it take, about (see :data:`SOLVE_BYTES_PER_POINT`)."""
+    n = 2 * N * N
+    fill = LU_FILL_AT_64 * max(1.0, n / (2 * 64 * 64)) ** LU_FILL_GROWTH
+    return int(SOLVE_BYTES_PER_POINT * N * N + LU_FACTORIZATIONS * LU_BYTES_PER_NONZERO * fill * n)
+
+
+def largest_n(memory: int | None) -> int:
+    """The largest N whose :func:`memory_estimate` fits in ``memory`` bytes (``None``: unknown, :data:`N_MAX`)."""
+    if memory is None:
+        return N_MAX
+    low, high = N_MIN - 1, N_MAX
+    while low < high:
+        mid = (low + high + 1) // 2
+        if memory_estimate(mid) <= memory:
+            low = mid
+        else:
+            high = mid - 1
+    return low
+
+
 def _check_n(value: int) -> str | None:
-    return None if value >= N_MIN else f"must be >= {N_MIN} (N x N grid points)"
+    from harness.runner import physical_memory
 
-
-def _positive(value: float) -> str | None:
-    return None if value > 0 else "must be > 0"
+    memory = physical_memory()
+    most = largest_n(memory)
+    allowed = f"allowed here: {N_MIN} ≤ N ≤ {most}"
+    if value < N_MIN:
+        return f"must be >= {N_MIN} (N x N grid points); {allowed}"
+    if value > most:
+        if memory is None or memory_estimate(value) <= memory:
+            return f"is too large; {allowed} (N x N grid points, n = 2 N^2 unknowns)"
+        return (f"is too large for this machine: the problem and a sparse solve need about "
+                f"{memory_estimate(value) / 2**30:.3g} GiB, and it has {memory / 2**30:.3g} GiB; {allowed}")
+    return None
 
 
 def build(N: int, t_end: float, alpha: float) -> Problem:
@@ -173,9 +218,11 @@ brusselator_2d = ProblemFactory(
             T_END_HW,
             float,
             "end of the span [0, t_end] (Hairer & Wanner: 11.5; the source starts at 1.1)",
-            check=_positive,
+            check=bounded("t_end", 1e-6, 1e3, why="Hairer & Wanner: 11.5"),
         ),
-        Parameter("alpha", ALPHA_HW, float, "diffusion coefficient (Hairer & Wanner: 0.1)", check=_positive),
+        Parameter("alpha", ALPHA_HW, float, "diffusion coefficient (Hairer & Wanner: 0.1)",
+                  check=bounded("alpha", 0.0, 100.0, low_open=True,
+                                why="Hairer & Wanner take 0.1, SciMLBenchmarks 10")),
     ),
     summary="2-D Brusselator reaction-diffusion, periodic N x N grid (Hairer & Wanner II, sec. IV.10)",
     quick_params={"N": 8},  # the conformance kit's member: its reference takes seconds, N = 64's about a minute

@@ -75,6 +75,7 @@ import numpy as np
 
 from harness.core import Event, Parameter, Problem, ProblemFactory, SecondOrderForm
 from harness.references import ComputedReferenceSpec
+from harness.validate import bounded
 
 #: the number of mesh-stiffness harmonics in eq. 9
 PAPER_HARMONICS = 5
@@ -528,28 +529,41 @@ def build(
     )
 
 
-def _positive(value: float) -> str | None:
-    return None if value > 0 else "must be > 0"
-
-
-def _non_negative(value: float) -> str | None:
-    return None if value >= 0 else "must be ≥ 0"
+#: the most cycles of the problem's fastest term (the natural frequency 1, the top stiffness harmonic
+#: harmonics × Ω, or Ω_T) a span may hold: at 2000 (the worst case, Ω = 0.05 undamped) SciPy's RK45 at rtol
+#: 1e-10 takes 2.2e5 steps and the reference (DOP853 at 1e-13) 8e4 steps, about ten seconds each, well inside
+#: RunOptions.max_steps
+MAX_CYCLES = 2000
+#: the range of Ω: from a quasi-static mesh (0.05: the response follows the load) to a mesh frequency a
+#: hundred times the natural one; the literature's sweeps (Kahraman & Singh) lie well inside
+OMEGA_RANGE = (0.05, 100.0)
+#: |x0|, |v0|, |F_m| at most a few half backlashes: the poly7 fit covers |x| ≤ 3 by default, and beyond it the
+#: degree-7 term makes the oscillation ever faster
+STATE_LIMIT = 3.0
+TWO_PI = 2.0 * math.pi
 
 
 def _single_double_contact(value: float) -> str | None:
     return None if 1.0 <= value <= 2.0 else "must be in [1, 2] (one or two tooth pairs in contact)"
 
 
-def _at_least_one(value: float) -> str | None:
-    return None if value >= 1.0 else "must be ≥ 1 (two pairs in contact are at least as stiff as one)"
-
-
-def _covers_kinks(value: float) -> str | None:
-    return None if value > 1.0 else "must be > 1 so that the fit interval contains the kinks x = ±1"
-
-
-def _fine_enough(value: float) -> str | None:
-    return None if 0.0 < value <= 0.5 else "must be in (0, 0.5] (a grid of at least 5 points on [-1, 1])"
+def _feasible_span(values: dict) -> str | None:
+    """The factory's check: the settling and measured mesh periods at Ω hold at most :data:`MAX_CYCLES`
+    cycles of the fastest term."""
+    omega, settle, periods = values["Omega"], values["settle_periods"], values["periods"]
+    harmonics = values["harmonics"]
+    terms = {"the natural frequency 1": 1.0,
+             f"the top stiffness harmonic, harmonics={harmonics} × Omega": omega * max(1, harmonics),
+             f"OmegaT={values['OmegaT']!r}": values["OmegaT"]}
+    fastest_name, fastest = max(terms.items(), key=lambda item: item[1])
+    cycles = (settle + periods) * fastest / omega
+    if cycles <= MAX_CYCLES:
+        return None
+    most = max(1, math.floor(MAX_CYCLES * omega / fastest))
+    return (f"settle_periods={settle} + periods={periods} mesh periods at Omega={omega!r} span "
+            f"{(settle + periods) * TWO_PI / omega:.4g} time units, {cycles:.0f} cycles of the fastest term "
+            f"({fastest_name}), more than a solve can take; allowed: at most {MAX_CYCLES} cycles, here "
+            f"settle_periods + periods ≤ {most} (or a larger Omega, or fewer harmonics)")
 
 
 gear_pair = ProblemFactory(
@@ -562,32 +576,49 @@ gear_pair = ProblemFactory(
                   "backlash=exact: give the kinks x = ±1 as switches, where the reference restarts (not with poly7)"),
         Parameter("Omega", PAPER.Omega, float,
                   "mesh frequency over natural frequency, Ω = Ω_e = Ω_eh (default: the paper's example)",
-                  check=_positive),
-        Parameter("zeta", ZETA_LITERATURE, float, "damping ratio ζ", check=_non_negative),
-        Parameter("Fm", FM_LITERATURE, float, "mean load F_m = F / (k_m b)"),
-        Parameter("Fah", PAPER.Fah, float, "transmission-error amplitude F_ah = ẽ / b (default: the paper's example)"),
-        Parameter("FaT", 0.0, float, "external load fluctuation F_aT"),
+                  check=bounded("Omega", *OMEGA_RANGE, why="from a quasi-static mesh to 100 times the natural "
+                                "frequency")),
+        Parameter("zeta", ZETA_LITERATURE, float, "damping ratio ζ",
+                  check=bounded("zeta", 0.0, 10.0, why="undamped to heavily overdamped")),
+        Parameter("Fm", FM_LITERATURE, float, "mean load F_m = F / (k_m b)",
+                  check=bounded("Fm", -STATE_LIMIT, STATE_LIMIT, why="a static deflection of a few half backlashes")),
+        Parameter("Fah", PAPER.Fah, float, "transmission-error amplitude F_ah = ẽ / b (default: the paper's example)",
+                  check=bounded("Fah", 0.0, 1.0, why="an amplitude, at most the half backlash")),
+        Parameter("FaT", 0.0, float, "external load fluctuation F_aT",
+                  check=bounded("FaT", 0.0, STATE_LIMIT, why="an amplitude of a few half backlashes")),
         Parameter("OmegaT", PAPER.Omega / PAPER_TEETH, float,
                   "frequency Ω_eT of the external load (default: the pinion's shaft frequency Ω / 50)",
-                  check=_non_negative),
-        Parameter("phiT", 0.0, float, "phase φ_T of the external load, rad"),
-        Parameter("phih", 0.0, float, "phase φ_h of the transmission error, rad"),
+                  check=bounded("OmegaT", 0.0, OMEGA_RANGE[1], why="at most 100 times the natural frequency")),
+        Parameter("phiT", 0.0, float, "phase φ_T of the external load, rad",
+                  check=bounded("phiT", -TWO_PI, TWO_PI, labels=("-2π", "2π"),
+                                why="a phase in rad; add or subtract 2π")),
+        Parameter("phih", 0.0, float, "phase φ_h of the transmission error, rad",
+                  check=bounded("phih", -TWO_PI, TWO_PI, labels=("-2π", "2π"),
+                                why="a phase in rad; add or subtract 2π")),
         Parameter("contact_ratio", PAPER.contact_ratio, float,
                   "contact ratio ε of the rectangular stiffness wave (default: the paper's example)",
                   check=_single_double_contact),
         Parameter("stiffness_ratio", ISO_STIFFNESS_RATIO, float,
-                  "double- over single-contact stiffness r (1.75 matches ISO 6336-1's mean)", check=_at_least_one),
+                  "double- over single-contact stiffness r (1.75 matches ISO 6336-1's mean)",
+                  check=bounded("stiffness_ratio", 1.0, 3.0, why="two pairs in contact are at least as stiff as "
+                                "one and at most three times; the truncated stiffness series then stays positive")),
         Parameter("harmonics", PAPER_HARMONICS, int, "number of stiffness harmonics (0: constant stiffness)",
-                  check=_non_negative),
+                  check=bounded("harmonics", 0, 50)),
         Parameter("fit_half_width", FIT_HALF_WIDTH, float, "poly7 is fitted on [-fit_half_width, fit_half_width]",
-                  check=_covers_kinks),
-        Parameter("fit_step", FIT_STEP, float, "spacing of the poly7 fit grid", check=_fine_enough),
+                  check=bounded("fit_half_width", 1.0, 10.0, low_open=True,
+                                why="the fit interval must contain the kinks x = ±1")),
+        Parameter("fit_step", FIT_STEP, float, "spacing of the poly7 fit grid",
+                  check=bounded("fit_step", 1e-4, 0.5, why="a grid of at least 5 points on [-1, 1] and at most "
+                                "2e5 in all")),
         Parameter("settle_periods", SETTLE_PERIODS, int, "mesh periods before the measured ones",
-                  check=_non_negative),
+                  check=bounded("settle_periods", 0, 1000)),
         Parameter("periods", MEASURED_PERIODS, int, "mesh periods measured (the paper's Figure 3 shows 4)",
-                  check=_positive),
-        Parameter("x0", 0.0, float, "x(0); 0 is the middle of the backlash"),
-        Parameter("v0", 0.0, float, "x'(0)"),
+                  check=bounded("periods", 1, 1000)),
+        Parameter("x0", 0.0, float, "x(0); 0 is the middle of the backlash",
+                  check=bounded("x0", -STATE_LIMIT, STATE_LIMIT, why="in half backlashes")),
+        Parameter("v0", 0.0, float, "x'(0)",
+                  check=bounded("v0", -STATE_LIMIT, STATE_LIMIT, why="in half backlashes per time unit")),
     ),
     summary="the paper's spur gear pair with backlash and time-varying mesh stiffness (Wang & Wen 2006, eq. 9)",
+    check=_feasible_span,
 )

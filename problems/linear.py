@@ -23,6 +23,7 @@ import re
 import numpy as np
 
 from harness.core import ExactReference, Parameter, Problem, ProblemFactory
+from harness.validate import bounded, number_text, parse_complex
 
 #: max(−Re λ)·span from which a problem counts as stiff: a mode that decays that fast is gone after a
 #: moment, yet an explicit method's stability bound h ≲ 3/|λ| keeps its steps small all along. (A mode
@@ -47,12 +48,16 @@ def _stiffness_tags(max_decay_rate: float, span: float) -> tuple[bool, frozenset
     return stiff, frozenset({"stiff" if stiff else "nonstiff", "exact-reference", "linear"})
 
 
-def _negative(value: float) -> str | None:
-    return None if value < 0 else "must be < 0 (for instance -1e4; tested down to -1e6)"
-
-
-def _positive(value: float) -> str | None:
-    return None if value > 0 else "must be > 0"
+#: the largest |λ| accepted: stiffness ratios of real problems (chemical kinetics) reach about this; near 1e308
+#: h λ overflows in an implicit method's iteration matrix
+MAX_EIGENVALUE = 1.0e12
+#: the most eigenvalues of dahlquist's ``lam`` (its Jacobian is dense: n ≤ 200)
+MAX_EIGENVALUES = 100
+#: the most oscillations (|Im λ| t_end / 2π) a span may hold: at 1000 an explicit Runge-Kutta pair (SciPy's RK45)
+#: at rtol 1e-10 takes 1.9e5 steps, well inside RunOptions.max_steps
+MAX_OSCILLATIONS = 1000
+#: the span's end: from a microsecond-like moment to many time units
+T_END_RANGE = (1e-6, 1e4)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -96,8 +101,10 @@ prothero_robinson = ProblemFactory(
     name="prothero-robinson",
     build=build_prothero_robinson,
     parameters=(
-        Parameter("lam", -1.0e4, float, "the stiffness λ of y' = λ (y - g) + g'", check=_negative),
-        Parameter("t_end", 10.0, float, "end of the span [0, t_end]", check=_positive),
+        Parameter("lam", -1.0e4, float, "the stiffness λ of y' = λ (y - g) + g'",
+                  check=bounded("lam", -MAX_EIGENVALUE, 0.0, high_open=True,
+                                why="for instance -1e4; tested down to -1e6")),
+        Parameter("t_end", 10.0, float, "end of the span [0, t_end]", check=bounded("t_end", *T_END_RANGE)),
     ),
     summary="y' = λ (y - sin t) + cos t, exact y = sin t (Prothero & Robinson 1974)",
 )
@@ -142,10 +149,37 @@ def _check_eigenvalues(value) -> str | None:
     infinite = [lam for lam in eigenvalues if not cmath.isfinite(lam)]
     if infinite:
         return f"has eigenvalue(s) {', '.join(map(_eigenvalue_text, infinite))} that are not finite; {allowed}"
+    if isinstance(value, str):
+        for token in re.split(EIGENVALUE_SEPARATORS, value.strip()):
+            try:
+                if token:
+                    parse_complex(token)
+            except ValueError:
+                return (f"has {token!r}, which is not an ASCII number as Python writes it (such as -1, 2.5e3 or "
+                        f"-1+10j: no underscores, other digits or spaces); {allowed}")
     bad = [lam for lam in eigenvalues if not (lam.real < 0 or (lam.real == 0 and lam.imag != 0))]
     if bad:
         return f"has eigenvalue(s) {', '.join(map(_eigenvalue_text, bad))} with Re λ > 0 or λ = 0; {allowed}"
+    large = [lam for lam in eigenvalues if abs(lam) > MAX_EIGENVALUE]
+    if large:
+        return (f"has eigenvalue(s) {', '.join(map(_eigenvalue_text, large))} with |λ| > "
+                f"{number_text(MAX_EIGENVALUE)}; {allowed} and |λ| ≤ {number_text(MAX_EIGENVALUE)}")
+    if len(eigenvalues) > MAX_EIGENVALUES:
+        return f"has {len(eigenvalues)} eigenvalues; {allowed}, at most {MAX_EIGENVALUES} of them"
     return None
+
+
+def _oscillations_fit(values: dict) -> str | None:
+    """The factory's check: the span holds at most :data:`MAX_OSCILLATIONS` oscillations of the fastest mode."""
+    fastest = max(abs(lam.imag) for lam in parse_eigenvalues(values["lam"]))
+    oscillations = fastest * values["t_end"] / (2.0 * cmath.pi)
+    if oscillations <= MAX_OSCILLATIONS:
+        return None
+    most = MAX_OSCILLATIONS * 2.0 * cmath.pi / fastest
+    return (f"lam={values['lam']!r} with t_end={values['t_end']!r} holds {oscillations:.4g} oscillations of the "
+            f"eigenvalue with |Im λ| = {fastest:g}, more than a solve can take; allowed: at most "
+            f"{MAX_OSCILLATIONS} oscillations: here t_end ≤ {most:.4g}, or |Im λ| ≤ "
+            f"{MAX_OSCILLATIONS * 2.0 * cmath.pi / values['t_end']:.4g}")
 
 
 def build_dahlquist(lam, t_end: float) -> Problem:
@@ -227,7 +261,8 @@ dahlquist = ProblemFactory(
             "the eigenvalue(s) λ, separated by ';' or spaces; complex as in Python, e.g. '-1;-1e4;-10+100j'",
             check=_check_eigenvalues,
         ),
-        Parameter("t_end", 1.0, float, "end of the span [0, t_end]", check=_positive),
+        Parameter("t_end", 1.0, float, "end of the span [0, t_end]", check=bounded("t_end", *T_END_RANGE)),
     ),
     summary="y' = λ y for one or more (real or complex) eigenvalues λ, exact y = exp(λ t) (Dahlquist 1963)",
+    check=_oscillations_fit,
 )

@@ -28,6 +28,7 @@ from harness.core import (
     QuantityOfInterest,
     SecondOrderForm,
 )
+from harness.validate import bounded
 
 #: the paper's data (section 4.1)
 G_PAPER = 9.8  # m/s²
@@ -36,8 +37,9 @@ OMEGA0_RATE_PAPER = 0.3  # θ'(0), rad/s
 PEAK_ANGLE_PRINTED = 0.09586819289916  # rad, as printed in the paper
 
 
-def _positive(value: float) -> str | None:
-    return None if value > 0 else "must be > 0"
+#: the most swings (spans of the small-swing period 2π sqrt(l/g)) a span may hold: at 1000 an explicit
+#: Runge-Kutta pair (SciPy's RK45) at rtol 1e-10 takes 1.9e5 steps, well inside RunOptions.max_steps
+MAX_SWINGS = 1000
 
 
 def _below_separatrix(value: float) -> str | None:
@@ -106,15 +108,35 @@ def build(g: float, length: float, rate: float, t_end: float) -> Problem:
     )
 
 
+def _swings_below_the_top(values: dict) -> str | None:
+    """The factory's check: the pendulum swings (θ'(0) below the separatrix 2 sqrt(g/l)), and the span holds
+    at most :data:`MAX_SWINGS` small-swing periods."""
+    g, length, rate, t_end = values["g"], values["length"], values["rate"], values["t_end"]
+    w0 = math.sqrt(g / length)
+    k = rate / (2.0 * w0)
+    if not k < 1.0:
+        return (f"parameter rate={rate!r} makes the pendulum go over the top (k = rate/(2 sqrt(g/l)) = {k:.4g} ≥ 1); "
+                f"allowed: rate < {2.0 * w0:.6g}")
+    period = 2.0 * math.pi / w0
+    if t_end > MAX_SWINGS * period:
+        return (f"t_end={t_end!r} holds {t_end / period:.4g} swings of the small-swing period 2π sqrt(l/g) = "
+                f"{period:.4g} s (g={g!r}, length={length!r}), more than a solve can take; allowed: "
+                f"t_end ≤ {MAX_SWINGS * period:.4g} ({MAX_SWINGS} swings)")
+    return None
+
+
 pendulum = ProblemFactory(
     name="pendulum",
     build=build,
     parameters=(
-        Parameter("g", G_PAPER, float, "gravity, m/s²", check=_positive),
-        Parameter("length", LENGTH_PAPER, float, "length l, m", check=_positive),
+        Parameter("g", G_PAPER, float, "gravity, m/s²",
+                  check=bounded("g", 1e-3, 1e3, why="m/s²; a small moon's to more than the Sun's surface gravity")),
+        Parameter("length", LENGTH_PAPER, float, "length l, m",
+                  check=bounded("length", 1e-3, 1e3, why="m; a millimetre to a kilometre")),
         Parameter("rate", OMEGA0_RATE_PAPER, float, "initial rate θ'(0), rad/s", check=_below_separatrix),
         Parameter("t_end", 10.0, float, "end of the span, s (the paper gives none; 10 s is ≈ 5 periods)",
-                  check=_positive),
+                  check=bounded("t_end", 1e-6, 1e4, why="s")),
     ),
     summary="the paper's nonlinear pendulum (sec. 4.1) with its exact elliptic solution",
+    check=_swings_below_the_top,
 )

@@ -59,5 +59,14 @@ def test_run_and_report_from_the_command_line(tmp_path, monkeypatch):
 
 
 def test_report_of_an_empty_store_is_an_error_not_a_crash(tmp_path, capsys):
-    assert main(["report", "--name", "empty", "--db", str(tmp_path / "none.sqlite")]) == 1
+    from harness.store import Store
+
+    Store(tmp_path / "empty.sqlite").close()  # a store with no rows yet
+    assert main(["report", "--name", "empty", "--db", str(tmp_path / "empty.sqlite")]) == 1
     assert "holds no results" in capsys.readouterr().err
+
+
+def test_report_of_a_missing_store_is_bad_input_and_creates_nothing(tmp_path, capsys):
+    assert main(["report", "--name", "none", "--db", str(tmp_path / "none.sqlite")]) == 2
+    assert "no results database at" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

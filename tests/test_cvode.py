@@ -172,6 +172,14 @@ def test_events_keep_only_the_requested_direction(any_cvode):
     assert len(turns) == 10  # peaks and troughs
 
 
+def test_a_span_with_no_event_gives_empty_events_not_an_error(any_cvode):
+    problem = get_problem("pendulum:t_end=0.3")  # the first peak is at about 0.5 s
+    peak = Event("peak", lambda t, y: y[1], direction=-1.0)
+    solution, _, _ = solve_counted(any_cvode, problem, rtol=1e-8, atol=1e-10, events=(peak,))
+    assert solution.status.value == "ok"
+    assert solution.t_events[0].shape == (0,) and solution.y_events[0].shape == (0, problem.n)
+
+
 def test_peak_angle_at_rtol_1e_10_is_within_1e_8_relative(any_cvode):
     problem = get_problem("pendulum")
     qoi = problem.qoi[0]

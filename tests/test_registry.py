@@ -112,3 +112,18 @@ def test_conformance_kit_catches_a_wrong_jacobian():
                           t_span=(0, 1), description="d", citation="c")
     with pytest.raises(AssertionError, match="finite differences"):
         check_problem(bad)
+
+
+def test_distribution_names_the_package_of_an_entry_point_and_not_a_replacement():
+    import copy
+
+    from harness.registry import distribution, methods, register_method, restore
+
+    original = methods()["rk4"]
+    assert distribution("method", "rk4").startswith("gear-harness ")
+    register_method(copy.copy(original), replace=True)
+    try:
+        assert distribution("method", "rk4") is None  # registered at run time: no distribution
+    finally:
+        restore("method", "rk4", original)
+    assert distribution("method", "rk4").startswith("gear-harness ")
