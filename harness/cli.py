@@ -158,14 +158,22 @@ def _print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
     print(tabulate(rows, headers=header, tablefmt="simple", maxcolwidths=[None, None, 28, 34, 64]))
 
 
+def _check_spec(spec: str) -> None:
+    """The problem name and its parameters are valid; the problem is not built (a factory that raises while
+    building valid parameters costs its own rows, not the run). ``RuntimeError`` for an unavailable plugin."""
+    try:
+        name, params = registry.parse_spec(spec)
+        factory = registry.get_problem_factory(name)
+        if isinstance(factory, Unavailable):
+            raise RuntimeError(f"problem {name!r} is unavailable: {factory.reason}")
+        factory.values(**params)
+    except (UnknownNameError, ValueError, TypeError) as exc:
+        raise BadInput(str(exc)) from None
+
+
 def _check_names(problems: Sequence[str], methods: Sequence[str]) -> None:
     for spec in problems:
-        try:
-            registry.get_problem(spec)  # builds it: validates the name and the parameters
-        except UnknownNameError as exc:
-            raise BadInput(str(exc)) from None
-        except (ValueError, TypeError) as exc:
-            raise BadInput(str(exc)) from None
+        _check_spec(spec)
     for name in methods:
         try:
             registry.get_method(name)
@@ -188,7 +196,10 @@ def _check_steps(problems: Sequence[str], steps: Sequence[float], max_steps: int
     ``None``: not checked, the runner's rows say so). ``fixed_step``: the methods that take the steps, named
     in the message."""
     for spec in problems:
-        problem = registry.get_problem(spec)
+        try:
+            problem = registry.get_problem(spec)
+        except Exception:  # noqa: BLE001 - valid parameters whose build fails: the cells' rows say why
+            continue
         span = problem.t_end - problem.t0
         from .runner import RunOptions
 
@@ -300,10 +311,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         raise BadInput(str(exc)) from None
     _check_db(args.db)
     for spec in args.problem or ():
-        try:
-            registry.get_problem(spec)
-        except (UnknownNameError, ValueError, TypeError) as exc:
-            raise BadInput(str(exc)) from None
+        _check_spec(spec)
     for name in args.method or ():
         try:
             registry.get_method(name)

@@ -68,6 +68,15 @@ class ReferenceUnavailable(RuntimeError):
     """No solver of a :class:`ComputedReferenceSpec` could compute the reference; the message says why."""
 
 
+class ReferenceLimited(ReferenceUnavailable):
+    """A solve of the reference was stopped by the caller's limits (time, memory): the reference is not
+    what its spec asks for, and is neither used nor cached; with larger limits it can be computed."""
+
+
+#: the suffix of a cache file recording that a reference cannot be computed (see :func:`record_failure`)
+FAILURE_SUFFIX = ".failed.txt"
+
+
 @dataclass(frozen=True)
 class ComputedReferenceSpec:
     """How to compute a problem's reference; put it in ``Problem.reference``.
@@ -149,7 +158,29 @@ def is_cached(problem: Problem) -> bool:
     if not isinstance(spec, ComputedReferenceSpec):
         return True
     _, path, _, _ = _cache_entry(problem, spec)
-    return _load(path) is not None
+    return _load(path) is not None or _failure_path(path).exists()
+
+
+def _failure_path(path: Path) -> Path:
+    return path.with_name(path.stem + FAILURE_SUFFIX)
+
+
+def record_failure(problem: Problem, message: str) -> None:
+    """Record in the cache that ``problem``'s computed reference cannot be computed with today's definitions
+    (its solvers failed, or crashed the process computing it), so that a resumed run does not try again: the
+    record has the cache key of the reference, so a changed problem or method tries afresh. Failures caused by
+    the caller's limits (:class:`ReferenceLimited`) are never recorded."""
+    spec = problem.reference
+    if not isinstance(spec, ComputedReferenceSpec):
+        return
+    _, path, _, _ = _cache_entry(problem, spec)
+    target = _failure_path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=target.parent, prefix=target.stem, suffix=".tmp",
+                                     delete=False) as handle:
+        handle.write(message)
+    os.chmod(handle.name, CACHE_FILE_MODE)
+    os.replace(handle.name, target)
 
 
 def cache_dir() -> Path:
@@ -184,7 +215,17 @@ def computed_reference(problem: Problem, spec: ComputedReferenceSpec, guard: Gua
     key, path, usable, notes = _cache_entry(problem, spec)
     stored = _load(path)
     if stored is None:
-        stored = _compute(problem, spec, usable, notes, guard)
+        failed = _failure_path(path)
+        if failed.exists():
+            raise ReferenceUnavailable(failed.read_text(encoding="utf-8", errors="replace")
+                                       + f" (recorded in {failed}; delete it to try again)")
+        try:
+            stored = _compute(problem, spec, usable, notes, guard)
+        except ReferenceLimited:
+            raise
+        except ReferenceUnavailable as exc:
+            record_failure(problem, str(exc))
+            raise
         _save(path, stored)
     return _as_reference(stored, spec, computed_reference_identity(key, _data_hash(stored)))
 
@@ -239,6 +280,7 @@ def _compute(
 ) -> dict[str, np.ndarray]:
     grid = metrics.trajectory_grid(problem)
     runs: list[tuple[str, float, np.ndarray, np.ndarray]] = []
+    limited: list[str] = []  # solves stopped by the caller's limits, not by the problem
     for method, rtol in usable:
         if len(runs) == 2:
             break
@@ -253,8 +295,14 @@ def _compute(
 
         try:
             solution = guard(attempt) if guard is not None else attempt()
+        except MemoryError as exc:
+            limited.append(f"{method.name} at rtol {rtol:g} ran out of memory: MemoryError: {exc}")
+            continue
         except Exception as exc:  # noqa: BLE001 - a method that raises is one that failed
             notes.append(f"{method.name} at rtol {rtol:g} failed: {type(exc).__name__}: {exc}")
+            continue
+        if solution.status is Status.TIMEOUT:
+            limited.append(f"{method.name} at rtol {rtol:g}: {solution.message}")
             continue
         usable_result = (
             solution.status is Status.OK
@@ -267,6 +315,11 @@ def _compute(
             notes.append(f"{method.name} at rtol {rtol:g} failed (status {solution.status}): {solution.message}")
             continue
         runs.append((method.name, rtol, np.asarray(solution.y_eval, dtype=float), np.asarray(solution.y_final)))
+    if limited:
+        raise ReferenceLimited(
+            f"the reference of {problem.name!r} was stopped by this run's limits ({'; '.join(limited)}); it is "
+            "neither used nor cached: a run with a larger --time-limit (or --memory-limit) computes it"
+        )
     if not runs:
         raise ReferenceUnavailable(
             f"no solver could compute the reference of {problem.name!r}: "

@@ -73,9 +73,13 @@ class _Registry:
                     hint = getattr(exc, "install_hint", "")
                     reason = f"{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
                     self.entries[ep.name] = Unavailable(ep.name, reason, ep.value)
-                dist = getattr(ep, "dist", None)
-                if dist is not None:
-                    self.distributions[ep.name] = (self.entries[ep.name], f"{dist.metadata['Name']} {dist.version}")
+                try:
+                    dist = ep.dist
+                    if dist is not None:
+                        self.distributions[ep.name] = (self.entries[ep.name],
+                                                       f"{dist.metadata['Name']} {dist.version}")
+                except Exception:  # noqa: BLE001 - unreadable metadata costs the provenance, not the plugin
+                    pass
 
     def check(self, name: str, obj: Any, origin: str) -> Any:
         if not isinstance(name, str) or not NAME_PATTERN.match(name):

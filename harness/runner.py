@@ -58,6 +58,8 @@ KILL_GRACE = 5.0
 MAX_WARNINGS = 5
 #: the longest wait the platform can do: ``Connection.poll`` and ``select`` take milliseconds in a C int
 MAX_WAIT = min(threading.TIMEOUT_MAX, (2**31 - 1) / 1000.0)
+#: the most timing runs a cell may be asked for (the time budget ends them sooner anyway)
+MAX_REPEATS = 10_000
 #: the smallest memory limit a cell may be given: Python with NumPy and SciPy loaded needs about this much
 MIN_MEMORY_LIMIT = 2**30
 #: the share of the machine's memory the cells in flight may take together, by default
@@ -76,7 +78,7 @@ def default_memory_limit(jobs: int = 1) -> int | None:
     """The address space each cell's process may take by default: :data:`MEMORY_SHARE` of the machine's
     memory shared by ``jobs`` cells, or ``None`` (no limit) when the machine's memory is unknown."""
     total = physical_memory()
-    return None if total is None else int(MEMORY_SHARE * total / max(1, jobs))
+    return None if total is None else max(MIN_MEMORY_LIMIT, int(MEMORY_SHARE * total / max(1, jobs)))
 
 
 @dataclass(frozen=True)
@@ -84,8 +86,9 @@ class RunOptions:
     """How cells are run. ``time_limit`` bounds each single solve (seconds); ``repeats`` is the largest
     number of timing runs and ``time_budget`` the seconds they may take together; ``max_steps`` is
     passed to every method; ``isolate`` runs each cell in a child process (turn off only to debug).
-    ``memory_limit``: bytes of address space a cell's process may take (``RLIMIT_AS``; a cell past it
-    fails with "memory limit"); ``None`` takes :func:`default_memory_limit`, ``0`` sets no limit.
+    ``memory_limit``: bytes of address space a cell's process may add to what it has when it starts
+    (``RLIMIT_AS`` set to the two together; a cell past it fails with "memory limit"); ``None`` takes
+    :func:`default_memory_limit`, ``0`` sets no limit. Only an isolated cell is limited.
 
     The limits must fit what the platform can wait for: the hard limit (:attr:`hard_limit`) at most
     :data:`MAX_WAIT` seconds."""
@@ -98,8 +101,10 @@ class RunOptions:
     memory_limit: int | None = None
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.repeats, int) and not isinstance(self.repeats, bool) and self.repeats >= 1):
-            raise ValueError(f"repeats={self.repeats!r} must be an integer ≥ 1")
+        if not (isinstance(self.repeats, int) and not isinstance(self.repeats, bool)
+                and 1 <= self.repeats <= MAX_REPEATS):
+            raise ValueError(f"repeats={self.repeats!r} is not allowed: it must be an integer with "
+                             f"1 ≤ repeats ≤ {MAX_REPEATS}")
         for name in ("time_budget", "time_limit"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
@@ -300,6 +305,8 @@ def _guarded_solve(method: Method, problem: Problem, counter: CallCounter, reque
         counters = solution.counters if isinstance(solution, Solution) and isinstance(solution.counters, Counters) \
             else Counters()
         return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached", counters=counters)
+    if isinstance(solution, Solution) and solution.message is None:  # taken as no message
+        solution = dataclasses.replace(solution, message="")
     if (isinstance(solution, Solution) and solution.status is Status.OK and solution.y_final is not None
             and _non_finite(solution.y_final)):
         return dataclasses.replace(solution, status=Status.DIVERGED, message="non-finite state")
@@ -313,6 +320,14 @@ def _guarded_solve(method: Method, problem: Problem, counter: CallCounter, reque
             and not _counter_breach(solution.counters) else Counters()
         return Solution.failure(Status.FAILED, f"{method.name} broke its contract: {broken}", counters=counters)
     return solution
+
+
+def _number(value: Any) -> float:
+    """``value`` as a float, NaN when it is not a number (``t_final`` of a failure may be anything)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        return math.nan
 
 
 def _non_finite(values: Any) -> bool:
@@ -384,6 +399,10 @@ def _limited(limit: float) -> references.Guard:
             solution = solve()
         except CellTimeout:
             return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+        except Exception:
+            if _ALARM.fired:  # a foreign solver turned the alarm's exception into one of its own
+                return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+            raise
         finally:
             if use_alarm:
                 _ALARM.stop()
@@ -509,7 +528,8 @@ def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailur
         try:
             reference = references.resolve(problem, guard=_limited(options.time_limit))
         except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
-            reference = ReferenceFailure(str(Status.FAILED), f"{type(exc).__name__}: {exc}")
+            status = Status.TIMEOUT if isinstance(exc, references.ReferenceLimited) else Status.FAILED
+            reference = ReferenceFailure(str(status), f"{type(exc).__name__}: {exc}")
     row["reference_hash"] = reference_identity_of(problem)  # after resolve: the cache holds the data now
     if isinstance(reference, ReferenceFailure):
         row.update(reference_status=reference.status, reference_message=_short(reference.message))
@@ -531,7 +551,7 @@ def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailur
         row["warnings"] = _short("; ".join(texts[:MAX_WARNINGS]) + (f" (+{len(texts) - MAX_WARNINGS} more)"
                                                                       if len(texts) > MAX_WARNINGS else ""))
     row.update(_counters(solution, counter))
-    row.update(status=str(solution.status), message=_short(solution.message), t_final=float(solution.t_final))
+    row.update(status=str(solution.status), message=_short(solution.message), t_final=_number(solution.t_final))
     try:  # a failure from here on is the harness's or the reference's, not the method's: keep the row
         if isinstance(reference, ReferenceFailure):
             raise references.ReferenceUnavailable(f"the reference could not be computed: {reference.message}")
@@ -607,11 +627,25 @@ def _enter_child(options: RunOptions) -> None:
 
         try:
             soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-            ceiling = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
+            # on top of the address space the child starts with (the parent's, mostly shared and not resident)
+            wanted = limit + _address_space()
+            ceiling = wanted if hard == resource.RLIM_INFINITY else min(wanted, hard)
             resource.setrlimit(resource.RLIMIT_AS, (ceiling, hard))
-            _MEMORY_LIMIT = ceiling
+            _MEMORY_LIMIT = limit if ceiling == wanted else ceiling
         except (ValueError, OSError):
             pass
+
+
+def _address_space() -> int:
+    """Bytes of address space this process has now (``VmSize``), 0 when the platform does not say."""
+    try:
+        with open("/proc/self/status", encoding="ascii", errors="replace") as status:
+            for line in status:
+                if line.startswith("VmSize:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
 
 
 def _child(conn, cell: Cell, options: RunOptions, reference_failure: ReferenceFailure | None) -> None:
@@ -837,8 +871,10 @@ def _reference_child(conn, problem: str, params: tuple, options: RunOptions) -> 
         built = get_problem(problem, **dict(params))
         references.resolve(built, guard=_limited(options.time_limit))
         message = ("ok", "")
+    except references.ReferenceLimited as exc:
+        message = (str(Status.TIMEOUT), _short(f"{type(exc).__name__}: {exc}"))
     except BaseException as exc:  # noqa: BLE001 - whatever a reference does, the run goes on
-        message = ("failed", _short(f"{type(exc).__name__}: {exc}"))
+        message = (str(Status.FAILED), _short(f"{type(exc).__name__}: {exc}"))
     conn.send(message)
     conn.close()
 
@@ -879,14 +915,22 @@ def prepare_references(cells: Iterable[Cell], options: RunOptions) -> dict[str, 
         if kind == "result":
             status, message = payload
             if status != "ok":
-                failures[key] = ReferenceFailure(str(Status.FAILED), message)
+                failures[key] = ReferenceFailure(status, message)
         elif kind == "timeout":
             failures[key] = ReferenceFailure(str(Status.TIMEOUT), f"the reference's process was killed after "
                                                                   f"{limit:g} s (hard limit)")
         else:
             how = (f"was killed by {_signal_name(-payload)}" if payload is not None and payload < 0
                    else f"exited with code {payload}")
-            failures[key] = ReferenceFailure(str(Status.FAILED), f"the reference's process {how} before it finished")
+            message = f"the reference's process {how} before it finished"
+            if payload is not None and payload < 0 and -payload in EXTERNAL_SIGNALS:
+                failures[key] = ReferenceFailure(str(Status.INTERRUPTED), message)  # tried again next run
+                continue
+            failures[key] = ReferenceFailure(str(Status.FAILED), message)
+            try:  # a crash is the problem's or its solvers': a resumed run does not crash again
+                references.record_failure(problem, message)
+            except OSError:
+                pass
     return failures
 
 

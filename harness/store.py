@@ -283,6 +283,7 @@ class Store:
         self.version = SCHEMA_VERSION
         self._immutable = False
         self._wal_header = False
+        self._stamp: tuple | None = None
         self._snapshot: dict[str, int] | None = None
         try:
             self._open()
@@ -310,7 +311,8 @@ class Store:
         if kind == "sqlite":
             probe, _ = self._connect_readonly()
             try:
-                self._inspect(probe)
+                if self._inspect(probe) is not None:
+                    self._check_intact(probe)
             finally:
                 probe.close()
         self._check_writable(kind)
@@ -368,8 +370,17 @@ class Store:
         log and its index)."""
         immutable = self._wal_header and not _sibling(self.path, "-wal").exists()
         uri = self.path.absolute().as_uri() + ("?mode=ro&immutable=1" if immutable else "?mode=ro")
+        self._stamp = self._file_stamp()
         with self._errors("open it for reading"):
             return sqlite3.connect(uri, uri=True, timeout=self.timeout, isolation_level=None), immutable
+
+    def _file_stamp(self) -> tuple | None:
+        """What changes when a writer changes the file (an immutable reader must then reopen it)."""
+        try:
+            st = self.path.stat()
+        except OSError:
+            return None
+        return st.st_ino, st.st_size, st.st_mtime_ns
 
     def _inspect(self, conn: sqlite3.Connection) -> int | None:
         """The schema version of the database behind ``conn`` (None when it has no tables); a
@@ -393,6 +404,15 @@ class Store:
         if row is None:
             raise foreign
         return self._version(row[0])
+
+    def _check_intact(self, conn: sqlite3.Connection) -> None:
+        """A :class:`StoreError` (exit 2) when SQLite's ``quick_check`` finds the file damaged: checked before
+        a run writes to it, since a damaged page may only show once the file has been changed."""
+        with self._errors("check it"):
+            found = [text for (text,) in conn.execute("PRAGMA quick_check(5)")]
+        if found != ["ok"]:
+            raise StoreError(f"{self.path} is damaged (SQLite's quick_check: {'; '.join(found)[:300]}); restore it "
+                             "from a copy or use another --db", 2)
 
     def _version(self, value: Any) -> int:
         if isinstance(value, int) or (isinstance(value, str) and re.fullmatch(r"\s*\d+\s*", value)):
@@ -494,10 +514,35 @@ class Store:
     def _reading(self, doing: str) -> contextlib.AbstractContextManager:
         """Errors while reading; first, a database read as immutable that a writer has opened since (its log
         is there now) is reopened with ``mode=ro``, which reads the log and takes SQLite's locks."""
-        if self._immutable and _sibling(self.path, "-wal").exists():
-            self.conn.close()
-            self.conn, self._immutable = self._connect_readonly()
+        if self._immutable and (_sibling(self.path, "-wal").exists() or self._file_stamp() != self._stamp):
+            self._reopen()
         return self._errors(doing)
+
+    def _reopen(self) -> None:
+        self.conn.close()
+        self._wal_header = self._header_says_wal()
+        self.conn, self._immutable = self._connect_readonly()
+
+    def _header_says_wal(self) -> bool:
+        try:
+            with open(self.path, "rb") as file:
+                header = file.read(20)
+        except OSError:
+            return self._wal_header
+        return len(header) == 20 and (header[18] == 2 or header[19] == 2)
+
+    def _fetchall(self, doing: str, query: str) -> list:
+        """The rows of ``query``. A database read as immutable that a writer changed while it was read (it
+        takes no locks) is read again, once, with fresh eyes: never reported as damaged for that."""
+        for attempt in (1, 2):
+            with self._reading(doing):
+                try:
+                    return self.conn.execute(query).fetchall()
+                except sqlite3.DatabaseError:
+                    if not self._immutable or attempt == 2:
+                        raise
+                    self._reopen()
+        raise AssertionError("unreachable")
 
     def _drop(self) -> None:
         if self.conn is not None:
@@ -562,15 +607,13 @@ class Store:
     def finished(self) -> dict[str, tuple[Fingerprints, str]]:
         """``key -> (fingerprints, status)`` of every stored row. What it returns is the snapshot
         :meth:`claim` compares the store with."""
-        with self._reading("read its results"):
-            rows = self.conn.execute(f"SELECT key, problem_hash, method_hash, {self._reference_column()}, status, "
-                                     "run_id FROM results").fetchall()
+        rows = self._fetchall("read its results", f"SELECT key, problem_hash, method_hash, "
+                                                  f"{self._reference_column()}, status, run_id FROM results")
         self._snapshot = {key: run_id for key, *_, run_id in rows}
         return {key: (Fingerprints(ph, mh, rh), status) for key, ph, mh, rh, status, _ in rows}
 
     def provenance(self) -> dict[int, dict[str, Any]]:
-        with self._reading("read its runs"):
-            rows = self.conn.execute("SELECT run_id, provenance FROM runs").fetchall()
+        rows = self._fetchall("read its runs", "SELECT run_id, provenance FROM runs")
         return {rid: clean_value(json.loads(p)) for rid, p in rows}
 
     def frame(self, keys: Iterable[str] | None = None) -> pd.DataFrame:
@@ -580,8 +623,7 @@ class Store:
         wanted = None if keys is None else set(keys)
         query = (f"SELECT key, run_id, finished, problem_hash, method_hash, {self._reference_column()}, row "
                  "FROM results")
-        with self._reading("read its results"):
-            stored = self.conn.execute(query).fetchall()
+        stored = self._fetchall("read its results", query)
         for key, run_id, finished, problem_hash, method_hash, reference_hash, text in stored:
             if wanted is not None and key not in wanted:
                 continue

@@ -345,3 +345,10 @@ def test_argument_errors_are_one_line_not_a_usage_block(capsys, recorded, argv, 
 def test_help_returns_0_without_raising(capsys):
     assert cli.main(["run", "--help"]) == 0
     assert "--memory-limit GIB" in capsys.readouterr().out
+
+
+def test_repeats_beyond_what_a_time_budget_can_take_are_refused(capsys):
+    from harness.cli import main
+
+    assert main(["run", "-p", "dahlquist", "-m", "rk4", "--repeats", "1" + "0" * 40]) == 2
+    assert "1 ≤ repeats ≤ 10000" in capsys.readouterr().err

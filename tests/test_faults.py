@@ -398,3 +398,20 @@ def test_a_child_killed_from_outside_is_interrupted_and_run_again(tmp_path):
     assert len(second) == 3 and (second["status"] == "ok").all()
     changed = sorted(second.index[second["run_id"] != first.loc[second.index, "run_id"]])
     assert changed == [killed["key"]]
+
+
+def test_the_command_line_runs_beside_a_factory_that_raises(tmp_path):
+    """Through the command line too (it validates the parameters without building the problem): the broken
+    factories cost their own rows, and the report shows them."""
+    db = tmp_path / "r.sqlite"
+    problems = ["faulty-factory-zerodiv", "faulty-factory-runtime", "dahlquist"]
+    result = _cli(tmp_path, _run_args(db, problems, HEALTHY))
+    assert result.code == 0, result.err[-2000:]
+    frame = _frame(db)
+    assert len(frame) == 6
+    broken = frame[frame["problem"] != "dahlquist"]
+    assert (broken["status"] == "failed").all() and broken["message"].str.contains("could not be built").all()
+    assert (frame[frame["problem"] == "dahlquist"]["status"] == "ok").all()
+    report = _cli(tmp_path, ["report", "--name", "r", "--db", str(db)])
+    assert report.code == 0, report.err[-2000:]
+    assert (tmp_path / "results" / "r" / "report.md").read_text().count("could not be built") == 4

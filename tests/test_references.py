@@ -220,3 +220,34 @@ def test_a_reference_restarts_at_switches(tmp_path, monkeypatch):
     drift_restarted = abs(energy(restarted.final()) - 0.5)
     drift_plain = abs(energy(plain.final()) - 0.5)
     assert drift_restarted < 1e-12 and drift_restarted < 0.25 * drift_plain
+
+
+def test_a_reference_stopped_by_the_callers_limits_is_neither_used_nor_cached(solvers, tmp_path):
+    """A time-out of one of its solves (the run's limit, not the problem's) must not leave a one-solver
+    reference in the cache for later runs with larger limits."""
+    problem = _with_spec(dahlquist(), "radau", "dop853")
+
+    def time_out_radau(solve):
+        if solvers["radau"].solves == 0:
+            solvers["radau"].solves += 1
+            return Solution.failure(Status.TIMEOUT, "time limit of 2 s reached")
+        return solve()
+
+    with pytest.raises(references.ReferenceLimited, match="test-ref-radau.*time limit of 2 s"):
+        resolve(problem, guard=time_out_radau)
+    assert not references.is_cached(problem) and _cache_files(tmp_path) == []
+    assert resolve(problem).solvers == (("test-ref-radau", 1e-10), ("test-ref-dop853", 1e-10))
+
+
+def test_a_reference_no_solver_can_compute_is_recorded_and_not_tried_again(solvers, tmp_path):
+    problem = _with_spec(dahlquist(), "broken")
+    with pytest.raises(ReferenceUnavailable, match="test-ref-broken .*failed"):
+        resolve(problem)
+    assert solvers["broken"].solves == 1 and references.is_cached(problem)
+    with pytest.raises(ReferenceUnavailable, match="recorded in"):
+        resolve(problem)
+    assert solvers["broken"].solves == 1
+    changed = _with_spec(dahlquist(lam=-2.0), "broken")  # another problem: tried afresh
+    with pytest.raises(ReferenceUnavailable):
+        resolve(changed)
+    assert solvers["broken"].solves == 2

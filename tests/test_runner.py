@@ -227,3 +227,59 @@ def test_params_are_result_columns(db):
     frame = harness.run(["pendulum:rate=0.5"], ["scipy-dop853"], rtol=[1e-8], db=db, repeats=1)
     assert json.loads(frame.iloc[0]["params"])["rate"] == 0.5
     assert frame.iloc[0]["peak_angle_pct_err"] < 1e-4
+
+
+def test_the_default_memory_limit_is_never_below_the_least_allowed(monkeypatch):
+    import harness.runner as runner
+
+    monkeypatch.setattr(runner, "physical_memory", lambda: 8 * 2**30)
+    assert runner.default_memory_limit(jobs=8) == runner.MIN_MEMORY_LIMIT
+    assert runner.with_memory_limit(RunOptions(), jobs=8).memory_limit == runner.MIN_MEMORY_LIMIT
+
+
+class FailsWithout(Method):
+    """Fails with a message but no t_final, or succeeds with message None (sloppy but honest plugins)."""
+
+    capabilities = Capabilities(adaptive=True)
+    description = "sloppy on purpose (tests)"
+
+    def __init__(self, name, how):
+        self.name, self.how = name, how
+
+    def solve(self, problem, request):
+        if self.how == "no-t-final":
+            return Solution(status=Status.FAILED, t_final=None, message="step size too small")
+        from scipy.integrate import solve_ivp
+
+        sol = solve_ivp(problem.rhs, problem.t_span, problem.y0, rtol=request.rtol, atol=request.atol,
+                        t_eval=request.t_eval)
+        return Solution(status=Status.OK, t_final=float(sol.t[-1]), y_final=sol.y[:, -1], y_eval=sol.y.T,
+                        message=None)
+
+
+@pytest.mark.parametrize("how", ["no-t-final", "message-none"])
+def test_a_sloppy_but_honest_result_keeps_its_status_and_message(how):
+    method = FailsWithout(f"sloppy-{how}", how)
+    register_method(method, replace=True)
+    try:
+        row = run_cell(Cell("dahlquist", (), method.name, Setting(rtol=1e-6)),
+                       RunOptions(repeats=1, time_budget=0.05, isolate=False))
+    finally:
+        unregister("method", method.name)
+    if how == "no-t-final":
+        assert row["status"] == "failed" and row["message"] == "step size too small" and np.isnan(row["t_final"])
+    else:
+        assert row["status"] == "ok" and row["message"] == ""
+
+
+def test_a_reference_solve_whose_alarm_a_solver_turned_into_its_own_error_is_a_timeout():
+    import harness.runner as runner
+    from harness.instrument import CellTimeout
+
+    def solve():  # what a C solver does with an exception raised in its callback
+        try:
+            time.sleep(2.0)
+        except CellTimeout:
+            raise SystemError("returned a result with an exception set") from None
+
+    assert runner._limited(0.05)(solve).status is Status.TIMEOUT

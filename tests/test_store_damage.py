@@ -88,6 +88,21 @@ def test_a_damaged_store_is_refused_and_left_as_it_was(tmp_path):
     _refused(db, 2, "is damaged", "malformed")
 
 
+def test_a_store_with_a_zeroed_last_page_is_refused_before_it_is_written(tmp_path):
+    """The schema pages are intact, a data page is not: found by quick_check before the file is changed
+    (before the fix, the switch to write-ahead-log mode changed the file, then reading failed)."""
+    from harness.runner import Matrix, RunOptions, run_matrix
+
+    db = tmp_path / "results.sqlite"
+    run_matrix(Matrix(problems=["dahlquist"], methods=["rk4", "scipy-rk45"], rtols=(1e-4, 1e-6)), db=db,
+               options=RunOptions(repeats=1, time_budget=0.01), progress=False)
+    data = bytearray(db.read_bytes())
+    page = int.from_bytes(data[16:18], "big")
+    data[-page:] = bytes(page)
+    db.write_bytes(bytes(data))
+    _refused(db, 2, "is damaged", readonly=(False,))
+
+
 def _foreign_results(conn):
     conn.execute("CREATE TABLE results (id INTEGER PRIMARY KEY, score REAL)")
     conn.execute("INSERT INTO results VALUES (1, 0.5)")
@@ -535,3 +550,24 @@ def test_a_claim_from_another_host_holds_until_stale_after_and_a_reboot_ends_one
         # this host, another pid namespace (a container): its processes cannot be seen, as on another host
         _hold(store, "d", run_id - 1, Owner.current()._replace(pid_ns="pid:[0]", pid=1))
         assert not store.claim("d", run_id, since)
+
+
+def test_a_reader_of_a_store_left_in_wal_mode_sees_what_a_later_run_writes(tmp_path):
+    """A read-only store opened as immutable (a write-ahead-log file at rest, as an older harness left it)
+    reads again when a writer has changed the file, instead of stale or "damaged" data."""
+    db = tmp_path / "results.sqlite"
+    with Store(db) as store:
+        store.start_run({"n": 1})
+    with sqlite3.connect(db) as conn:
+        conn.execute("PRAGMA journal_mode=WAL")  # at rest in WAL mode, no log beside it
+    reader = Store(db, readonly=True)
+    try:
+        assert sorted(reader.provenance()) == [1]
+        with Store(db) as writer:  # a run starts and ends: the file changes under the reader
+            writer.start_run({"n": 2})
+        assert sorted(reader.provenance()) == [1, 2]
+        with Store(db) as writer:
+            writer.start_run({"n": 3})
+            assert sorted(reader.provenance()) == [1, 2, 3]  # while the writer is open too
+    finally:
+        reader.close()
