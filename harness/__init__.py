@@ -5,6 +5,7 @@ The Python API::
     import harness
     frame = harness.run(problems=["pendulum"], methods=["cvode-bdf", "rk4"], rtol=[1e-6, 1e-8], h=[1e-3])
     harness.write_report(name="pendulum")        # results/pendulum/report.md
+    rows = harness.load(problems=["pendulum"])   # the stored rows, read-only
 
 Methods and problems are plugins (see :mod:`harness.registry`); their contracts are in :mod:`harness.core`.
 """
@@ -31,12 +32,13 @@ from .core import (
     Solution,
     Status,
 )
+from .export import load
 from .registry import get_method, get_problem, register_method, register_problem
 
 __all__ = [
     "Capabilities", "Counters", "Event", "ExactReference", "Method", "Parameter", "Problem", "ProblemFactory",
     "PublishedReference", "QuantityOfInterest", "Request", "SecondOrderForm", "Setting", "Solution", "Status",
-    "get_method", "get_problem", "list_methods", "list_problems", "register_method", "register_problem",
+    "get_method", "get_problem", "list_methods", "list_problems", "load", "register_method", "register_problem",
     "run", "write_report",
 ]
 
@@ -75,7 +77,9 @@ def run(
     ``problems`` are names or specs with parameters (``"gear-pair:backlash=poly7"``); ``rtol`` is the
     tolerance axis of adaptive methods and ``h`` the step axis of fixed-step ones; ``atol=None`` takes
     each problem's suggestion. Results go to the SQLite store ``db`` (default
-    ``results/harness.sqlite``); finished cells are not run again unless ``force``.
+    ``results/harness.sqlite``); finished cells are not run again unless ``force``. The frame's
+    ``attrs`` say what the run did: ``"ran"``, ``"skipped"`` (already stored), ``"held"`` (by another run),
+    lists of cell keys.
     """
     from .runner import Matrix, RunOptions, run_matrix
     from .validate import check_settings

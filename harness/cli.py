@@ -1,4 +1,4 @@
-"""The command line: ``gear-harness list|run|report|reproduce`` (also ``python -m harness``).
+"""The command line: ``gear-harness list|run|report|reproduce|export`` (also ``python -m harness``).
 
 Exit codes: 0 success; 1 a run or report could not be made (an empty store, a store the environment keeps
 from being used, an unavailable problem) or an internal error; 2 bad input (an unknown name, with the closest
@@ -15,6 +15,7 @@ import argparse
 import math
 import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,8 @@ JOBS_PER_CPU = 4
 MAX_MEMORY_GIB = 2**20
 #: the shortest ``--time-limit`` in seconds: the smallest problems take about a millisecond to solve
 MIN_TIME_LIMIT = 1e-3
+#: seconds between two progress lines on stderr when it is not a terminal (a terminal gets a progress bar)
+PROGRESS_INTERVAL = 10.0
 
 
 class BadInput(Exception):
@@ -281,12 +284,59 @@ def _run(args: argparse.Namespace, problems: Sequence[str], methods: Sequence[st
         _check_steps(problems, steps, options.max_steps if check_count else None, fixed_step)
     matrix = runner.Matrix(problems=list(problems), methods=list(methods), rtols=list(rtols), steps=list(steps),
                            atol=args.atol)
+    tty = sys.stderr.isatty()
     frame = runner.run_matrix(matrix, db=args.db, options=options, jobs=args.jobs, force=args.force,
-                              progress=sys.stderr.isatty())
-    counts = frame["status"].value_counts().to_dict() if not frame.empty else {}
-    print(f"{len(frame)} cells in {args.db or 'results/harness.sqlite'}: "
-          + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
+                              progress=tty, on_progress=None if tty else _progress_lines())
+    print(_summary(frame, args.db))
+    unavailable = _all_unavailable(frame)
+    if unavailable:
+        return _error(f"no cell could run: every method is unavailable here ({unavailable})", EXIT_FAILED)
     return 0
+
+
+def _progress_lines() -> Callable[[int, int], None]:
+    """A progress callback printing ``k/N cells, elapsed`` to stderr at most every :data:`PROGRESS_INTERVAL`
+    seconds (for a log file or a pipe, where a progress bar would be noise)."""
+    start = time.monotonic()
+    last = [start]
+
+    def show(done: int, total: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= PROGRESS_INTERVAL:
+            last[0] = now
+            try:
+                print(f"{PROG}: {done}/{total} cells, {now - start:.0f} s elapsed", file=sys.stderr, flush=True)
+            except (OSError, ValueError):  # a closed stderr costs the progress lines, not the run
+                pass
+
+    return show
+
+
+def _summary(frame, db: str | None) -> str:
+    """``N cells in DB: S already stored, R run (k ok, j failed)[, H held by another run]`` (what the run did,
+    from :func:`harness.runner.run_matrix`'s ``attrs``)."""
+    ran = list(frame.attrs.get("ran", []))
+    skipped = list(frame.attrs.get("skipped", []))
+    held = list(frame.attrs.get("held", []))
+    total = len(ran) + len(skipped) + len(held)
+    counts: dict[str, int] = {}
+    if ran and not frame.empty:
+        counts = frame[frame["key"].isin(ran)]["status"].value_counts().to_dict()
+    text = f"{total} cells in {db or 'results/harness.sqlite'}: {len(skipped)} already stored, {len(ran)} run"
+    if counts:
+        text += " (" + ", ".join(f"{n} {s}" for s, n in sorted(counts.items(), key=lambda i: (-i[1], i[0]))) + ")"
+    if held:
+        text += f", {len(held)} held by another run"
+    return text
+
+
+def _all_unavailable(frame) -> str | None:
+    """The distinct reasons, shortened, when every cell of the run is unavailable; else ``None``."""
+    total = sum(len(frame.attrs.get(k, [])) for k in ("ran", "skipped", "held"))
+    if frame.empty or len(frame) != total or not (frame["status"] == "unavailable").all():
+        return None
+    reasons = dict.fromkeys(_shorten(str(m), 100) for m in frame["message"].fillna(""))
+    return "; ".join(r for r in reasons if r) or "no reason given"
 
 
 def _all_methods() -> list[str]:
@@ -319,12 +369,37 @@ def _cmd_report(args: argparse.Namespace) -> int:
             raise BadInput(str(exc)) from None
     try:
         path = report.write_report(args.name, db=args.db, problems=args.problem, methods=args.method,
-                                   title=args.title)
+                                   title=args.title, replace=getattr(args, "replace", False))
     except StoreError:
         raise
-    except ValueError as exc:  # no rows to report (an empty store, a filter that matches none, all stale)
+    except ValueError as exc:  # no rows (an empty store, a filter that matches none, all stale), another report
         return _error(str(exc), EXIT_FAILED)
     print(f"wrote {path}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from . import export
+
+    _check_db(args.db)
+    for spec in args.problem or ():
+        _check_spec(spec)
+    for name in args.method or ():
+        try:
+            registry.get_method(name)
+        except UnknownNameError as exc:
+            raise BadInput(str(exc)) from None
+    if args.format == "parquet":
+        try:
+            export.parquet_engine()
+        except export.ExportUnavailable as exc:
+            raise BadInput(str(exc)) from None
+    frame = export.load(args.db, problems=args.problem, methods=args.method)
+    if frame.empty:
+        return _error(f"no stored results in {args.db or 'results/harness.sqlite'} for problems={args.problem!r}, "
+                      f"methods={args.method!r}; nothing written", EXIT_FAILED)
+    path = export.export(frame, args.out, args.format)
+    print(f"wrote {len(frame)} rows to {path}")
     return 0
 
 
@@ -335,6 +410,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         return code
     args.name, args.problem, args.method = "pendulum", ["pendulum"], None
     args.title = "Wang & Wen (2006), Table 1 revisited: the nonlinear pendulum"
+    args.replace = True  # results/pendulum is this command's own report: it is regenerated, whatever made it
     return _cmd_report(args)
 
 
@@ -344,16 +420,18 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=_number("repeats", parse_int), default=5,
                    help="largest number of timing runs per cell, ≥ 1 (default 5)")
     p.add_argument("--time-budget", type=_number("time-budget", _any_float), default=2.0,
-                   help="seconds the timing runs of a cell may take (default 2)")
+                   help="seconds the timing runs of a cell may take, > 0 (default 2)")
     p.add_argument("--time-limit", type=_number("time-limit", _any_float), default=120.0,
-                   help="seconds one solve may take before it times out (default 120)")
+                   help=f"seconds one solve may take before it times out, ≥ {number_text(MIN_TIME_LIMIT)} "
+                        "(default 120)")
     p.add_argument("--memory-limit", type=_number("memory-limit", _any_float), default=None, metavar="GIB",
                    help="GiB of address space each cell may take, ≥ 1; 0: no limit (default: 75%% of the machine's "
                         "memory shared by the jobs)")
     p.add_argument("--jobs", type=_number("jobs", parse_int), default=1,
                    help=f"cells run at once, 1 to {JOBS_PER_CPU} × the CPUs (default 1, best for timing)")
     p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
-    p.add_argument("--force", action="store_true", help="rerun cells that are already in the database")
+    p.add_argument("--force", action="store_true",
+                   help="rerun cells that are already in the database (default: finished cells are kept)")
 
 
 def _debug_option(p: argparse.ArgumentParser, default: Any) -> None:
@@ -367,7 +445,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("list", help="list methods or problems")
-    p.add_argument("what", choices=("methods", "problems"))
+    p.add_argument("what", choices=("methods", "problems"),
+                   help="methods (capabilities, availability) or problems (size, parameters with defaults)")
     p.set_defaults(func=_list)
 
     p = sub.add_parser("run", help="run problems x methods x settings into the database")
@@ -375,7 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="problem, with parameters as name:key=value,key=value (repeatable; default pendulum)")
     p.add_argument("--method", "-m", action="append", help="method name (repeatable; default: all)")
     p.add_argument("--rtol", type=_numbers("rtol"), default="1e-4,1e-6,1e-8,1e-10",
-                   help="comma-separated relative tolerances, each in [1e-14, 1)")
+                   help="comma-separated relative tolerances of adaptive methods, each in [1e-14, 1) "
+                        "(default 1e-4,1e-6,1e-8,1e-10)")
     p.add_argument("--h", "--step", dest="h", type=_numbers("h"), default=None,
                    help="comma-separated steps of fixed-step methods, each > 0 and at most the span "
                         "(default 1e-2,1e-3)")
@@ -384,11 +464,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="write results/<name>/report.md from the database")
     p.add_argument("--name", default="latest", help="report folder under results/ (default 'latest')")
-    p.add_argument("--problem", "-p", action="append", help="only these problems (repeatable)")
-    p.add_argument("--method", "-m", action="append", help="only these methods (repeatable)")
-    p.add_argument("--title", default=None)
+    p.add_argument("--problem", "-p", action="append", help="only these problems (repeatable; default: all)")
+    p.add_argument("--method", "-m", action="append", help="only these methods (repeatable; default: all)")
+    p.add_argument("--title", default=None, help="the report's title (default 'gear-harness report: <name>')")
     p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
+    p.add_argument("--replace", action="store_true",
+                   help="replace a report of another query in results/<name>/ (default: refuse)")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("export", help="write the stored rows to a CSV, JSON or Parquet file")
+    p.add_argument("--format", choices=("csv", "json", "parquet"), default="csv",
+                   help="file format; parquet needs pyarrow or fastparquet installed (default csv)")
+    p.add_argument("--out", required=True, help="the file to write (replaced atomically; required)")
+    p.add_argument("--problem", "-p", action="append", help="only these problems (repeatable; default: all)")
+    p.add_argument("--method", "-m", action="append", help="only these methods (repeatable; default: all)")
+    p.add_argument("--db", default=None, help="results database, read only (default results/harness.sqlite)")
+    p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("reproduce", help="the paper's pendulum comparison, run and reported (results/pendulum)")
     _common_run_options(p)

@@ -14,6 +14,7 @@ a row with status ``unavailable``.
 from __future__ import annotations
 
 import difflib
+import os
 import re
 import threading
 from collections.abc import Mapping
@@ -28,6 +29,45 @@ from .core import Method, Problem, ProblemFactory
 NAME_PATTERN = re.compile(r"\A[A-Za-z0-9][A-Za-z0-9._-]{0,79}\Z")
 METHOD_GROUP = "gear_harness.methods"
 PROBLEM_GROUP = "gear_harness.problems"
+
+
+#: the environment variable that chooses between distributions registering the same name:
+#: ``name=distribution`` pairs, comma-separated (``GEAR_HARNESS_PREFER="rk4=gear-harness"``)
+PREFER_ENV = "GEAR_HARNESS_PREFER"
+
+
+def preferences() -> dict[str, str]:
+    """``name -> distribution`` from :data:`PREFER_ENV` (distribution names compared normalized)."""
+    out: dict[str, str] = {}
+    for item in os.environ.get(PREFER_ENV, "").split(","):
+        name, eq, dist = item.partition("=")
+        if eq and name.strip() and dist.strip():
+            out[name.strip()] = _normalized(dist)
+    return out
+
+
+def _normalized(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name.strip()).lower()
+
+
+def _distribution_name(ep: Any) -> str | None:
+    try:
+        return _normalized(ep.dist.metadata["Name"]) if ep.dist is not None else None
+    except Exception:  # noqa: BLE001
+        return None
+
+
+def _clash(kind: str, name: str, eps: list) -> str:
+    """Why a name registered by several distributions is unavailable, and how to choose one."""
+    def label(ep: Any) -> str:
+        try:
+            return f"{ep.dist.metadata['Name']} {ep.dist.version} ({ep.value})"
+        except Exception:  # noqa: BLE001
+            return f"an unknown distribution ({ep.value})"
+
+    return (f"the {kind} name {name!r} is registered by {len(eps)} distributions: "
+            f"{'; '.join(label(ep) for ep in eps)}; none is used until you choose one with "
+            f"{PREFER_ENV}={name}=<distribution>")
 
 
 class UnknownNameError(KeyError):
@@ -63,23 +103,35 @@ class _Registry:
             if self.loaded:
                 return
             self.loaded = True
+            found: dict[str, list] = {}
             for ep in entry_points(group=self.group):
-                if ep.name in self.entries:
+                found.setdefault(ep.name, []).append(ep)
+            preferred = preferences()
+            for name, eps in found.items():
+                if name in self.entries:
                     continue  # a runtime registration wins over an entry point of the same name
-                try:
-                    obj = ep.load()
-                    self.entries[ep.name] = self.check(ep.name, obj, f"entry point {ep.value}")
-                except Exception as exc:  # noqa: BLE001 - a broken plugin must not break the others
-                    hint = getattr(exc, "install_hint", "")
-                    reason = f"{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
-                    self.entries[ep.name] = Unavailable(ep.name, reason, ep.value)
-                try:
-                    dist = ep.dist
-                    if dist is not None:
-                        self.distributions[ep.name] = (self.entries[ep.name],
-                                                       f"{dist.metadata['Name']} {dist.version}")
-                except Exception:  # noqa: BLE001 - unreadable metadata costs the provenance, not the plugin
-                    pass
+                if len(eps) > 1:
+                    chosen = [ep for ep in eps if _distribution_name(ep) == preferred.get(name)]
+                    if len(chosen) != 1:
+                        self.entries[name] = Unavailable(name, _clash(self.kind, name, eps), eps[0].value)
+                        continue
+                    eps = chosen
+                self._load(name, eps[0])
+
+    def _load(self, name: str, ep: Any) -> None:
+        try:
+            obj = ep.load()
+            self.entries[name] = self.check(name, obj, f"entry point {ep.value}")
+        except Exception as exc:  # noqa: BLE001 - a broken plugin must not break the others
+            hint = getattr(exc, "install_hint", "")
+            reason = f"{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
+            self.entries[name] = Unavailable(name, reason, ep.value)
+        try:
+            dist = ep.dist
+            if dist is not None:
+                self.distributions[name] = (self.entries[name], f"{dist.metadata['Name']} {dist.version}")
+        except Exception:  # noqa: BLE001 - unreadable metadata costs the provenance, not the plugin
+            pass
 
     def check(self, name: str, obj: Any, origin: str) -> Any:
         if not isinstance(name, str) or not NAME_PATTERN.match(name):

@@ -1,14 +1,19 @@
 """Markdown reports from the results store: tables, work-precision diagrams, failures, provenance.
 
 A report reads stored rows only; it never runs a solver, and it opens the store read-only (a missing
-database is an error, never created). ``write_report(name)`` writes ``results/<name>/report.md`` and
-the PNG figures beside it.
+database is an error, never created). ``write_report(name)`` writes ``results/<name>/report.md``, the
+PNG figures beside it, and ``report.json``: the query that made it (problems, methods, title, database),
+the harness version and the files written. A report never silently replaces another: a folder whose
+``report.json`` records another query (problems, methods or database), or that holds a report.md and no
+``report.json`` (made by an unknown query), is refused unless ``replace=True`` (``--replace``); the same
+query regenerates it. Replacing removes the figures the old ``report.json`` lists and the new report
+does not write, and no other file.
 
 Safety of what it writes:
 
 - every file is written under a temporary name in its own folder and put in place by ``os.replace``
-  once the whole report is made, figures first and report.md last: a report that fails part-way leaves
-  the previous one whole, and leaves no temporary file behind;
+  once the whole report is made, figures first, then report.md, report.json last: a report that fails
+  part-way leaves the previous one whole, and leaves no temporary file behind;
 - all text that comes from the store (a method's message, a plugin's description …) passes
   :func:`escape` or :func:`plain`: :func:`harness.text.clean_text` (no lone surrogate, NUL or control
   character), no HTML, no markdown link or image, no live ``javascript:``/``vbscript:``/``data:`` scheme.
@@ -135,6 +140,8 @@ class _Staged:
     def __init__(self, folder: Path):
         self.folder = Path(folder)
         self._pending: list[tuple[Path, Path]] = []
+        #: the names of the files written so far, in order
+        self.names: list[str] = []
 
     def __enter__(self) -> _Staged:
         return self
@@ -148,6 +155,7 @@ class _Staged:
         """Call ``write(temporary_path)`` to make the file ``name`` (flushed to disk afterwards)."""
         temp = self._new_temp(name)
         self._pending.append((temp, self.folder / name))
+        self.names.append(name)
         write(temp)
         fd = os.open(temp, os.O_RDONLY)
         try:
@@ -449,6 +457,86 @@ def _provenance_footer(frame: pd.DataFrame, store: Store) -> str:
     return "\n".join(lines)
 
 
+#: the file beside report.md that records the query that made the report
+QUERY_FILE = "report.json"
+#: the parts of a query that decide whether a report may regenerate another (the title may change)
+QUERY_KEYS = ("problems", "methods", "db")
+
+
+def report_query(name: str, db: str | Path | None = None, problems: Sequence[str] | None = None,
+                 methods: Sequence[str] | None = None, title: str | None = None) -> dict:
+    """The query of a report as ``report.json`` records it: problems as given and methods, each sorted
+    (None: all), the title, and the database as given (or the default)."""
+    return {"name": name, "problems": sorted(problems) if problems else None,
+            "methods": sorted(methods) if methods else None, "title": title,
+            "db": str(db) if db else str(DEFAULT_DB)}
+
+
+def report_command(query: dict) -> str:
+    """The ``gear-harness report`` command that makes the report of ``query`` again (one line)."""
+    words = ["gear-harness", "report", "--name", query["name"]]
+    for spec in query.get("problems") or ():
+        words += ["-p", spec]
+    for method in query.get("methods") or ():
+        words += ["-m", method]
+    if query.get("title"):
+        words += ["--title", query["title"]]
+    if query.get("db") and query["db"] != str(DEFAULT_DB):
+        words += ["--db", query["db"]]
+    return _one_line(shlex.join(words))
+
+
+def _code_span(text: str) -> str:
+    """``text`` (one clean line) as a markdown code span, fenced by more backticks than any run in it:
+    shown literally, no link, HTML or emphasis."""
+    longest = max((len(run) for run in re.findall(r"`+", text)), default=0)
+    fence = "`" * (longest + 1)
+    pad = " " if text.startswith("`") or text.endswith("`") else ""
+    return f"{fence}{pad}{text}{pad}{fence}"
+
+
+def _previous_report(out_dir: Path) -> tuple[dict | None, bool]:
+    """The ``report.json`` of the report in ``out_dir`` (None when there is none or it cannot be read),
+    and whether there is a report there at all (a report.md or a report.json)."""
+    record_path, markdown = out_dir / QUERY_FILE, out_dir / "report.md"
+    exists = record_path.exists() or markdown.exists()
+    try:
+        record = json.loads(record_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None, exists
+    return (record if isinstance(record, dict) and isinstance(record.get("query"), dict) else None), exists
+
+
+def _query_text(query: dict | None) -> str:
+    if query is None:
+        return "an unknown query (no readable report.json: made before reports recorded their query)"
+    return f"`{report_command(query)}` (database {query.get('db')})"
+
+
+def _check_replace(out_dir: Path, name: str, query: dict, previous: dict | None, exists: bool,
+                   replace: bool) -> None:
+    """``ValueError`` when ``out_dir`` holds a report of another query (or an unknown one) and not ``replace``."""
+    if replace or not exists:
+        return
+    old = previous["query"] if previous else None
+    if old is not None and all(old.get(k) == query[k] for k in QUERY_KEYS):
+        return  # the same query: the report is made again
+    raise ValueError(
+        f"results folder {out_dir} holds a report made by {_query_text(old)}, not by this query "
+        f"{_query_text(query)}; to replace it pass --replace (write_report(..., replace=True)), "
+        f"or write this report under another --name than {name!r}"
+    )
+
+
+def _listed_files(previous: dict | None) -> list[str]:
+    """The plain file names (no folder, not hidden) the previous ``report.json`` lists."""
+    files = previous.get("files") if previous else None
+    if not isinstance(files, list):
+        return []
+    return [f for f in files if isinstance(f, str) and f and Path(f).name == f and not f.startswith(".")
+            and f not in {".", ".."}]
+
+
 def write_report(
     name: str,
     db: str | Path | None = None,
@@ -456,16 +544,27 @@ def write_report(
     methods: Sequence[str] | None = None,
     title: str | None = None,
     results_dir: str | Path = RESULTS_DIR,
+    replace: bool = False,
 ) -> Path:
-    """Write ``<results_dir>/<name>/report.md`` and its figures from the rows in the store; returns the
-    path of the markdown file. ``problems``/``methods`` restrict the rows used."""
+    """Write ``<results_dir>/<name>/report.md``, its figures and ``report.json`` (the query) from the rows
+    in the store; returns the path of the markdown file. ``problems``/``methods`` restrict the rows used.
+
+    ``ValueError`` when the folder holds a report made by another query (problems, methods or database;
+    or an unknown one: a report.md with no ``report.json``), unless ``replace``: then the figures the
+    old ``report.json`` lists that this report does not write are removed."""
+    from .provenance import _version
+
     check_name(name)
     out_dir = Path(results_dir) / name
+    query = report_query(name, db, problems, methods, title)
+    previous, exists = _previous_report(out_dir)
+    _check_replace(out_dir, name, query, previous, exists, replace)
     with Store(db or DEFAULT_DB, readonly=True) as store:
         frame, old, reasons = _rows(store, db, problems, methods)
         out_dir.mkdir(parents=True, exist_ok=True)
         with _Staged(out_dir) as staged:
-            parts = [f"# {plain(title or 'gear-harness report: ' + name)}", "", _headline(frame), ""]
+            parts = [f"# {plain(title or 'gear-harness report: ' + name)}", "",
+                     f"Made by: {_code_span(report_command(query))}", "", _headline(frame), ""]
             if not old.empty:
                 parts += _stale_section(old, reasons, db)
             for problem, group in frame.groupby("problem", sort=True):
@@ -473,7 +572,14 @@ def write_report(
             parts.append(_provenance_footer(frame, store))
             text = clean_text("\n".join(parts) + "\n")  # a last guard: every part is clean already
             staged.write("report.md", lambda target: target.write_text(text, encoding="utf-8"))
-            staged.commit()  # the figures, then report.md
+            written = [*staged.names, QUERY_FILE]
+            record = {"query": query, "harness_version": _version("gear-harness"), "files": written}
+            record_text = json.dumps(record, indent=2) + "\n"  # ASCII: a lone surrogate is escaped, not an error
+            staged.write(QUERY_FILE, lambda target: target.write_text(record_text, encoding="utf-8"))
+            staged.commit()  # the figures, then report.md, then report.json
+    for orphan in _listed_files(previous):
+        if orphan not in written:
+            (out_dir / orphan).unlink(missing_ok=True)
     return out_dir / "report.md"
 
 

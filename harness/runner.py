@@ -947,11 +947,17 @@ def run_matrix(
     force: bool = False,
     executor: Executor | None = None,
     progress: bool = True,
+    on_progress: Callable[[int, int], None] | None = None,
 ):
     """Run every cell of ``matrix`` not yet finished in the store at ``db`` and return the DataFrame of
     all the matrix's rows (old and new). Each row is committed as its cell ends; ``force`` reruns
     finished cells. A finished cell that is stale (its problem, method or reference changed since, see
     :mod:`harness.fingerprint`) is rerun, and so is one whose status is retried (unavailable, interrupted).
+
+    What the run did is in the frame's ``attrs``: ``"ran"`` the keys of the cells run now, ``"skipped"``
+    those already finished (not rerun), ``"held"`` those another run held or finished meanwhile (a
+    refused claim). ``on_progress(done, total)``, when given, is called as each cell to run ends (or is
+    refused), ``total`` the number of cells to run.
 
     Computed references missing from the cache are computed first, each in its own process
     (:func:`prepare_references`). Each cell is claimed in the store just before it starts
@@ -974,9 +980,27 @@ def run_matrix(
                 todo.append(cell)
         since = store.last_run_id()
         run_id = store.start_run(provenance())
+        ran: list[str] = []
+        held: list[str] = []
+
+        def advanced() -> None:
+            if on_progress is not None:
+                on_progress(len(ran) + len(held), len(todo))
+
+        def put(row: dict[str, Any]) -> None:
+            store.put(row, run_id)
+            ran.append(row.get("key"))
+            advanced()
+
+        def claim(cell: Cell) -> bool:
+            if store.claim(cell.key, run_id, since):
+                return True
+            held.append(cell.key)
+            advanced()
+            return False
+
         try:
-            execute(todo, options, lambda row: store.put(row, run_id), jobs=jobs, executor=executor,
-                    progress=progress, claim=lambda cell: store.claim(cell.key, run_id, since),
+            execute(todo, options, put, jobs=jobs, executor=executor, progress=progress, claim=claim,
                     reference_failures=failures)
         except BaseException:
             try:  # a claim left behind is taken over later anyway: never mask the first error
@@ -985,7 +1009,12 @@ def run_matrix(
                 pass
             raise
         store.release(run_id)
-        return store.frame(keys=[c.key for c in cells])
+        frame = store.frame(keys=[c.key for c in cells])
+        todo_keys = {c.key for c in todo}
+        frame.attrs["ran"] = ran
+        frame.attrs["held"] = held
+        frame.attrs["skipped"] = [c.key for c in cells if c.key not in todo_keys]
+        return frame
 
 
 def _is_stale(stored: Fingerprints, current: Fingerprints) -> bool:

@@ -12,16 +12,18 @@ STIFF=(-p rober -p hires -p vdpol -p vdpolm -p orego -p e5 -p pollu)
 STIFF_METHODS=(-m scipy-radau -m scipy-bdf -m scipy-lsoda -m cvode-bdf -m gear)
 
 echo "reports: the paper's pendulum comparison (results/pendulum)"
+# `reproduce` always writes its own results/pendulum (the other reports below pass --replace: a report refuses
+# to replace one made by another query, or by one made before reports recorded their query in report.json)
 $GH reproduce
 
 echo "reports: the stiff test set (results/stiff)"
 $GH run "${STIFF[@]}" "${STIFF_METHODS[@]}" --rtol "$RTOLS" --repeats 3
-$GH report --name stiff "${STIFF[@]}" "${STIFF_METHODS[@]}" \
+$GH report --name stiff "${STIFF[@]}" "${STIFF_METHODS[@]}" --replace \
   --title "The IVP Test Set's stiff problems against their published references"
 
 echo "reports: the gear pair, both backlash models (results/gear-pair)"
 $GH run -p gear-pair -p gear-pair:backlash=exact --rtol "$RTOLS" --h 0.1,0.01 --repeats 3
-$GH report --name gear-pair -p gear-pair --title "The paper's gear pair (eq. 9): poly7 and the exact dead zone"
+$GH report --name gear-pair -p gear-pair --replace --title "The paper's gear pair (eq. 9): poly7 and the exact dead zone"
 
 echo "reports: benchmarks (results/benchmarks)"
 $PY benchmarks/gear_bench.py

@@ -246,7 +246,7 @@ def test_a_stale_row_is_computed_again_by_the_command_the_report_names(tmp_path,
         assert len(commands) == 1 and "-m rk4-versioned" in commands[0] and "scipy-rk45" not in commands[0]
         _run_commands(commands)
         text = harness.write_report("r", db=db, methods=methods, results_dir=tmp_path).read_text()
-    assert "| rk4-versioned " in text and "stale" not in text
+    assert "| rk4-versioned " in text and "left out as stale" not in text
     rows = Store(db).frame().set_index("method")
     assert rows.loc["rk4-versioned", "run_id"] != first.set_index("method").loc["rk4-versioned", "run_id"]
     assert json.loads(rows.loc["rk4-versioned", "params"])["rate"] == 0.5

@@ -127,3 +127,51 @@ def test_distribution_names_the_package_of_an_entry_point_and_not_a_replacement(
     finally:
         restore("method", "rk4", original)
     assert distribution("method", "rk4").startswith("gear-harness ")
+
+
+CLASH_MODULE = '''
+import numpy as np
+from harness.core import Capabilities, Method, Solution, Status
+
+
+class Clash(Method):
+    name = "clash-x"
+    capabilities = Capabilities(adaptive=True)
+    description = "from {dist}"
+
+    def solve(self, problem, request):
+        return Solution(status=Status.OK, t_final=problem.t_end, y_final=np.array(problem.y0, dtype=float))
+
+
+clash = Clash()
+'''
+
+
+def _clashing_distributions(root):
+    """Two installed-looking distributions (dist-info folders) that both register the method ``clash-x``."""
+    for dist in ("clash-a", "clash-b"):
+        module = dist.replace("-", "_")
+        (root / f"{module}.py").write_text(CLASH_MODULE.format(dist=dist))
+        info = root / f"{module}-1.0.dist-info"
+        info.mkdir()
+        (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 1.0\n")
+        (info / "entry_points.txt").write_text(f"[gear_harness.methods]\nclash-x = {module}:clash\n")
+
+
+def test_two_distributions_registering_one_name_are_both_unavailable_until_one_is_chosen(tmp_path, monkeypatch):
+    from harness.registry import METHOD_GROUP, PREFER_ENV, Unavailable, _Registry
+
+    _clashing_distributions(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delenv(PREFER_ENV, raising=False)
+    fresh = _Registry("method", METHOD_GROUP, {})
+    fresh.load_entry_points()
+    entry = fresh.entries["clash-x"]
+    assert isinstance(entry, Unavailable)
+    assert "clash-a 1.0" in entry.reason and "clash-b 1.0" in entry.reason and PREFER_ENV in entry.reason
+    assert not isinstance(fresh.entries["rk4"], Unavailable)  # the others load as before
+
+    monkeypatch.setenv(PREFER_ENV, "clash-x=clash_b")
+    chosen = _Registry("method", METHOD_GROUP, {})
+    chosen.load_entry_points()
+    assert chosen.entries["clash-x"].description == "from clash-b"

@@ -174,7 +174,7 @@ def test_a_report_failing_while_writing_leaves_the_previous_one(craft, tmp_path,
     report_text(db, tmp_path)
     folder = tmp_path / "out" / "r"
     before = folder_bytes(folder)
-    assert set(before) == {"report.md", "wp-pendulum.png"}
+    assert set(before) == {"report.md", "report.json", "wp-pendulum.png"}
     if what == "markdown":
         monkeypatch.setattr(Path, "write_text", full_disk(folder, Path.write_text))
     else:

@@ -1,0 +1,82 @@
+"""The stored rows for analysis elsewhere: :func:`load` them as a DataFrame, or :func:`export` them to a
+CSV, JSON or Parquet file (``gear-harness export``). The store is opened read-only: nothing is created or
+changed beside it, and a missing database is a :class:`harness.store.StoreError`."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from .registry import parse_spec
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+#: the formats :func:`export` writes
+FORMATS = ("csv", "json", "parquet")
+
+
+class ExportUnavailable(RuntimeError):
+    """A format this environment cannot write (Parquet without pyarrow or fastparquet)."""
+
+
+def load(db: str | os.PathLike | None = None, problems: Sequence[str] | None = None,
+         methods: Sequence[str] | None = None) -> pd.DataFrame:
+    """The rows stored in ``db`` (default ``results/harness.sqlite``) as a tidy DataFrame, one row per cell,
+    read-only. ``problems``: only these problem families (names, or specs whose parameters are ignored, as
+    in the report); ``methods``: only these methods. Stale rows are included (their fingerprint columns
+    tell)."""
+    from .store import DEFAULT_DB, Store
+
+    with Store(db or DEFAULT_DB, readonly=True) as store:
+        frame = store.frame()
+    if frame.empty:
+        return frame
+    if problems:
+        frame = frame[frame["problem"].isin([parse_spec(spec)[0] for spec in problems])]
+    if methods:
+        frame = frame[frame["method"].isin(list(methods))]
+    return frame.reset_index(drop=True)
+
+
+def parquet_engine() -> str:
+    """The Parquet engine pandas can use here (``pyarrow`` or ``fastparquet``); :class:`ExportUnavailable`
+    when there is none."""
+    for name in ("pyarrow", "fastparquet"):
+        try:
+            __import__(name)
+        except ImportError:
+            continue
+        return name
+    raise ExportUnavailable("writing Parquet needs pyarrow (or fastparquet): `pip install pyarrow`, "
+                            "or export as csv or json")
+
+
+def export(frame: pd.DataFrame, path: str | os.PathLike, fmt: str = "csv") -> Path:
+    """Write ``frame`` to ``path`` as ``fmt`` (csv, json or parquet), atomically: a temporary file beside
+    it, then renamed over it, so that a reader never sees half a file. Returns the path."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format={fmt!r} is not one of {', '.join(FORMATS)}")
+    engine = parquet_engine() if fmt == "parquet" else None
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(handle)
+    try:
+        if fmt == "csv":
+            frame.to_csv(temp, index=False)
+        elif fmt == "json":
+            frame.to_json(temp, orient="records", lines=False, double_precision=15)  # the most pandas writes
+        else:
+            frame.to_parquet(temp, engine=engine, index=False)
+        os.replace(temp, path)
+    except BaseException:
+        try:
+            os.unlink(temp)
+        except OSError:
+            pass
+        raise
+    return path
