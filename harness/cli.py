@@ -352,6 +352,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return _run(args, problems, methods, args.rtol, steps, check_count=given)
 
 
+def _check_selection(args: argparse.Namespace) -> None:
+    """``--db`` and the ``-p``/``-m`` names of a command that reads stored rows (report, export)."""
+    _check_db(args.db)
+    _check_names(args.problem or (), args.method or ())
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from . import report
 
@@ -359,19 +365,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
         report.check_name(args.name)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    _check_db(args.db)
-    for spec in args.problem or ():
-        _check_spec(spec)
-    for name in args.method or ():
-        try:
-            registry.get_method(name)
-        except UnknownNameError as exc:
-            raise BadInput(str(exc)) from None
+    _check_selection(args)
     try:
         path = report.write_report(args.name, db=args.db, problems=args.problem, methods=args.method,
                                    title=args.title, replace=getattr(args, "replace", False))
-    except StoreError:
-        raise
     except ValueError as exc:  # no rows (an empty store, a filter that matches none, all stale), another report
         return _error(str(exc), EXIT_FAILED)
     print(f"wrote {path}")
@@ -381,14 +378,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from . import export
 
-    _check_db(args.db)
-    for spec in args.problem or ():
-        _check_spec(spec)
-    for name in args.method or ():
-        try:
-            registry.get_method(name)
-        except UnknownNameError as exc:
-            raise BadInput(str(exc)) from None
+    _check_selection(args)
     if args.format == "parquet":
         try:
             export.parquet_engine()

@@ -5,7 +5,6 @@ changed beside it, and a missing database is a :class:`harness.store.StoreError`
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,13 +32,20 @@ def load(db: str | os.PathLike | None = None, problems: Sequence[str] | None = N
 
     with Store(db or DEFAULT_DB, readonly=True) as store:
         frame = store.frame()
+    return select(frame, problems, methods).reset_index(drop=True)
+
+
+def select(frame: pd.DataFrame, problems: Sequence[str] | None = None,
+           methods: Sequence[str] | None = None) -> pd.DataFrame:
+    """The rows of ``frame`` of ``problems`` (names, or specs whose parameters are ignored) and ``methods``;
+    all of them for a selection that is not given. The selection of :func:`load` and of the report."""
     if frame.empty:
         return frame
     if problems:
         frame = frame[frame["problem"].isin([parse_spec(spec)[0] for spec in problems])]
     if methods:
         frame = frame[frame["method"].isin(list(methods))]
-    return frame.reset_index(drop=True)
+    return frame
 
 
 def parquet_engine() -> str:
@@ -60,23 +66,19 @@ def export(frame: pd.DataFrame, path: str | os.PathLike, fmt: str = "csv") -> Pa
     it, then renamed over it, so that a reader never sees half a file. Returns the path."""
     if fmt not in FORMATS:
         raise ValueError(f"format={fmt!r} is not one of {', '.join(FORMATS)}")
+    from .report import write_atomic
+
     engine = parquet_engine() if fmt == "parquet" else None
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
+
+    def write(target: Path) -> None:
         if fmt == "csv":
-            frame.to_csv(temp, index=False)
+            frame.to_csv(target, index=False)
         elif fmt == "json":
-            frame.to_json(temp, orient="records", lines=False, double_precision=15)  # the most pandas writes
+            frame.to_json(target, orient="records", lines=False, double_precision=15)  # the most pandas writes
         else:
-            frame.to_parquet(temp, engine=engine, index=False)
-        os.replace(temp, path)
-    except BaseException:
-        try:
-            os.unlink(temp)
-        except OSError:
-            pass
-        raise
+            frame.to_parquet(target, engine=engine, index=False)
+
+    write_atomic(path, write)
     return path

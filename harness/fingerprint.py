@@ -252,17 +252,17 @@ class Fingerprints(NamedTuple):
     reference: str | None
 
 
-def problem_fingerprints(problem: str, params: Any, *, compute_reference: bool) -> tuple[str | None, str | None]:
+def problem_fingerprints(problem: str, params: Any) -> tuple[str | None, str | None]:
     """The fingerprint of a problem (its name and parameters, a mapping or ``(key, value)`` pairs) and the
-    identity of its reference. ``compute_reference=False`` never solves: a computed reference missing
-    from the cache then has no data hash."""
+    identity of its reference. Nothing is solved: a computed reference missing from the cache has no data
+    hash (the runner computes missing references first, :func:`harness.runner.prepare_references`)."""
     from .registry import get_problem
 
     try:
         built = get_problem(problem, **dict(params))
     except Exception:  # noqa: BLE001 - a problem that cannot be built here: see unbuilt_fingerprint
         return unbuilt_fingerprint(problem, params), None
-    return built.fingerprint, reference_identity_of(built, compute=compute_reference)
+    return built.fingerprint, reference_identity_of(built)
 
 
 #: the prefix of the fingerprint of a problem whose factory raised (see :func:`unbuilt_fingerprint`)
@@ -290,14 +290,14 @@ def unbuilt_fingerprint(problem: str, params: Any) -> str | None:
     return f"{UNBUILT}:" + definition_hash(UNBUILT, factory.name, factory.build, values)
 
 
-def reference_identity_of(problem: Any, *, compute: bool = False) -> str | None:
-    """The identity of the reference of ``problem`` (a built :class:`~harness.core.Problem`), computing a
-    computed one first when ``compute``; ``None`` when it cannot be told (a reference that fails for another
-    reason than "unavailable"), which :func:`changed` does not judge."""
+def reference_identity_of(problem: Any) -> str | None:
+    """The identity of the reference of ``problem`` (a built :class:`~harness.core.Problem`), read from the
+    definitions and the reference cache, never computed; ``None`` when it cannot be told, which
+    :func:`changed` does not judge."""
     from . import references
 
     try:
-        return references.identity(problem, compute=compute)
+        return references.identity(problem)
     except Exception:  # noqa: BLE001 - an unknown reference identity is not judged
         return None
 
@@ -315,30 +315,26 @@ def method_fingerprint(method: str) -> str | None:
 
 class CurrentFingerprints:
     """Today's fingerprints of cells, for one run or one report: each problem (with its parameters) and
-    each method is built and fingerprinted once, however many cells share it. ``compute_reference``: a
-    computed reference missing from the cache is computed (and cached) when its problem is first seen."""
+    each method is built and fingerprinted once, however many cells share it. Nothing is solved."""
 
-    def __init__(self, *, compute_reference: bool = False) -> None:
-        self.compute_reference = compute_reference
+    def __init__(self) -> None:
         self._problems: dict[tuple[str, tuple], tuple[str | None, str | None]] = {}
         self._methods: dict[str, str | None] = {}
 
     def __call__(self, problem: str, params: Mapping[str, Any] | Any, method: str) -> Fingerprints:
         key = (problem, tuple(sorted(dict(params).items())))
         if key not in self._problems:
-            self._problems[key] = problem_fingerprints(problem, params, compute_reference=self.compute_reference)
+            self._problems[key] = problem_fingerprints(problem, params)
         if method not in self._methods:
             self._methods[method] = method_fingerprint(method)
         problem_hash, reference = self._problems[key]
         return Fingerprints(problem_hash, self._methods[method], reference)
 
 
-def definition_hashes(problem: str, params: Mapping[str, Any] | Any, method: str, *,
-                      compute_reference: bool = False) -> Fingerprints:
+def definition_hashes(problem: str, params: Mapping[str, Any] | Any, method: str) -> Fingerprints:
     """The current fingerprints of one cell: of its problem, its method and its reference. Only definitions
-    and the reference cache are read, unless ``compute_reference`` (then a computed reference missing from
-    the cache is computed and stored). For many cells, :class:`CurrentFingerprints`."""
-    return CurrentFingerprints(compute_reference=compute_reference)(problem, params, method)
+    and the reference cache are read. For many cells, :class:`CurrentFingerprints`."""
+    return CurrentFingerprints()(problem, params, method)
 
 
 def changed(stored: Fingerprints, current: Fingerprints) -> list[str]:

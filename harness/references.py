@@ -189,21 +189,14 @@ def cache_dir() -> Path:
     return (Path(root) if root else DEFAULT_CACHE_ROOT) / "references"
 
 
-def identity(problem: Problem, compute: bool = True) -> str:
-    """The identity of the reference ``resolve(problem)`` gives (the format is in :mod:`harness.fingerprint`).
-
-    For a computed reference: its cache key and the hash of its data, computed and cached first when
-    ``compute``; without ``compute`` (as a report, which never solves) a reference missing from the cache,
-    and with it one that no solver can compute, has an empty data hash.
+def identity(problem: Problem) -> str:
+    """The identity of the reference ``resolve(problem)`` gives (the format is in :mod:`harness.fingerprint`),
+    never computing it. For a computed reference: its cache key and the hash of its cached data; a reference
+    missing from the cache (or one that cannot be computed) has an empty data hash.
     """
     spec = problem.reference
     if not isinstance(spec, ComputedReferenceSpec):
         return reference_identity(spec)
-    if compute:
-        try:
-            return computed_reference(problem, spec).identity
-        except ReferenceUnavailable:
-            pass
     key, path, _, _ = _cache_entry(problem, spec)
     stored = _load(path)
     return computed_reference_identity(key, _data_hash(stored) if stored is not None else "")

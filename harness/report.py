@@ -35,8 +35,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .export import select
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
-from .registry import NAME_PATTERN, parse_spec
+from .registry import NAME_PATTERN
 from .store import DEFAULT_DB, Store
 from .text import clean_text
 
@@ -590,10 +591,7 @@ def _rows(store: Store, db: str | Path | None, problems: Sequence[str] | None,
     frame = store.frame()
     if frame.empty:
         raise ValueError(f"the store {Path(db or DEFAULT_DB)} holds no results; run `gear-harness run` first")
-    if problems:
-        frame = frame[frame["problem"].isin([parse_spec(spec)[0] for spec in problems])]
-    if methods:
-        frame = frame[frame["method"].isin(methods)]
+    frame = select(frame, problems, methods)
     if frame.empty:
         raise ValueError(f"no stored results for problems={problems!r}, methods={methods!r}")
     reasons = stale_reasons(frame)

@@ -471,6 +471,17 @@ class ReferenceFailure:
     message: str
 
 
+def _resolve_reference(problem: Problem, options: RunOptions) -> Reference | None | ReferenceFailure:
+    """The reference of ``problem`` (computed and cached when it is a computed one missing from the cache,
+    each solve under ``time_limit``), or the :class:`ReferenceFailure` that says why there is none: a
+    ``timeout`` when the run's limits stopped it (:class:`harness.references.ReferenceLimited`)."""
+    try:
+        return references.resolve(problem, guard=_limited(options.time_limit))
+    except Exception as exc:  # noqa: BLE001 - the rows say why they have no errors
+        status = Status.TIMEOUT if isinstance(exc, references.ReferenceLimited) else Status.FAILED
+        return ReferenceFailure(str(status), _short(f"{type(exc).__name__}: {exc}"))
+
+
 def problem_key(problem: str, params: Iterable[tuple[str, Any]] | dict) -> str:
     """The identity of a problem with its parameters (the key of :func:`prepare_references`' failures)."""
     return json.dumps([problem, dict(params)], sort_keys=True, default=str)
@@ -522,15 +533,9 @@ def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailur
                                         f"{span / options.max_steps:.3g}")
     # only a cell that will solve resolves its reference (a computed one may take long the first time)
     reference: Reference | None | ReferenceFailure
-    if reference_failure is not None:
-        reference = reference_failure
-    else:
-        try:
-            reference = references.resolve(problem, guard=_limited(options.time_limit))
-        except Exception as exc:  # noqa: BLE001 - the row says why it has no errors
-            status = Status.TIMEOUT if isinstance(exc, references.ReferenceLimited) else Status.FAILED
-            reference = ReferenceFailure(str(status), f"{type(exc).__name__}: {exc}")
-    row["reference_hash"] = reference_identity_of(problem)  # after resolve: the cache holds the data now
+    reference = reference_failure if reference_failure is not None else _resolve_reference(problem, options)
+    row["reference_hash"] = (reference.identity if isinstance(reference, references.ComputedReference)
+                             else reference_identity_of(problem))
     if isinstance(reference, ReferenceFailure):
         row.update(reference_status=reference.status, reference_message=_short(reference.message))
     atol = setting.atol if setting.atol is not None or setting.rtol is None else problem.suggested_atol(setting.rtol)
@@ -868,11 +873,8 @@ def execute(
 def _reference_child(conn, problem: str, params: tuple, options: RunOptions) -> None:
     _enter_child(options)
     try:
-        built = get_problem(problem, **dict(params))
-        references.resolve(built, guard=_limited(options.time_limit))
-        message = ("ok", "")
-    except references.ReferenceLimited as exc:
-        message = (str(Status.TIMEOUT), _short(f"{type(exc).__name__}: {exc}"))
+        outcome = _resolve_reference(get_problem(problem, **dict(params)), options)
+        message = (outcome.status, outcome.message) if isinstance(outcome, ReferenceFailure) else ("ok", "")
     except BaseException as exc:  # noqa: BLE001 - whatever a reference does, the run goes on
         message = (str(Status.FAILED), _short(f"{type(exc).__name__}: {exc}"))
     conn.send(message)
@@ -905,10 +907,9 @@ def prepare_references(cells: Iterable[Cell], options: RunOptions) -> dict[str, 
         except Exception:  # noqa: BLE001 - the cells' own rows say why the problem cannot be built
             continue
         if not options.isolate:
-            try:
-                references.resolve(problem, guard=_limited(options.time_limit))
-            except Exception as exc:  # noqa: BLE001
-                failures[key] = ReferenceFailure(str(Status.FAILED), _short(f"{type(exc).__name__}: {exc}"))
+            outcome = _resolve_reference(problem, options)
+            if isinstance(outcome, ReferenceFailure):
+                failures[key] = outcome
             continue
         limit = _reference_hard_limit(problem, options)
         kind, payload = _in_child(_reference_child, (cell.problem, cell.params, options), limit)

@@ -78,9 +78,12 @@ def test_a_time_limit_every_solve_would_exceed_is_refused(capsys, recorded):
     refused(capsys, ["run", *METHOD, "--time-limit", "0"], "time_limit=0.0", "must be a finite number > 0")
 
 
-@pytest.mark.parametrize("bad", ["0.5", "-1", "nan", "inf", "1e300", "2**30", "abc", "١"])
-def test_memory_limit_must_be_0_or_at_least_one_gib(capsys, recorded, bad):
-    refused(capsys, ["run", *METHOD, "--memory-limit", bad], f"memory-limit={bad!r}"[:13])
+@pytest.mark.parametrize("bad, named", [("0.5", "memory-limit=0.5 "), ("-1", "memory-limit=-1.0 "),
+                                        ("nan", "memory-limit=nan "), ("inf", "memory-limit=inf "),
+                                        ("1e300", "memory-limit=1e+300 "), ("2**30", "memory-limit='2**30'"),
+                                        ("abc", "memory-limit='abc'"), ("١", "memory-limit='١'")])
+def test_memory_limit_must_be_0_or_at_least_one_gib(capsys, recorded, bad, named):
+    refused(capsys, ["run", *METHOD, "--memory-limit", bad], named)
     assert not recorded["run"]
 
 

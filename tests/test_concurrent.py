@@ -84,3 +84,6 @@ def test_a_claim_whose_owner_died_is_taken_over(tmp_path):
                                (cell.key, run_id, dead.pid, os.uname().nodename))
     frame = run_matrix(matrix, db=db, options=RunOptions(repeats=1, time_budget=0.05), progress=False)
     assert list(frame["status"]) == ["ok", "ok"]
+    assert sorted(frame.attrs["ran"]) == sorted(c.key for c in matrix.cells()) and frame.attrs["held"] == []
+    with Store(db) as store:
+        assert store.running().empty  # the dead run's claims were taken over, then released

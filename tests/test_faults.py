@@ -207,6 +207,7 @@ def test_foreign_text_is_stored_clean_and_reported(method_run, tmp_path):
     path = write_report("faults", db=method_run.db, results_dir=tmp_path)
     text = path.read_text(encoding="utf-8")
     assert "\x00" not in text and "\udcff" not in text
+    assert "click" in text and "javascript:" not in text and "](javascript" not in text  # shown, not a link
 
 
 def test_rows_name_the_distribution_of_their_method(method_run):
@@ -268,15 +269,17 @@ def test_a_broken_factory_is_not_run_again(factory_run):
 # ---------------------------------------------------------------------------------------------
 
 
-def _check_healthy_rows_without_errors(frame, problem, computed: bool) -> None:
+def _check_healthy_rows_without_errors(frame, problem, computed: bool, status: str = "failed", why: str = "") -> None:
+    """The healthy methods' rows on ``problem``: solved and timed, no errors; for a ``computed`` reference
+    ``reference_status`` is ``status`` and ``reference_message`` holds ``why``."""
     for name in HEALTHY:
         row = _by(frame, name, problem)
         assert row["status"] == "ok", f"{name} on {problem}: {row['status']}: {row.get('message')}"
         assert row.get("wall_median", 0) > 0, f"{name} on {problem}: not timed"
         assert _missing(row.get("err_final")), f"{name} on {problem}: err_final={row.get('err_final')}"
         if computed:
-            assert row.get("reference_status") in ("failed", "timeout"), row.get("reference_status")
-            assert isinstance(row.get("reference_message"), str) and row["reference_message"]
+            assert row.get("reference_status") == status, row.get("reference_status")
+            assert isinstance(row.get("reference_message"), str) and why in row["reference_message"]
         else:
             assert isinstance(row.get("metrics_message"), str) and row["metrics_message"]
 
@@ -291,7 +294,7 @@ def reference_run(plugins, tmp_path_factory):
 @pytest.mark.parametrize("problem, computed", [("faulty-ref-raise", True), ("faulty-ref-shape", False),
                                                ("faulty-ref-exact-raise", False)])
 def test_a_failing_reference_leaves_the_rows_without_errors(reference_run, problem, computed):
-    _check_healthy_rows_without_errors(reference_run, problem, computed)
+    _check_healthy_rows_without_errors(reference_run, problem, computed, why="no solver could compute")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -343,7 +346,7 @@ def test_a_reference_that_crashes_costs_no_row(tmp_path):
     assert result.code == 0, result.err[-2000:]
     frame = _frame(db)
     assert len(frame) == 6 and frame["key"].is_unique
-    _check_healthy_rows_without_errors(frame, "faulty-ref-segfault", computed=True)
+    _check_healthy_rows_without_errors(frame, "faulty-ref-segfault", computed=True, why="SIGSEGV")
     assert (frame[frame["method"].isin(HEALTHY) & (frame["problem"] == "dahlquist")]["status"] == "ok").all()
     for problem in ("faulty-ref-segfault", "dahlquist"):
         assert _by(frame, "faulty-exit", problem)["status"] == "failed"
@@ -359,7 +362,7 @@ def test_a_reference_that_hangs_is_stopped_by_the_time_limit(tmp_path):
     assert result.seconds < 60
     frame = _frame(db)
     assert len(frame) == 4
-    _check_healthy_rows_without_errors(frame, "faulty-ref-slow", computed=True)
+    _check_healthy_rows_without_errors(frame, "faulty-ref-slow", computed=True, status="timeout", why="time limit")
 
 
 def test_a_child_killed_from_outside_is_interrupted_and_run_again(tmp_path):

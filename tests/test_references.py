@@ -227,14 +227,17 @@ def test_a_reference_stopped_by_the_callers_limits_is_neither_used_nor_cached(so
     reference in the cache for later runs with larger limits."""
     problem = _with_spec(dahlquist(), "radau", "dop853")
 
-    def time_out_radau(solve):
-        if solvers["radau"].solves == 0:
-            solvers["radau"].solves += 1
+    calls = []
+
+    def time_out_radau(solve):  # the first solve (Radau's) is stopped by the caller's time limit
+        calls.append(solve)
+        if len(calls) == 1:
             return Solution.failure(Status.TIMEOUT, "time limit of 2 s reached")
         return solve()
 
     with pytest.raises(references.ReferenceLimited, match="test-ref-radau.*time limit of 2 s"):
         resolve(problem, guard=time_out_radau)
+    assert (solvers["radau"].solves, solvers["dop853"].solves) == (0, 1)
     assert not references.is_cached(problem) and _cache_files(tmp_path) == []
     assert resolve(problem).solvers == (("test-ref-radau", 1e-10), ("test-ref-dop853", 1e-10))
 
