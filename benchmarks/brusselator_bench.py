@@ -9,7 +9,7 @@ Usage::
 
 What is measured (reported, not asserted), on brusselator-2d (Hairer & Wanner's 2-D Brusselator, n = 2 N²):
 
-* through ``harness.run`` (isolated cells, an accuracy run against the problem's computed reference, then
+* through ``gear_harness.run`` (isolated cells, an accuracy run against the problem's computed reference, then
   warm-up and repeated timing runs without output grid; store ``results/scratch/brusselator.sqlite``):
   status, median wall time, ``nfev``, ``nsteps``, ``njev``, ``nlu``, ``err_final``, ``err_traj``;
 * in a fresh interpreter per (N, method, rtol): the peak resident memory of one solve without output grid
@@ -42,11 +42,11 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import harness  # noqa: E402
-from harness import references  # noqa: E402
-from harness.core import Request  # noqa: E402
-from harness.provenance import provenance  # noqa: E402
-from harness.registry import get_method, get_problem  # noqa: E402
+import gear_harness  # noqa: E402
+from gear_harness import references  # noqa: E402
+from gear_harness.core import Request  # noqa: E402
+from gear_harness.provenance import provenance  # noqa: E402
+from gear_harness.registry import get_method, get_problem  # noqa: E402
 
 OUT_DIR = ROOT / "results" / "benchmarks"
 REPORT = OUT_DIR / "brusselator.md"
@@ -84,7 +84,7 @@ def prepare_references(grids) -> dict[int, dict]:
 
 
 def run_cells(grids, rtols, force: bool) -> pd.DataFrame:
-    frame = harness.run(problems=[spec(N) for N in grids], methods=list(METHODS), rtol=list(rtols),
+    frame = gear_harness.run(problems=[spec(N) for N in grids], methods=list(METHODS), rtol=list(rtols),
                         repeats=REPEATS, time_budget=TIME_BUDGET, time_limit=TIME_LIMIT, db=str(DB), force=force,
                         progress=True)
     frame = frame[frame["method"].isin(METHODS)].copy()
@@ -174,7 +174,7 @@ def write_report(frame: pd.DataFrame, baseline: dict[int, float], refs: dict[int
         "Hairer & Wanner's 2-D Brusselator with diffusion on a periodic N × N grid (n = 2 N² unknowns, sparse "
         f"Jacobian), on [0, 11.5]; rtol ∈ {{{', '.join(f'{r:g}' for r in rtols)}}}, atol = 1e-2 rtol (the "
         "problem's suggestion). Wall: median of timing runs without output grid after a warm-up "
-        f"(harness.run, up to {REPEATS} runs in a {TIME_BUDGET:g} s budget, at least one). Peak RSS: "
+        f"(gear_harness.run, up to {REPEATS} runs in a {TIME_BUDGET:g} s budget, at least one). Peak RSS: "
         "the high-water mark (VmHWM) of a fresh interpreter that solves once without output grid; *baseline* is "
         "one that only builds the problem. `err_final`: max relative error at t_end; `err_traj`: on the "
         "101-point grid, both against the computed reference below. `lin iters` / `Jv`: CVODE's GMRES iterations and "

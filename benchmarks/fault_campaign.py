@@ -8,7 +8,7 @@ Usage::
     python benchmarks/fault_campaign.py --only faults,inputs --jobs 4 --out /tmp/faults.md
     python benchmarks/fault_campaign.py --root /tmp/other-checkout   # test another source tree
 
-Every trial runs the real command line, ``python -m harness``, in a subprocess of its own session, in a
+Every trial runs the real command line, ``python -m gear_harness``, in a subprocess of its own session, in a
 temporary folder of its own (its working directory, its ``--db``, its reference cache), with the faulty
 plugins of ``tests/faulty_plugins`` installed by entry point (``gear_harness_faulty.install``). Nothing in
 the repository is written to, except the report. Four categories:
@@ -189,7 +189,7 @@ class Trial:
 
     def start(self, args: Sequence[str], wrap: Sequence[str] = (), cwd: Path | None = None,
               **env: str) -> subprocess.Popen:
-        return subprocess.Popen([*wrap, PY, "-m", "harness", *args], cwd=cwd or self.dir / "cwd",
+        return subprocess.Popen([*wrap, PY, "-m", "gear_harness", *args], cwd=cwd or self.dir / "cwd",
                                 env={**self.env, **env}, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, errors="replace", start_new_session=True)
 
@@ -783,7 +783,7 @@ def run_full_disk(parent: Path, base_env: dict[str, str], base: Path) -> StoreRe
         return None
     trial = Trial(parent, "store-full-disk", base_env)
     spec = {"mnt": str(trial.dir / "mnt"), "base": str(base), "out": str(trial.dir / "helper.json"),
-            "argv": [PY, "-m", "harness", *run_args("@DB@", ["dahlquist"], ["rk4"])],
+            "argv": [PY, "-m", "gear_harness", *run_args("@DB@", ["dahlquist"], ["rk4"])],
             "cwd": str(trial.dir / "cwd"), "env": trial.env}
     (trial.dir / "mnt").mkdir()
     spec_path = trial.dir / "spec.json"

@@ -17,7 +17,7 @@ Three measurements, side by side in one run (they are reported, not asserted):
    peak memory (VmHWM of a fresh interpreter per solve) of ``gear`` and ``scipy-bdf`` with its
    sparse Jacobian (targets: memory < 1 GB, time ≤ SciPy's).
 
-The solves go through ``harness.run`` (isolated cells, warm-up, median of repeats, the store in
+The solves go through ``gear_harness.run`` (isolated cells, warm-up, median of repeats, the store in
 ``results/benchmarks/gear.sqlite``); the figures are the harness's work-precision diagrams. A cProfile
 of ``gear`` on each problem says where the time of a step goes.
 """
@@ -45,11 +45,11 @@ sys.path.insert(0, str(ROOT))
 
 from brusselator_bench import peak_rss_mb  # noqa: E402 - benchmarks/ is on the path of a script run from it
 
-import harness  # noqa: E402
-from harness.core import Request  # noqa: E402
-from harness.instrument import CallCounter, instrument  # noqa: E402
-from harness.registry import get_method, get_problem  # noqa: E402
-from harness.report import error_column, work_precision_figure  # noqa: E402
+import gear_harness  # noqa: E402
+from gear_harness.core import Request  # noqa: E402
+from gear_harness.instrument import CallCounter, instrument  # noqa: E402
+from gear_harness.registry import get_method, get_problem  # noqa: E402
+from gear_harness.report import error_column, work_precision_figure  # noqa: E402
 
 OUT_DIR = ROOT / "results" / "benchmarks"
 REPORT = OUT_DIR / "gear.md"
@@ -75,12 +75,12 @@ PROFILE_TIMING_REPEATS = 5
 
 
 # ---------------------------------------------------------------------------------------------
-# 1 and 2: the test set through harness.run
+# 1 and 2: the test set through gear_harness.run
 # ---------------------------------------------------------------------------------------------
 
 
 def run_test_set(rtols, repeats: int, force: bool) -> pd.DataFrame:
-    frame = harness.run(problems=list(PROBLEMS), methods=list(METHODS), rtol=list(rtols), repeats=repeats,
+    frame = gear_harness.run(problems=list(PROBLEMS), methods=list(METHODS), rtol=list(rtols), repeats=repeats,
                         time_budget=2.0, db=str(DB), force=force, progress=True)
     return frame[frame["problem"].isin(PROBLEMS) & frame["method"].isin(METHODS)]
 
@@ -276,7 +276,7 @@ def write_report(frame: pd.DataFrame, ratios: pd.DataFrame, bruss: pd.DataFrame,
         f"Written by `benchmarks/gear_bench.py` on {time.strftime('%Y-%m-%d %H:%M')} in {seconds / 60:.1f} min. "
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}, NumPy {np.__version__}, SciPy {__import__('scipy').__version__}. "
-        "Wall times are medians of repeated solves without output grid (harness.run: warm-up, GC off); the "
+        "Wall times are medians of repeated solves without output grid (gear_harness.run: warm-up, GC off); the "
         "machine may have been shared, so treat ratios within about ±20 % as noise.",
         "",
         f"Tolerances run: rtol ∈ {{{', '.join(f'{r:g}' for r in rtols)}}}, atol as each problem suggests. "

@@ -19,7 +19,7 @@ their number grows as the tolerance shrinks), so the property is measured, not a
 Reported: per problem, error / rtol for every method and tolerance and the slope of a least-squares
 fit of log10(error) on log10(rtol); per method, the median and the largest error / rtol (over all
 cells and over the loose tolerances rtol ≥ LOOSE_RTOL alone) and the median slope. The solves go
-through ``harness.run`` (isolated cells; one timing run, since this is about accuracy) into a scratch
+through ``gear_harness.run`` (isolated cells; one timing run, since this is about accuracy) into a scratch
 store, ``results/scratch/tolerance.sqlite``; the report is written from the frame the run returns.
 """
 
@@ -39,7 +39,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import harness  # noqa: E402
+import gear_harness  # noqa: E402
 
 OUT_DIR = ROOT / "results" / "benchmarks"
 REPORT = OUT_DIR / "tolerance.md"
@@ -57,7 +57,7 @@ ERROR = "err_final"
 
 
 def run(force: bool) -> pd.DataFrame:
-    frame = harness.run(problems=list(PROBLEMS), methods=list(METHODS), rtol=list(RTOLS), repeats=1,
+    frame = gear_harness.run(problems=list(PROBLEMS), methods=list(METHODS), rtol=list(RTOLS), repeats=1,
                         time_budget=0.5, db=str(DB), force=force, progress=True)
     frame = frame[frame["problem"].isin(PROBLEMS) & frame["method"].isin(METHODS)].copy()
     frame["rtol"] = frame["rtol"].astype(float)

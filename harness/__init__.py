@@ -2,12 +2,12 @@
 
 The Python API::
 
-    import harness
-    frame = harness.run(problems=["pendulum"], methods=["cvode-bdf", "rk4"], rtol=[1e-6, 1e-8], h=[1e-3])
-    harness.write_report(name="pendulum")        # results/pendulum/report.md
-    rows = harness.load(problems=["pendulum"])   # the stored rows, read-only
+    import gear_harness
+    frame = gear_harness.run(problems=["pendulum"], methods=["cvode-bdf", "rk4"], rtol=[1e-6, 1e-8], h=[1e-3])
+    gear_harness.write_report(name="pendulum")        # results/pendulum/report.md
+    rows = gear_harness.load(problems=["pendulum"])   # the stored rows, read-only
 
-Methods and problems are plugins (see :mod:`harness.registry`); their contracts are in :mod:`harness.core`.
+Methods and problems are plugins (see :mod:`gear_harness.registry`); their contracts are in :mod:`gear_harness.core`.
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def run(
 
 def write_report(name: str, db: str | None = None, **kwargs: Any):
     """Write ``results/<name>/report.md`` (with its figures) from the store; returns the path.
-    (The module :mod:`harness.report` does the work; this is its entry point in the package.)"""
+    (The module :mod:`gear_harness.report` does the work; this is its entry point in the package.)"""
     from .report import write_report as write
 
     return write(name, db=db, **kwargs)

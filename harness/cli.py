@@ -1,4 +1,4 @@
-"""The command line: ``gear-harness list|run|report|reproduce|export`` (also ``python -m harness``).
+"""The command line: ``gear-harness list|run|report|reproduce|export`` (also ``python -m gear_harness``).
 
 Exit codes: 0 success; 1 a run or report could not be made (an empty store, a store the environment keeps
 from being used, an unavailable problem) or an internal error; 2 bad input (an unknown name, with the closest
@@ -6,7 +6,7 @@ names suggested, or an invalid number or option, named in the message with what 
 Every error is one line on stderr, ``gear-harness: error: …``; ``--debug`` shows the traceback of an
 unexpected error instead.
 
-Numbers are read as ASCII literals (:mod:`harness.validate`): ``1_0e-5``, ``١e-4`` or ``１`` are refused.
+Numbers are read as ASCII literals (:mod:`gear_harness.validate`): ``1_0e-5``, ``١e-4`` or ``１`` are refused.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _one_line(text: str) -> str:
-    """``text`` printable as one line: clean (:func:`harness.text.clean_text`), line breaks escaped."""
+    """``text`` printable as one line: clean (:func:`gear_harness.text.clean_text`), line breaks escaped."""
     text = clean_text(str(text))
     for char, shown in (("\n", "\\n"), ("\t", " "), ("\u2028", "\\u2028"), ("\u2029", "\\u2029")):
         text = text.replace(char, shown)
@@ -314,7 +314,7 @@ def _progress_lines() -> Callable[[int, int], None]:
 
 def _summary(frame, db: str | None) -> str:
     """``N cells in DB: S already stored, R run (k ok, j failed)[, H held by another run]`` (what the run did,
-    from :func:`harness.runner.run_matrix`'s ``attrs``)."""
+    from :func:`gear_harness.runner.run_matrix`'s ``attrs``)."""
     ran = list(frame.attrs.get("ran", []))
     skipped = list(frame.attrs.get("skipped", []))
     held = list(frame.attrs.get("held", []))

@@ -177,7 +177,7 @@ class Problem:
     6. ``qoi`` lists the quantities of interest (see :class:`QuantityOfInterest`).
     7. ``second_order`` gives the second-order form for methods that need one.
     8. ``switches`` are the surfaces g(t, y) = 0 where ``rhs`` is not smooth (a kink or a jump); a
-       computed reference restarts its integration at each crossing (see :mod:`harness.references`).
+       computed reference restarts its integration at each crossing (see :mod:`gear_harness.references`).
     """
 
     name: str
@@ -230,7 +230,7 @@ class Problem:
     def fingerprint(self) -> str:
         """A hash of the problem's definition: its code, parameters, initial values, span and switches.
 
-        Results stored under another fingerprint are stale (see :mod:`harness.fingerprint`).
+        Results stored under another fingerprint are stale (see :mod:`gear_harness.fingerprint`).
         """
         switches = [(e.name, e.direction) for e in self.switches]
         return definition_hash(self.rhs, self.jac, self.name, dict(self.params), self.y0.tolist(), self.t_span,
@@ -247,7 +247,7 @@ def _parse_bool(text: str) -> bool:
 _BOOLEANS = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
 
 #: how a value given as text (from the command line) is read, by kind: ASCII literals only (see
-#: :mod:`harness.validate`); each raises ``ValueError`` with what is allowed
+#: :mod:`gear_harness.validate`); each raises ``ValueError`` with what is allowed
 _COERCE: dict[type, Callable[[str], Any]] = {
     float: parse_float,
     int: parse_int,
@@ -281,9 +281,9 @@ class Parameter:
     """A parameter of a problem family: its name, default, type and what values are allowed.
 
     ``choices`` lists the allowed values when they are few; ``check(value)`` returns ``None`` or a
-    message saying what is allowed (for instance "must be < 0"; :func:`harness.validate.bounded` makes one
+    message saying what is allowed (for instance "must be < 0"; :func:`gear_harness.validate.bounded` makes one
     for a range). A value given as text is read as an ASCII literal of ``kind`` (see
-    :mod:`harness.validate`); a float or complex value must be finite.
+    :mod:`gear_harness.validate`); a float or complex value must be finite.
     """
 
     name: str
@@ -506,7 +506,7 @@ class Solution:
 class Method(abc.ABC):
     """A way of solving a :class:`Problem`. Subclass it and register an instance.
 
-    Contract (checked for every registered method by :func:`harness.testing.check_method`):
+    Contract (checked for every registered method by :func:`gear_harness.testing.check_method`):
 
     1. ``name`` is unique in the registry; ``capabilities`` states the traits; ``description`` and
        ``citation`` say what it is and where it comes from.

@@ -1,6 +1,6 @@
 """The stored rows for analysis elsewhere: :func:`load` them as a DataFrame, or :func:`export` them to a
 CSV, JSON or Parquet file (``gear-harness export``). The store is opened read-only: nothing is created or
-changed beside it, and a missing database is a :class:`harness.store.StoreError`."""
+changed beside it, and a missing database is a :class:`gear_harness.store.StoreError`."""
 
 from __future__ import annotations
 

@@ -3,9 +3,9 @@
 A row is *current* when it was computed from the definitions that hold now. Each row stores three
 fingerprints (:class:`Fingerprints`), and a row is *stale* when one of them differs from today's:
 
-1. ``problem``: the problem's :attr:`~harness.core.Problem.fingerprint`, a :func:`definition_hash` of its
+1. ``problem``: the problem's :attr:`~gear_harness.core.Problem.fingerprint`, a :func:`definition_hash` of its
    right-hand side and Jacobian code, name, parameters, initial values, span and switches;
-2. ``method``: the method's :attr:`~harness.core.Method.fingerprint`, a :func:`definition_hash` of its class,
+2. ``method``: the method's :attr:`~gear_harness.core.Method.fingerprint`, a :func:`definition_hash` of its class,
    name, ``version`` and capabilities;
 3. ``reference``: the identity of the reference its errors were measured against (see below).
 
@@ -26,8 +26,9 @@ imported, so a fingerprint is the same in every process whatever was imported be
 - a module is found without importing anything: the top-level package by
   :func:`importlib.util.find_spec`, its submodules by the path finder on the package's search locations;
   its text is read from the file the spec names;
-- modules of other top-level packages (``harness`` for a plugin, ``numpy``, ``scipy``) are left out: a
-  method that depends on a library's version says so in its ``version``;
+- modules of other top-level packages (``gear_harness`` for a plugin, ``numpy``, ``scipy``) are left out: a
+  method that depends on a library's version says so in its ``version``; the harness's own
+  ``gear_harness.methods`` and ``gear_harness.problems`` count as packages of their own (:data:`UNITS`);
 - imports made at run time by name (``importlib.import_module``, entry points) are not seen, nor is a
   package's ``__init__`` when only a submodule of it is imported.
 
@@ -41,7 +42,7 @@ The identity of a reference
   covers such a reference only when it is defined in the problem's own module; this covers it wherever
   it is defined;
 - ``"computed:<cache key>:<data hash>"``: the reference's cache key (the problem fingerprint, the spec and
-  the fingerprints of the methods that compute it, see :mod:`harness.references`) and a hash of the data
+  the fingerprints of the methods that compute it, see :mod:`gear_harness.references`) and a hash of the data
   stored in the cache. A method upgrade (a SciPy version is part of the SciPy methods' fingerprints)
   changes the key; a reference recomputed with other results changes the data hash. Either marks the
   rows measured against the old reference as stale. With no data (the reference cannot be computed
@@ -61,6 +62,7 @@ import hashlib
 import importlib.machinery
 import importlib.util
 import inspect
+import sys
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -76,6 +78,20 @@ COMPUTED = "computed"
 # ---------------------------------------------------------------------------------------------
 
 
+#: subpackages of gear_harness hashed as packages of their own: a built-in method's fingerprint covers the
+#: modules of ``gear_harness.methods`` it imports, not the harness's core, report or command line (as a
+#: plugin's does not), so that editing the harness does not make every stored row stale
+UNITS = ("gear_harness.methods", "gear_harness.problems")
+
+
+def unit_of(name: str) -> str:
+    """The package within which the closure of module ``name`` is followed (see :data:`UNITS`)."""
+    for unit in UNITS:
+        if name == unit or name.startswith(unit + "."):
+            return unit
+    return name.partition(".")[0]
+
+
 @dataclass(frozen=True)
 class ModuleFile:
     """A module as found on disk: its dotted name, the file its spec names (``None`` when it has none)
@@ -87,7 +103,9 @@ class ModuleFile:
 
     @property
     def top(self) -> str:
-        return self.name.partition(".")[0]
+        """The package whose modules share a closure: the top-level package, except that the harness's
+        own methods and problems (:data:`UNITS`) are packages of their own."""
+        return unit_of(self.name)
 
     @property
     def package(self) -> str:
@@ -96,6 +114,21 @@ class ModuleFile:
 
 def _as_module_file(spec: importlib.machinery.ModuleSpec, name: str) -> ModuleFile:
     return ModuleFile(name, spec.origin if spec.has_location else None, spec.submodule_search_locations is not None)
+
+
+def _mapped(name: str, locations: list[str]) -> importlib.machinery.ModuleSpec | None:
+    """A submodule the path finder does not see in its parent's folders, found by the other finders of
+    ``sys.meta_path`` (an editable install maps ``gear_harness.methods`` to the folder ``methods/``)."""
+    for finder in sys.meta_path:
+        if finder is importlib.machinery.PathFinder or not hasattr(finder, "find_spec"):
+            continue
+        try:
+            spec = finder.find_spec(name, locations)
+        except (ImportError, ValueError, TypeError):
+            continue
+        if spec is not None and spec.origin not in (None, "built-in", "frozen"):
+            return spec
+    return None
 
 
 @functools.cache
@@ -107,8 +140,9 @@ def _locate(name: str) -> ModuleFile | None:
         for depth in range(1, len(rest) + 1):
             if spec is None or spec.submodule_search_locations is None:
                 return None
-            spec = importlib.machinery.PathFinder.find_spec(".".join([top, *rest[:depth]]),
-                                                            list(spec.submodule_search_locations))
+            dotted = ".".join([top, *rest[:depth]])
+            locations = list(spec.submodule_search_locations)
+            spec = importlib.machinery.PathFinder.find_spec(dotted, locations) or _mapped(dotted, locations)
     except (ImportError, ValueError):  # ValueError: a module in sys.modules without a spec (__main__)
         return None
     return None if spec is None else _as_module_file(spec, name)
@@ -168,7 +202,7 @@ def _closure(root: ModuleFile) -> tuple[ModuleFile, ...]:
     while todo:
         for name, fallback in _imports(todo.pop()):
             for candidate in (name, fallback):
-                if candidate is None or candidate.partition(".")[0] != root.top:
+                if candidate is None or unit_of(candidate) != root.top:
                     continue
                 used = seen.get(candidate) or _locate(candidate)
                 if used is not None:
@@ -255,7 +289,7 @@ class Fingerprints(NamedTuple):
 def problem_fingerprints(problem: str, params: Any) -> tuple[str | None, str | None]:
     """The fingerprint of a problem (its name and parameters, a mapping or ``(key, value)`` pairs) and the
     identity of its reference. Nothing is solved: a computed reference missing from the cache has no data
-    hash (the runner computes missing references first, :func:`harness.runner.prepare_references`)."""
+    hash (the runner computes missing references first, :func:`gear_harness.runner.prepare_references`)."""
     from .registry import get_problem
 
     try:
@@ -291,7 +325,7 @@ def unbuilt_fingerprint(problem: str, params: Any) -> str | None:
 
 
 def reference_identity_of(problem: Any) -> str | None:
-    """The identity of the reference of ``problem`` (a built :class:`~harness.core.Problem`), read from the
+    """The identity of the reference of ``problem`` (a built :class:`~gear_harness.core.Problem`), read from the
     definitions and the reference cache, never computed; ``None`` when it cannot be told, which
     :func:`changed` does not judge."""
     from . import references

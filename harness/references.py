@@ -1,7 +1,7 @@
 """References a result's error is measured against: exact, published, or computed.
 
 :func:`resolve` turns what a problem declares in ``Problem.reference`` into a
-:class:`~harness.core.Reference` the metrics can use. Exact and published references pass through
+:class:`~gear_harness.core.Reference` the metrics can use. Exact and published references pass through
 unchanged. A :class:`ComputedReferenceSpec` is solved, once, and becomes a :class:`ComputedReference`.
 
 How a computed reference is made:
@@ -12,7 +12,7 @@ How a computed reference is made:
    written into the reference's ``source``.
 2. Each is solved through the registry, ``get_method(name).solve(problem, Request(rtol=rtol,
    atol=spec.atol_scale * problem.atol_for(rtol), t_eval=grid))``, on the trajectory grid of
-   :func:`harness.metrics.trajectory_grid` (101 times).
+   :func:`gear_harness.metrics.trajectory_grid` (101 times).
 3. ``error`` is the two solutions' disagreement at ``t_end`` in the ``err_final`` sense (max-norm
    relative, components with |ref| < 1e-200 skipped); ``grid_error`` their disagreement on the grid
    in the ``err_traj`` sense. With only one usable solver both are NaN (unknown).
@@ -27,7 +27,7 @@ How a computed reference is made:
    the problem's fingerprint, the spec's solvers and atol scale, the fingerprints of the usable methods
    and :data:`CACHE_FORMAT`. A changed problem, parameter or method is computed afresh; an unreadable
    cache file is recomputed and replaced.
-6. Its identity, stored with every row measured against it (see :mod:`harness.fingerprint`), is the cache
+6. Its identity, stored with every row measured against it (see :mod:`gear_harness.fingerprint`), is the cache
    key and a hash of the stored arrays (:func:`identity`): rows measured against another reference are stale.
 """
 
@@ -190,7 +190,7 @@ def cache_dir() -> Path:
 
 
 def identity(problem: Problem) -> str:
-    """The identity of the reference ``resolve(problem)`` gives (the format is in :mod:`harness.fingerprint`),
+    """The identity of the reference ``resolve(problem)`` gives (the format is in :mod:`gear_harness.fingerprint`),
     never computing it. For a computed reference: its cache key and the hash of its cached data; a reference
     missing from the cache (or one that cannot be computed) has an empty data hash.
     """

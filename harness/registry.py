@@ -2,8 +2,8 @@
 
 Built-in methods and problems are registered exactly as a third-party plugin is: through entry points
 of the groups ``gear_harness.methods`` and ``gear_harness.problems`` (see ``pyproject.toml``). An entry
-point names a :class:`~harness.core.Method` instance, or a :class:`~harness.core.Problem` /
-:class:`~harness.core.ProblemFactory`. Inside a script or notebook, :func:`register_method` and
+point names a :class:`~gear_harness.core.Method` instance, or a :class:`~gear_harness.core.Problem` /
+:class:`~gear_harness.core.ProblemFactory`. Inside a script or notebook, :func:`register_method` and
 :func:`register_problem` do the same at run time.
 
 Entry points are loaded lazily, on first use. A plugin that fails to import is kept as an
@@ -141,7 +141,7 @@ class _Registry:
             )
         if self.kind == "method":
             if not isinstance(obj, Method):
-                raise TypeError(f"{origin} is a {type(obj).__name__}, not a harness.Method instance")
+                raise TypeError(f"{origin} is a {type(obj).__name__}, not a gear_harness.Method instance")
             if obj.name != name:
                 raise ValueError(f"{origin} registers the name {name!r} for a method named {obj.name!r}")
             return obj
@@ -157,7 +157,7 @@ class _Registry:
         self.load_entry_points()
         expected = Method if self.kind == "method" else (Problem, ProblemFactory)
         if not isinstance(obj, expected):
-            raise TypeError(f"register_{self.kind} got a {type(obj).__name__}, not a harness.{self.kind.title()}")
+            raise TypeError(f"register_{self.kind} got a {type(obj).__name__}, not a gear_harness.{self.kind.title()}")
         name = getattr(obj, "name", None)
         obj = self.check(name, obj, f"register_{self.kind}({name!r})")
         with self.lock:

@@ -15,7 +15,7 @@ Safety of what it writes:
   once the whole report is made, figures first, then report.md, report.json last: a report that fails
   part-way leaves the previous one whole, and leaves no temporary file behind;
 - all text that comes from the store (a method's message, a plugin's description …) passes
-  :func:`escape` or :func:`plain`: :func:`harness.text.clean_text` (no lone surrogate, NUL or control
+  :func:`escape` or :func:`plain`: :func:`gear_harness.text.clean_text` (no lone surrogate, NUL or control
   character), no HTML, no markdown link or image, no live ``javascript:``/``vbscript:``/``data:`` scheme.
 """
 
@@ -71,7 +71,7 @@ _ACTIVE_SCHEME = re.compile(r"(javascript|vbscript|data):", re.IGNORECASE)
 
 def _one_line(text: object) -> str:
     """``text`` as one line of clean text: ``""`` for None or NaN, each run of whitespace (newlines,
-    tabs …) one space, then :func:`harness.text.clean_text` (no lone surrogate, NUL or control character)."""
+    tabs …) one space, then :func:`gear_harness.text.clean_text` (no lone surrogate, NUL or control character)."""
     if text is None or text is pd.NA or (isinstance(text, float) and math.isnan(text)):
         return ""
     return clean_text(re.sub(r"\s+", " ", str(text))).strip()
@@ -357,7 +357,7 @@ def _stored(row: pd.Series, column: str) -> str | None:
 
 def stale_reasons(frame: pd.DataFrame) -> pd.Series:
     """For each row, what changed since it was computed (``"method"``, ``"problem, reference"`` …), or ``""``
-    when it is current: the runner's rule (:func:`harness.fingerprint.changed`), so a resumed run computes
+    when it is current: the runner's rule (:func:`gear_harness.fingerprint.changed`), so a resumed run computes
     every row named here again. A part that cannot be judged here (a problem or method not registered, a
     computed reference not in the cache) is not held against a row. Nothing is solved."""
     current = CurrentFingerprints()
@@ -376,7 +376,7 @@ def _spec_text(problem: str, params: str) -> str:
 
 
 def _value_text(value: object) -> str:
-    """A parameter value as :meth:`harness.core.Parameter.coerce` reads it back exactly."""
+    """A parameter value as :meth:`gear_harness.core.Parameter.coerce` reads it back exactly."""
     if isinstance(value, bool):
         return "true" if value else "false"
     return repr(value) if isinstance(value, float) else str(value)
@@ -619,7 +619,7 @@ def _stale_section(old: pd.DataFrame, reasons: pd.Series, db: str | Path | None)
              .reset_index(name="rows"))
     parts = [f"{len(old)} stored rows are left out as stale: their problem, method or reference changed after "
              "they were computed (see `harness/fingerprint.py`). These commands compute them again, and the "
-             "next report shows them (from Python, `harness.run` with the same problems, methods, tolerances "
+             "next report shows them (from Python, `gear_harness.run` with the same problems, methods, tolerances "
              "and steps does the same):", ""]
     parts += [f"    {clean_text(command)}" for command in rerun_commands(old, db)]
     parts += [""] + [f"- {plain(r.problem)} / {plain(r.method)}: {r.rows} row{'s' if r.rows != 1 else ''}, "

@@ -3,7 +3,7 @@
 A *cell* is one (problem with its parameters, method, setting). For each cell the runner does
 
 1. an **accuracy run**: the solve with ``t_eval`` (the trajectory grid) and the events of the problem's
-   quantities of interest; the metrics of :mod:`harness.metrics` come from it;
+   quantities of interest; the metrics of :mod:`gear_harness.metrics` come from it;
 2. **timing runs** with error computation off (no grid, no events): one warm-up, then repeats until
    ``repeats`` runs or ``time_budget`` seconds, whichever comes first (at least one); median, minimum
    and interquartile range of the wall time (``time.perf_counter``) and the median CPU time
@@ -216,7 +216,8 @@ MAX_MESSAGE = 2000
 
 
 def _short(message: object) -> str:
-    """A message as stored: clean text (:func:`harness.text.clean_text`), at most :data:`MAX_MESSAGE` characters."""
+    """A message as stored: clean text (:func:`gear_harness.text.clean_text`), at most :data:`MAX_MESSAGE`
+    characters."""
     text = clean_text(message if isinstance(message, str) else str(message))
     if len(text) > MAX_MESSAGE:
         text = text[:MAX_MESSAGE] + f" … ({len(text) - MAX_MESSAGE} more characters)"
@@ -340,7 +341,7 @@ def _non_finite(values: Any) -> bool:
 def _counter_breach(counters: Any) -> str | None:
     """What is wrong with a solution's counters (each ``None`` or an integer ≥ 0), or ``None``."""
     if not isinstance(counters, Counters):
-        return f"counters are a {type(counters).__name__}, not a harness.Counters"
+        return f"counters are a {type(counters).__name__}, not a gear_harness.Counters"
     for name, value in counters.as_dict().items():
         if value is None:
             continue
@@ -352,11 +353,11 @@ def _counter_breach(counters: Any) -> str | None:
 
 
 def _contract_breach(problem: Problem, request: Request, solution: Solution, y0_before: np.ndarray) -> str | None:
-    """What is wrong with a returned solution, or ``None`` (the contract of :class:`harness.core.Method`)."""
+    """What is wrong with a returned solution, or ``None`` (the contract of :class:`gear_harness.core.Method`)."""
     if not isinstance(solution, Solution):
         return f"solve() returned a {type(solution).__name__}, not a Solution"
     if not isinstance(solution.status, Status):
-        return f"status {solution.status!r} is not a harness.Status"
+        return f"status {solution.status!r} is not a gear_harness.Status"
     if not (np.shape(problem.y0) == y0_before.shape and np.array_equal(problem.y0, y0_before, equal_nan=True)):
         return "it wrote into problem.y0 (a method must not change the problem)"
     if not isinstance(solution.message, str):
@@ -388,7 +389,7 @@ def _contract_breach(problem: Problem, request: Request, solution: Solution, y0_
 
 
 def _limited(limit: float) -> references.Guard:
-    """A guard (:data:`harness.references.Guard`) that stops a reference solve after ``limit`` seconds."""
+    """A guard (:data:`gear_harness.references.Guard`) that stops a reference solve after ``limit`` seconds."""
 
     def guard(solve: Callable[[], Solution]) -> Solution:
         use_alarm = threading.current_thread() is threading.main_thread()
@@ -474,7 +475,7 @@ class ReferenceFailure:
 def _resolve_reference(problem: Problem, options: RunOptions) -> Reference | None | ReferenceFailure:
     """The reference of ``problem`` (computed and cached when it is a computed one missing from the cache,
     each solve under ``time_limit``), or the :class:`ReferenceFailure` that says why there is none: a
-    ``timeout`` when the run's limits stopped it (:class:`harness.references.ReferenceLimited`)."""
+    ``timeout`` when the run's limits stopped it (:class:`gear_harness.references.ReferenceLimited`)."""
     try:
         return references.resolve(problem, guard=_limited(options.time_limit))
     except Exception as exc:  # noqa: BLE001 - the rows say why they have no errors
@@ -678,7 +679,7 @@ def _jsonable(value: Any) -> Any:
 def _fallback_row(cell: Cell, status: Status, message: str) -> dict[str, Any]:
     """The row of a cell that gave no row of its own (its process died or was killed, or the executor
     failed), with its fingerprints, so that a resumed run judges it like any other row: finished and
-    current, unless its status is one that is retried (see :data:`harness.store.RETRY_STATUSES`). The
+    current, unless its status is one that is retried (see :data:`gear_harness.store.RETRY_STATUSES`). The
     reference is read from the cache, never computed here."""
     try:
         current = definition_hashes(cell.problem, cell.params, cell.method)
@@ -953,7 +954,7 @@ def run_matrix(
     """Run every cell of ``matrix`` not yet finished in the store at ``db`` and return the DataFrame of
     all the matrix's rows (old and new). Each row is committed as its cell ends; ``force`` reruns
     finished cells. A finished cell that is stale (its problem, method or reference changed since, see
-    :mod:`harness.fingerprint`) is rerun, and so is one whose status is retried (unavailable, interrupted).
+    :mod:`gear_harness.fingerprint`) is rerun, and so is one whose status is retried (unavailable, interrupted).
 
     What the run did is in the frame's ``attrs``: ``"ran"`` the keys of the cells run now, ``"skipped"``
     those already finished (not rerun), ``"held"`` those another run held or finished meanwhile (a
@@ -962,7 +963,7 @@ def run_matrix(
 
     Computed references missing from the cache are computed first, each in its own process
     (:func:`prepare_references`). Each cell is claimed in the store just before it starts
-    (:meth:`harness.store.Store.claim`): a concurrent run on the same database skips the cells this one
+    (:meth:`gear_harness.store.Store.claim`): a concurrent run on the same database skips the cells this one
     holds or has finished, and takes over those whose owner died."""
     from .provenance import provenance
     from .store import DEFAULT_DB, RETRY_STATUSES, Store

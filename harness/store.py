@@ -5,12 +5,12 @@ Tables: ``meta`` (the schema version), ``runs`` (one row per invocation, with it
 ``claims`` (the cells being run now, with the process running each). A result row is kept as JSON text
 beside a few indexed columns; nothing is pickled. The columns ``problem_hash``, ``method_hash`` and
 ``reference_hash`` hold the row's fingerprints; rows whose fingerprints differ from the current ones are
-*stale* (:mod:`harness.fingerprint`): a resumed run runs them again. Text is cleaned
-(:func:`harness.text.clean_value`) on the way in and on the way out.
+*stale* (:mod:`gear_harness.fingerprint`): a resumed run runs them again. Text is cleaned
+(:func:`gear_harness.text.clean_value`) on the way in and on the way out.
 
 Schema versions: 1 had no ``reference_hash``, 2 no ``claims``. An older database is migrated in place
 when opened for writing (1 to 2 to 3): its rows are kept, a version-1 row with ``reference_hash`` set to
-``"unrecorded"`` (how such rows are judged is written in :mod:`harness.fingerprint`). Opened read-only,
+``"unrecorded"`` (how such rows are judged is written in :mod:`gear_harness.fingerprint`). Opened read-only,
 an older database is read as it is, never migrated.
 
 Opening checks the file before anything is written to it or beside it: a path that is a folder, a file
@@ -588,7 +588,7 @@ class Store:
     def put(self, row: dict[str, Any], run_id: int) -> None:
         """Store one finished cell (replacing an older row of the same key), committed at once, and release
         the claim this run held on it, in the same transaction. Every text of the row is cleaned first
-        (:func:`harness.text.clean_value`). A :class:`StoreError` (disk full, say) leaves the rows stored so
+        (:func:`gear_harness.text.clean_value`). A :class:`StoreError` (disk full, say) leaves the rows stored so
         far as they were."""
         row = clean_value(dict(row))
         text = json.dumps({k: _clean(v) for k, v in row.items()}, default=_json_default)
@@ -618,7 +618,7 @@ class Store:
 
     def frame(self, keys: Iterable[str] | None = None) -> pd.DataFrame:
         """The stored rows as a tidy DataFrame (one row per cell), with run provenance columns; text cleaned
-        (:func:`harness.text.clean_value`), rows stored before cleaning included."""
+        (:func:`gear_harness.text.clean_value`), rows stored before cleaning included."""
         rows = []
         wanted = None if keys is None else set(keys)
         query = (f"SELECT key, run_id, finished, problem_hash, method_hash, {self._reference_column()}, row "

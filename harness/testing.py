@@ -2,7 +2,7 @@
 
 ::
 
-    from harness.testing import check_method, check_problem
+    from gear_harness.testing import check_method, check_problem
     check_method(MyMethod())        # raises AssertionError naming the broken promise
     check_problem(my_problem)
 
@@ -84,8 +84,8 @@ def _check_counters(method: Method, solution: Solution) -> None:
 
 
 def check_method(method: Method) -> None:
-    """Check ``method`` against the contract of :class:`harness.core.Method`; raise AssertionError if not."""
-    assert isinstance(method, Method), f"{method!r} is not a harness.Method"
+    """Check ``method`` against the contract of :class:`gear_harness.core.Method`; raise AssertionError if not."""
+    assert isinstance(method, Method), f"{method!r} is not a gear_harness.Method"
     assert isinstance(method.name, str) and method.name, "a method needs a non-empty name"
     caps = method.capabilities
     assert caps.adaptive or caps.fixed_step, f"{method.name}: a method must be adaptive or fixed_step (or both)"
@@ -151,7 +151,7 @@ def registered(obj: Method | Problem | ProblemFactory):
     registered under that name before is put back afterwards. For tests and notebooks::
 
         with registered(MyMethod()):
-            harness.run(["pendulum"], ["my-method"])
+            gear_harness.run(["pendulum"], ["my-method"])
     """
     from . import registry
 
@@ -181,11 +181,11 @@ def _fd_jacobian(rhs, t: float, y: np.ndarray) -> np.ndarray:
 
 
 def check_problem(problem: Problem | ProblemFactory, jacobian_rtol: float = 1e-5) -> None:
-    """Check a problem's data against the contract of :class:`harness.core.Problem`; of a factory, its member
+    """Check a problem's data against the contract of :class:`gear_harness.core.Problem`; of a factory, its member
     built with the factory's ``quick_params`` (its default member when it declares none)."""
     if isinstance(problem, ProblemFactory):
         problem = problem(**problem.quick_params)
-    assert isinstance(problem, Problem), f"{problem!r} is not a harness.Problem"
+    assert isinstance(problem, Problem), f"{problem!r} is not a gear_harness.Problem"
     name = problem.name
     assert name and isinstance(name, str), "a problem needs a non-empty name"
     y0 = problem.y0

@@ -6,7 +6,7 @@ Python's ``float()`` and ``int()`` also take ``1_0e-5``, Arabic-Indic digits (``
 (``１``), ``nan``, ``inf`` and surrounding Unicode whitespace, none of which a user means as a number
 here. Each raises ``ValueError`` with a message that says what is allowed.
 
-:func:`bounded` makes the ``check`` of a :class:`harness.core.Parameter` for a range of values.
+:func:`bounded` makes the ``check`` of a :class:`gear_harness.core.Parameter` for a range of values.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from harness.core import Capabilities, Problem, Status
+from gear_harness.core import Capabilities, Problem, Status
 
 from .fixed_step import FixedStepMethod, StepHistory, rk4
 from .gear_k import lagrange_basis

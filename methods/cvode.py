@@ -70,8 +70,8 @@ import numpy as np
 import scipy.sparse
 from scipy.sparse.linalg import splu
 
-from harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
-from harness.provenance import scikits_odes_build, scikits_odes_realtype, sundials_version
+from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
+from gear_harness.provenance import scikits_odes_build, scikits_odes_realtype, sundials_version
 
 FIX_HINT = (
     "`make install-cvode` (scripts/bootstrap.sh) builds scikits.odes 2.7.0 from its sdist with "

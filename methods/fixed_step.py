@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
-from harness.interpolate import hermite_dense, locate_events
+from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
+from gear_harness.interpolate import hermite_dense, locate_events
 
 #: relative slack when deciding whether the span is a whole number of steps (rounding of t_end/h)
 GRID_SLACK = 1e-9

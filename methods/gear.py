@@ -49,7 +49,7 @@ Two departures from CVODE bring the error at a given tolerance to the level of S
 CVODE's choices GearBDF missed SciPy's own bound on its rational test problem (5.1 tolerance units
 backwards at rtol 1e-3 against SciPy's < 5; CVODE itself reaches 6.2 there): the error test counts
 what a step adds to the global error, not the local error of y_n alone (``tq``, LSODE's constants,
-l[1] = 1 … 2.28 times CVODE's; see :func:`methods.nordsieck.error_constant_exact`), and the first
+l[1] = 1 … 2.28 times CVODE's; see :func:`gear_harness.methods.nordsieck.error_constant_exact`), and the first
 step aims at a hundredth of the tolerance, not a quarter (H0_ERROR).
 
 Step size and order change only every L = q+1 steps (LSODE's rule; ``qwait`` counts down), since the
@@ -61,7 +61,7 @@ work); finite-difference Jacobians call ``self.fun_single`` and are counted in `
 solvers do. ``nsteps`` are accepted steps, ``nreject`` rejected attempts (error-test and
 convergence failures), ``nlu`` factorizations of M.
 
-Glossary: see :mod:`methods.nordsieck` (``q``, ``L``, ``h``, ``zn``, ``l``, ``acor``, ``gamma``, ``tq``,
+Glossary: see :mod:`gear_harness.methods.nordsieck` (``q``, ``L``, ``h``, ``zn``, ``l``, ``acor``, ``gamma``, ``tq``,
 ``eta``, ``ewt``, ``dsm``); in addition ``qwait`` (steps left before h or q may change),
 ``etamax`` (the largest step ratio allowed after this step), ``crate`` (the estimated convergence rate
 of the iteration), ``gamrat`` (gamma over the gamma M was factored with), ``nsteps`` (accepted steps).
@@ -90,8 +90,8 @@ from scipy.integrate._ivp.common import validate_first_step, validate_max_step, 
 from scipy.linalg import get_lapack_funcs
 from scipy.sparse.linalg import splu
 
-from harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
-from harness.interpolate import locate_events
+from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
+from gear_harness.interpolate import locate_events
 
 from .nordsieck import (
     MAX_ORDER_ADAMS,
@@ -685,7 +685,7 @@ class GearBDF(OdeSolver):
         at order 1 restart the history from f(t, y).
 
         At an order whose history is not damped when h shrinks at every step (Adams, q ≥ 8: see
-        :func:`methods.nordsieck.history_growth`) the order q−1 is also weighed at every failure, and
+        :func:`gear_harness.methods.nordsieck.history_growth`) the order q−1 is also weighed at every failure, and
         taken when it promises the longer step (LSODE's and DIFSUB's rule). Shrinking h alone there
         can lock into one failure per step, each step cutting h by ~0.8, until h underflows."""
         q = self.order

@@ -19,7 +19,7 @@ How it is run here (the paper leaves it to its reference [5]):
   with 1, 2, …, k substeps and the results are extrapolated (Aitken–Neville, the error expansion of
   backward Euler is in powers of h), which gives local errors O(h^{k+1}) and keeps the order k. (Plain
   lower orders on the grid itself would leave an O(h²) error behind.)
-* **The last step**, shortened by :func:`methods.fixed_step.step_grid` to end on t_end, uses eq. 17 on
+* **The last step**, shortened by :func:`gear_harness.methods.fixed_step.step_grid` to end on t_end, uses eq. 17 on
   its actual nodes (the Lagrange construction on an unequal grid).
 * f at the new point is taken from eq. 18 itself (``f_m = (x_m + Σ c x_{m−i}) / (h g_k)``), as BDF codes do.
 
@@ -35,7 +35,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from harness.core import Capabilities, Problem, Status
+from gear_harness.core import Capabilities, Problem, Status
 
 from .fixed_step import FixedStepMethod, StepHistory
 from .gear import IterationMatrix

@@ -1,7 +1,7 @@
 """Pure kernels of the variable-order Gear methods in Nordsieck form (BDF and Adams–Moulton).
 
 Every function here is free of solver state: it takes arrays and numbers and returns arrays and
-numbers, so each can be tested alone. :mod:`methods.gear` strings them together into a step.
+numbers, so each can be tested alone. :mod:`gear_harness.methods.gear` strings them together into a step.
 
 Glossary (the symbols of Gear 1971, Byrne & Hindmarsh 1975 and the CVODE documentation)
 ---------------------------------------------------------------------------------------
@@ -22,7 +22,7 @@ Glossary (the symbols of Gear 1971, Byrne & Hindmarsh 1975 and the CVODE documen
 
 The coefficients are those of the fixed-coefficient ("interpolatory") form of Gear's DIFSUB and of
 LSODE: ``l`` depends on q only, a change of h rescales ``zn``. With a constant step the method *is*
-the k-step BDF (Adams–Moulton) formula; :mod:`methods.gear_k` writes that formula out directly.
+the k-step BDF (Adams–Moulton) formula; :mod:`gear_harness.methods.gear_k` writes that formula out directly.
 
 References
 ----------

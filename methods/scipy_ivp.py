@@ -23,7 +23,7 @@ import scipy.integrate
 import scipy.sparse
 from scipy.integrate import OdeSolver, solve_ivp
 
-from harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
+from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
 
 SCIPY_CITATION = "Virtanen et al., SciPy 1.0, Nature Methods 17 (2020); scipy.integrate.solve_ivp"
 

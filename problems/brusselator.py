@@ -28,9 +28,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from harness.core import Parameter, Problem, ProblemFactory
-from harness.references import ComputedReferenceSpec
-from harness.validate import bounded
+from gear_harness.core import Parameter, Problem, ProblemFactory
+from gear_harness.references import ComputedReferenceSpec
+from gear_harness.validate import bounded
 
 BRUSS_A = 1.0  # u' = A + u² v − (B + 1) u, v' = B u − u² v in the usual Brusselator notation
 BRUSS_B = 3.4
@@ -132,7 +132,7 @@ def largest_n(memory: int | None) -> int:
 
 
 def _check_n(value: int) -> str | None:
-    from harness.runner import physical_memory
+    from gear_harness.runner import physical_memory
 
     memory = physical_memory()
     most = largest_n(memory)

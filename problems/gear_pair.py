@@ -73,9 +73,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.core import Event, Parameter, Problem, ProblemFactory, SecondOrderForm
-from harness.references import ComputedReferenceSpec
-from harness.validate import bounded
+from gear_harness.core import Event, Parameter, Problem, ProblemFactory, SecondOrderForm
+from gear_harness.references import ComputedReferenceSpec
+from gear_harness.validate import bounded
 
 #: the number of mesh-stiffness harmonics in eq. 9
 PAPER_HARMONICS = 5
@@ -381,7 +381,7 @@ def switching_events() -> tuple[Event, Event]:
 
 @dataclass(frozen=True, eq=False)
 class GearPairProblem(Problem):
-    """A :class:`~harness.core.Problem` that also carries what the gear pair is built from.
+    """A :class:`~gear_harness.core.Problem` that also carries what the gear pair is built from.
 
     ``switches`` (a field of every Problem): with ``backlash="exact"`` and ``locate_switches``, the zeros
     x = ±1 where f has a kink; the computed reference stops at each and restarts from the state there,

@@ -22,8 +22,8 @@ import re
 
 import numpy as np
 
-from harness.core import ExactReference, Parameter, Problem, ProblemFactory
-from harness.validate import bounded, number_text, parse_complex
+from gear_harness.core import ExactReference, Parameter, Problem, ProblemFactory
+from gear_harness.validate import bounded, number_text, parse_complex
 
 #: max(−Re λ)·span from which a problem counts as stiff: a mode that decays that fast is gone after a
 #: moment, yet an explicit method's stability bound h ≲ 3/|λ| keeps its steps small all along. (A mode

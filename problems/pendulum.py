@@ -19,7 +19,7 @@ import math
 import numpy as np
 from scipy.special import ellipj, ellipk
 
-from harness.core import (
+from gear_harness.core import (
     Event,
     ExactReference,
     Parameter,
@@ -28,7 +28,7 @@ from harness.core import (
     QuantityOfInterest,
     SecondOrderForm,
 )
-from harness.validate import bounded
+from gear_harness.validate import bounded
 
 #: the paper's data (section 4.1)
 G_PAPER = 9.8  # m/s²

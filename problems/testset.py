@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.core import Problem, PublishedReference
+from gear_harness.core import Problem, PublishedReference
 
 TESTSET = "IVP Test Set (Mazzia & Magherini, release 2.4, 2008)"
 TESTSET_CITATION = (

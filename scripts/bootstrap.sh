@@ -80,6 +80,10 @@ if [[ ! -x $VENV/bin/python ]]; then
   "$PYTHON" -m venv "$VENV"
 fi
 "$VENV/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
+# A gear_harness.egg-info left in the checkout by an older build (pip install ., setup.py) holds old entry
+# points; Python reads it before the installed metadata whenever the checkout is on sys.path (python -m
+# pytest here), so it goes.
+rm -rf gear_harness.egg-info
 "$VENV/bin/python" -m pip install --quiet -e '.[dev]'
 if [[ -z ${CVODE_BINDING:-} ]]; then
   major=$(sundials_major)
@@ -105,7 +109,7 @@ if [[ -f $SUNDIALS_HEADER ]] && binding_needs_build; then
 fi
 if [[ -f $SUNDIALS_HEADER ]]; then
   # the methods' own load-time self-check (a binding that rounds to float32 is refused)
-  status=$("$VENV/bin/python" -c 'from methods.cvode import cvode_bdf; print(cvode_bdf.availability() or "ok")' 2>&1 | tail -1) \
+  status=$("$VENV/bin/python" -c 'from gear_harness.methods.cvode import cvode_bdf; print(cvode_bdf.availability() or "ok")' 2>&1 | tail -1) \
     || status="the self-check crashed: ${status:-no output}"
   echo "bootstrap: cvode-bdf: $status"
   if [[ ${CI:-} == true && $status != ok ]]; then

@@ -8,7 +8,7 @@ import pytest
 # computed references made by the tests go to a scratch cache, not the user's results/.cache
 os.environ.setdefault("GEAR_HARNESS_CACHE", tempfile.mkdtemp(prefix="gear-harness-test-cache-"))
 
-from harness.registry import Unavailable, methods
+from gear_harness.registry import Unavailable, methods
 
 IN_CI = os.environ.get("CI", "").lower() == "true"
 

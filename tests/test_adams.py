@@ -8,9 +8,16 @@ import numpy as np
 import pytest
 from test_gear_k import STEPS, observed_order, smooth_problem
 
-from harness.core import Problem, Request, Status
-from harness.registry import get_method
-from methods.adams import DEFAULT_K, MAX_K, AdamsPECE, adams, adams_bashforth_weights, adams_moulton_weights
+from gear_harness.core import Problem, Request, Status
+from gear_harness.methods.adams import (
+    DEFAULT_K,
+    MAX_K,
+    AdamsPECE,
+    adams,
+    adams_bashforth_weights,
+    adams_moulton_weights,
+)
+from gear_harness.registry import get_method
 
 #: Hairer, Nørsett & Wanner I, Tables III.1.1 and III.1.2
 AB = {

@@ -9,12 +9,12 @@ import scipy.sparse
 from conftest import method_or_skip
 from test_testset import assert_jacobian_matches
 
-from harness import references
-from harness.core import Request, Status
-from harness.metrics import err_final, trajectory_grid
-from harness.references import ComputedReferenceSpec
-from harness.registry import get_method, get_problem
-from problems.brusselator import LARGE_REFERENCE, LARGE_REFERENCE_MAX_N, REFERENCE_MAX_N, brusselator_2d
+from gear_harness import references
+from gear_harness.core import Request, Status
+from gear_harness.metrics import err_final, trajectory_grid
+from gear_harness.problems.brusselator import LARGE_REFERENCE, LARGE_REFERENCE_MAX_N, REFERENCE_MAX_N, brusselator_2d
+from gear_harness.references import ComputedReferenceSpec
+from gear_harness.registry import get_method, get_problem
 
 
 def _rhs_by_loops(t, state, N, alpha):

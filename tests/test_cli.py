@@ -5,11 +5,11 @@ import sys
 
 import pytest
 
-from harness.cli import main
+from gear_harness.cli import main
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run([sys.executable, "-m", "gear_harness", *args], capture_output=True, text=True, timeout=120)
 
 
 def test_list_methods_shows_capabilities_and_availability():
@@ -59,7 +59,7 @@ def test_run_and_report_from_the_command_line(tmp_path, monkeypatch):
 
 
 def test_report_of_an_empty_store_is_an_error_not_a_crash(tmp_path, capsys):
-    from harness.store import Store
+    from gear_harness.store import Store
 
     Store(tmp_path / "empty.sqlite").close()  # a store with no rows yet
     assert main(["report", "--name", "empty", "--db", str(tmp_path / "empty.sqlite")]) == 1

@@ -8,10 +8,10 @@ import os
 import pandas as pd
 import pytest
 
-from harness import cli, report, runner
-from harness.core import Parameter
-from harness.registry import get_problem
-from harness.store import StoreError
+from gear_harness import cli, report, runner
+from gear_harness.core import Parameter
+from gear_harness.registry import get_problem
+from gear_harness.store import StoreError
 
 METHOD = ["-m", "scipy-rk45"]  # an adaptive method: the step axis is not used
 FIXED = ["-m", "rk4"]  # a fixed-step one: the steps are checked against the spans
@@ -351,7 +351,7 @@ def test_help_returns_0_without_raising(capsys):
 
 
 def test_repeats_beyond_what_a_time_budget_can_take_are_refused(capsys):
-    from harness.cli import main
+    from gear_harness.cli import main
 
     assert main(["run", "-p", "dahlquist", "-m", "rk4", "--repeats", "1" + "0" * 40]) == 2
     assert "1 ≤ repeats ≤ 10000" in capsys.readouterr().err

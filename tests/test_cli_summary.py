@@ -6,11 +6,11 @@ import sys
 import pandas as pd
 import pytest
 
-import harness
-from harness import cli
-from harness.core import Capabilities, Method
-from harness.registry import register_method, unregister
-from harness.runner import Matrix, RunOptions, run_matrix
+import gear_harness
+from gear_harness import cli
+from gear_harness.core import Capabilities, Method
+from gear_harness.registry import register_method, unregister
+from gear_harness.runner import Matrix, RunOptions, run_matrix
 
 OPTIONS = RunOptions(repeats=1, time_budget=0.05)
 FAST = ["--repeats", "1", "--time-budget", "0.05", "--rtol", "1e-4"]
@@ -51,7 +51,7 @@ def test_run_matrix_attrs_tell_ran_and_skipped(db, stored):
 
 
 def test_run_matrix_counts_refused_claims_as_held(db, monkeypatch):
-    from harness.store import Store
+    from gear_harness.store import Store
 
     monkeypatch.setattr(Store, "claim", lambda self, key, run_id, since, **kw: False)
     frame = run_matrix(Matrix(["dahlquist"], ["scipy-rk45"], rtols=[1e-4]), db=db, options=OPTIONS, progress=False)
@@ -122,18 +122,18 @@ def test_every_option_is_explained(command):
 
 def test_load_reads_the_store_and_filters(db, stored, missing):
     run_matrix(Matrix(["pendulum"], [missing], rtols=[1e-4]), db=db, options=OPTIONS, progress=False)
-    everything = harness.load(db)
+    everything = gear_harness.load(db)
     assert sorted(everything["problem"]) == ["dahlquist", "pendulum"]
-    assert list(harness.load(db, problems=["dahlquist:lam=-2"])["method"]) == ["scipy-rk45"]
-    assert list(harness.load(db, methods=[missing])["problem"]) == ["pendulum"]
-    assert harness.load(db, problems=["dahlquist"], methods=[missing]).empty
+    assert list(gear_harness.load(db, problems=["dahlquist:lam=-2"])["method"]) == ["scipy-rk45"]
+    assert list(gear_harness.load(db, methods=[missing])["problem"]) == ["pendulum"]
+    assert gear_harness.load(db, problems=["dahlquist"], methods=[missing]).empty
 
 
 def test_load_of_a_missing_store_is_a_store_error(tmp_path):
-    from harness.store import StoreError
+    from gear_harness.store import StoreError
 
     with pytest.raises(StoreError):
-        harness.load(tmp_path / "none.sqlite")
+        gear_harness.load(tmp_path / "none.sqlite")
     assert not (tmp_path / "none.sqlite").exists()
 
 

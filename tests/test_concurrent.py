@@ -14,9 +14,9 @@ SCRIPT = textwrap.dedent(
     import os, sys, time
     import numpy as np
     from scipy.integrate import solve_ivp
-    from harness.core import Capabilities, Counters, Method, Solution, Status
-    from harness.registry import register_method
-    from harness.runner import Matrix, RunOptions, run_matrix
+    from gear_harness.core import Capabilities, Counters, Method, Solution, Status
+    from gear_harness.registry import register_method
+    from gear_harness.runner import Matrix, RunOptions, run_matrix
 
     class Logged(Method):
         '''Solves with RK45 after a pause, and logs each cell it runs.'''
@@ -69,8 +69,8 @@ def test_two_runs_on_one_database_run_each_cell_once(tmp_path):
 
 @pytest.mark.timeout(120)
 def test_a_claim_whose_owner_died_is_taken_over(tmp_path):
-    from harness.runner import Matrix, RunOptions, run_matrix
-    from harness.store import Store
+    from gear_harness.runner import Matrix, RunOptions, run_matrix
+    from gear_harness.store import Store
 
     db = tmp_path / "results.sqlite"
     matrix = Matrix(problems=["dahlquist"], methods=["scipy-rk45"], rtols=(1e-4, 1e-6))

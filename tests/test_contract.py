@@ -3,8 +3,8 @@
 import pytest
 from conftest import method_or_skip
 
-from harness.registry import Unavailable, methods, problems
-from harness.testing import check_method, check_problem
+from gear_harness.registry import Unavailable, methods, problems
+from gear_harness.testing import check_method, check_problem
 
 
 @pytest.mark.parametrize("name", sorted(methods()))

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from conftest import IN_CI, method_or_skip, usable_or_skip
 
-import harness.runner as runner_module
-import methods.cvode as cvode
-from harness.core import Event, Request, Setting
-from harness.instrument import CallCounter, instrument
-from harness.metrics import err_final, trajectory_grid
-from harness.registry import get_problem
-from harness.runner import Cell, RunOptions, run_cell
-from problems.brusselator import brusselator_2d
+import gear_harness.methods.cvode as cvode
+import gear_harness.runner as runner_module
+from gear_harness.core import Event, Request, Setting
+from gear_harness.instrument import CallCounter, instrument
+from gear_harness.metrics import err_final, trajectory_grid
+from gear_harness.problems.brusselator import brusselator_2d
+from gear_harness.registry import get_problem
+from gear_harness.runner import Cell, RunOptions, run_cell
 
 #: every CVODE method the module defines
 CVODE_METHODS = [m for m in vars(cvode).values() if isinstance(m, cvode.CVODE)]

@@ -27,10 +27,10 @@ import numpy as np
 import pytest
 from conftest import IN_CI, method_or_skip
 
-from harness.core import Request
-from harness.instrument import CallCounter, instrument
-from harness.metrics import trajectory_grid
-from harness.registry import get_problem
+from gear_harness.core import Request
+from gear_harness.instrument import CallCounter, instrument
+from gear_harness.metrics import trajectory_grid
+from gear_harness.registry import get_problem
 
 DRIVER_SOURCE = Path(__file__).parent / "cvode_driver" / "cvode_driver.c"
 SUNDIALS_HEADER = Path(os.environ.get("SUNDIALS_HEADER", "/usr/include/cvode/cvode.h"))

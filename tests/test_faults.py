@@ -24,9 +24,9 @@ from types import SimpleNamespace
 
 import pytest
 
-from harness.report import write_report
-from harness.runner import Matrix, RunOptions, run_matrix
-from harness.store import Store
+from gear_harness.report import write_report
+from gear_harness.runner import Matrix, RunOptions, run_matrix
+from gear_harness.store import Store
 
 PLUGINS = Path(__file__).resolve().parent / "faulty_plugins"
 if str(PLUGINS) not in sys.path:
@@ -303,12 +303,12 @@ def test_a_failing_reference_leaves_the_rows_without_errors(reference_run, probl
 
 
 def _cli(tmp: Path, args, timeout: float = CLI_TIMEOUT, **extra_env) -> SimpleNamespace:
-    """``python -m harness <args>`` in ``tmp`` with the faulty plugins installed; on a time-out the whole
+    """``python -m gear_harness <args>`` in ``tmp`` with the faulty plugins installed; on a time-out the whole
     process group is killed and ``returncode`` is None."""
     env = faulty.install(tmp / "site")
     env.update(GEAR_HARNESS_CACHE=str(tmp / "cache"), **extra_env)
     started = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=tmp, env=env, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "gear_harness", *args], cwd=tmp, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         out, err = proc.communicate(timeout=timeout)
@@ -371,8 +371,8 @@ def test_a_child_killed_from_outside_is_interrupted_and_run_again(tmp_path):
     args[args.index("--rtol") + 1] = "1e-4,1e-5"
     env = faulty.install(tmp_path / "site")
     env.update(GEAR_HARNESS_CACHE=str(tmp_path / "cache"), FAULTY_SLOW_LOG=str(log), FAULTY_SLOW_SECONDS="1.5")
-    proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen([sys.executable, "-m", "gear_harness", *args], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not (log.exists() and log.read_text().strip()):

@@ -14,11 +14,11 @@ import textwrap
 import pytest
 from scipy.integrate import solve_ivp
 
-import harness
-from harness import references
-from harness.cli import main as cli
-from harness.core import Capabilities, Method, Solution, Status
-from harness.fingerprint import (
+import gear_harness
+from gear_harness import references
+from gear_harness.cli import main as cli
+from gear_harness.core import Capabilities, Method, Solution, Status
+from gear_harness.fingerprint import (
     NO_REFERENCE,
     UNRECORDED_REFERENCE,
     Fingerprints,
@@ -26,12 +26,12 @@ from harness.fingerprint import (
     computed_reference_identity,
     module_closure,
 )
-from harness.references import ComputedReferenceSpec
-from harness.report import stale_reasons
-from harness.store import SCHEMA_VERSION, Store
-from harness.testing import registered
-from methods.fixed_step import RK4
-from problems.linear import dahlquist
+from gear_harness.methods.fixed_step import RK4
+from gear_harness.problems.linear import dahlquist
+from gear_harness.references import ComputedReferenceSpec
+from gear_harness.report import stale_reasons
+from gear_harness.store import SCHEMA_VERSION, Store
+from gear_harness.testing import registered
 
 EXAMPLE = os.path.join(os.path.dirname(__file__), "example_plugin")
 
@@ -55,15 +55,15 @@ SPLIT_PLUGIN = {
     "fp_split/__init__.py": """
         import numpy as np
 
-        from harness import ExactReference, Problem
+        from gear_harness import ExactReference, Problem
 
         decay = Problem(name="fp-decay", rhs=lambda t, y: -y, y0=[1.0], t_span=(0.0, 1.0),
                         reference=ExactReference(lambda t: np.exp(-np.asarray(t))[:, None], 1.0, "y = exp(-t)"),
                         description="exponential decay", citation="Dahlquist (1963)")
         """,
     "fp_split/adaptive.py": """
-        from harness import Capabilities
-        from methods.fixed_step import FixedStepMethod
+        from gear_harness import Capabilities
+        from gear_harness.methods.fixed_step import FixedStepMethod
 
 
         class Midpoint(FixedStepMethod):
@@ -85,12 +85,12 @@ import json, sys
 
 first = sys.argv[1]
 if first == "every-plugin":
-    import harness
-    harness.list_methods(), harness.list_problems()
+    import gear_harness
+    gear_harness.list_methods(), gear_harness.list_problems()
 elif first == "submodule":
     import fp_split.adaptive
-from harness.fingerprint import definition_hashes
-from harness.registry import Unavailable, get_problem, methods, problems
+from gear_harness.fingerprint import definition_hashes
+from gear_harness.registry import Unavailable, get_problem, methods, problems
 
 out = {"cell": definition_hashes("fp-decay", {}, "fp-midpoint"),  # first: before the other plugins load
        "example cell": definition_hashes("example-decay", {"rate": 3.0}, "example-midpoint")}
@@ -139,9 +139,9 @@ def test_fingerprints_are_the_same_whatever_was_imported_before(plugins, tmp_pat
 def test_a_report_in_a_fresh_process_keeps_the_rows_of_a_run(plugins, tmp_path):
     """The issue's new user: `run` in one process, `report` in another; no row may be called stale."""
     db = str(tmp_path / "results.sqlite")
-    _python(plugins, "-m", "harness", "run", "-p", "fp-decay", "-m", "fp-midpoint", "--h", "0.01,0.001",
+    _python(plugins, "-m", "gear_harness", "run", "-p", "fp-decay", "-m", "fp-midpoint", "--h", "0.01,0.001",
             "--repeats", "1", "--time-budget", "0.05", "--db", db, cwd=tmp_path)
-    _python(plugins, "-m", "harness", "report", "--name", "x", "-p", "fp-decay", "--db", db, cwd=tmp_path)
+    _python(plugins, "-m", "gear_harness", "report", "--name", "x", "-p", "fp-decay", "--db", db, cwd=tmp_path)
     text = (tmp_path / "results" / "x" / "report.md").read_text()
     assert text.count("| fp-midpoint ") == 2 and "stale" not in text
 
@@ -232,20 +232,20 @@ def test_a_stale_row_is_computed_again_by_the_command_the_report_names(tmp_path,
     method = Versioned()
     methods = ["rk4-versioned"] if only_stale else None
     with registered(method):
-        first = harness.run(["pendulum:rate=0.5"], ["rk4-versioned", "scipy-rk45"], rtol=[1e-6], h=[0.01], db=db,
+        first = gear_harness.run(["pendulum:rate=0.5"], ["rk4-versioned", "scipy-rk45"], rtol=[1e-6], h=[0.01], db=db,
                             repeats=1)
         method.version = "2"
         if only_stale:
             with pytest.raises(ValueError, match="stale") as raised:
-                harness.write_report("r", db=db, methods=methods, results_dir=tmp_path)
+                gear_harness.write_report("r", db=db, methods=methods, results_dir=tmp_path)
             commands = _commands(str(raised.value))
         else:
-            text = harness.write_report("r", db=db, results_dir=tmp_path).read_text()
+            text = gear_harness.write_report("r", db=db, results_dir=tmp_path).read_text()
             assert "| rk4-versioned " not in text and "rk4-versioned: 1 row, changed: method" in text
             commands = _commands(text)
         assert len(commands) == 1 and "-m rk4-versioned" in commands[0] and "scipy-rk45" not in commands[0]
         _run_commands(commands)
-        text = harness.write_report("r", db=db, methods=methods, results_dir=tmp_path).read_text()
+        text = gear_harness.write_report("r", db=db, methods=methods, results_dir=tmp_path).read_text()
     assert "| rk4-versioned " in text and "left out as stale" not in text
     rows = Store(db).frame().set_index("method")
     assert rows.loc["rk4-versioned", "run_id"] != first.set_index("method").loc["rk4-versioned", "run_id"]
@@ -286,7 +286,7 @@ def computed(tmp_path, monkeypatch):
 
 
 def _run(db):
-    return harness.run(["fp-computed"], ["rk4"], h=[0.01], db=db, repeats=1).iloc[0]
+    return gear_harness.run(["fp-computed"], ["rk4"], h=[0.01], db=db, repeats=1).iloc[0]
 
 
 def test_a_reference_computed_from_other_methods_makes_its_rows_stale(computed, db):
@@ -320,7 +320,7 @@ V1_RESULTS = """CREATE TABLE results (
 
 def test_a_schema_1_store_is_migrated_and_its_rows_judged(computed, tmp_path, db):
     """Old rows are kept; without a recorded reference, a row measured against a computed one is stale."""
-    harness.run(["fp-computed", "pendulum"], ["rk4"], h=[0.01], db=db, repeats=1)
+    gear_harness.run(["fp-computed", "pendulum"], ["rk4"], h=[0.01], db=db, repeats=1)
     old = str(tmp_path / "v1.sqlite")
     with sqlite3.connect(old) as conn:
         conn.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT)")
@@ -335,6 +335,6 @@ def test_a_schema_1_store_is_migrated_and_its_rows_judged(computed, tmp_path, db
     assert (before["reference_hash"] == UNRECORDED_REFERENCE).all() and len(before) == 2
     with sqlite3.connect(old) as conn:
         assert conn.execute("SELECT value FROM meta").fetchone() == (str(SCHEMA_VERSION),)
-    after = harness.run(["fp-computed", "pendulum"], ["rk4"], h=[0.01], db=old, repeats=1).set_index("problem")
+    after = gear_harness.run(["fp-computed", "pendulum"], ["rk4"], h=[0.01], db=old, repeats=1).set_index("problem")
     assert after.loc["pendulum", "run_id"] == before.loc["pendulum", "run_id"]  # exact reference: current
     assert after.loc["fp-computed", "run_id"] != before.loc["fp-computed", "run_id"]  # computed: run again

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from harness.core import Request
-from harness.registry import get_method
-from harness.testing import oscillator
-from methods.fixed_step import step_grid
+from gear_harness.core import Request
+from gear_harness.methods.fixed_step import step_grid
+from gear_harness.registry import get_method
+from gear_harness.testing import oscillator
 
 
 def observed_order(method, steps):

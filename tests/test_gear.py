@@ -17,12 +17,10 @@ import scipy.sparse
 from conftest import method_or_skip
 from scipy.integrate import solve_ivp
 
-from harness.core import ExactReference, Problem, Request, Status
-from harness.instrument import CallCounter, instrument
-from harness.metrics import err_final
-from harness.registry import get_method, get_problem
-from methods import nordsieck as nk
-from methods.gear import (
+from gear_harness.core import ExactReference, Problem, Request, Status
+from gear_harness.instrument import CallCounter, instrument
+from gear_harness.methods import nordsieck as nk
+from gear_harness.methods.gear import (
     GearAdams,
     GearBDF,
     fd_jacobian_dense,
@@ -31,7 +29,9 @@ from methods.gear import (
     gear_adams,
     group_columns,
 )
-from methods.gear_k import gear_coefficients
+from gear_harness.methods.gear_k import gear_coefficients
+from gear_harness.metrics import err_final
+from gear_harness.registry import get_method, get_problem
 
 STIFF_SET = ("vdpol", "rober", "hires", "orego", "pollu")
 
@@ -337,7 +337,7 @@ def _van_der_pol(mu: float, t_end: float) -> Problem:
 
 def test_adams_at_high_order_recovers_from_repeated_error_failures():
     """Regression: at q ≥ 8, steps that each failed the error test once and passed with h cut by
-    ~0.8 fed on themselves (see :func:`methods.nordsieck.history_growth`) until h underflowed, here at
+    ~0.8 fed on themselves (see :func:`gear_harness.methods.nordsieck.history_growth`) until h underflowed, here at
     t = 0.22 on a smooth, nonstiff van der Pol oscillator. The order q−1 is now weighed at each such
     failure."""
     problem = _van_der_pol(1.0, 10.0)
@@ -417,7 +417,7 @@ def test_finite_differences_on_a_sparsity_pattern():
 
 def test_t_eval_dense_and_events_through_the_method():
     problem = prothero_robinson(lam=-50.0)
-    from harness.core import Event
+    from gear_harness.core import Event
 
     grid = np.linspace(0.0, 10.0, 101)
     event = Event("y1-zero-falling", lambda t, y: y[0], direction=-1.0)

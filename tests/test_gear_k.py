@@ -9,9 +9,8 @@ from fractions import Fraction as F
 import numpy as np
 import pytest
 
-from harness.core import Event, ExactReference, Problem, Request, Status
-from harness.registry import get_method, get_problem
-from methods.gear_k import (
+from gear_harness.core import Event, ExactReference, Problem, Request, Status
+from gear_harness.methods.gear_k import (
     DEFAULT_K,
     MAX_K,
     GearK,
@@ -23,6 +22,7 @@ from methods.gear_k import (
     lagrange_value_weights,
     unequal_step_formula,
 )
+from gear_harness.registry import get_method, get_problem
 
 #: eq. 18 on an equal grid, as tabulated for the BDF (Gear 1971, Table 11.1; Hairer & Wanner II, III.1):
 #: x_m + Σ c_{k,i} x_{m−i} = h g_k f_m

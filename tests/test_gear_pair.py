@@ -8,10 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from harness.references import CACHE_ENV
-from harness.registry import get_problem
-from harness.testing import check_problem
-from problems.gear_pair import (
+from gear_harness.problems.gear_pair import (
     PAPER,
     PAPER_GEAR,
     FitIntervalWarning,
@@ -20,6 +17,9 @@ from problems.gear_pair import (
     fit_poly7,
     stiffness_harmonics,
 )
+from gear_harness.references import CACHE_ENV
+from gear_harness.registry import get_problem
+from gear_harness.testing import check_problem
 
 #: the only published degree-7 table we know of, with the digits it prints
 PUBLISHED_POLY7 = {"a1": (-0.15549, 5), "a3": (0.283301, 6), "a5": (-0.036636, 6), "a7": (0.001712, 6)}

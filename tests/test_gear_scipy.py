@@ -27,7 +27,7 @@ from numpy.testing import assert_allclose, assert_equal
 from scipy.integrate import solve_ivp
 from scipy.sparse import csc_matrix
 
-from methods.gear import GearAdams, GearBDF
+from gear_harness.methods.gear import GearAdams, GearBDF
 
 ERROR_BOUND = 5.0
 #: both solvers, for the cases SciPy runs with its other solvers only

@@ -17,7 +17,7 @@ import inspect
 import pytest
 import scipy.integrate._ivp.ivp as scipy_ivp
 
-from methods.gear import GearBDF
+from gear_harness.methods.gear import GearBDF
 
 SCIPY_CASES = "scipy.integrate._ivp.tests.test_ivp"
 #: markers SciPy's test module applies that our configuration does not know (registered before the import,

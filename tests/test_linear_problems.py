@@ -6,10 +6,10 @@ import scipy.linalg
 from conftest import method_or_skip
 from test_testset import assert_jacobian_matches
 
-from harness.core import Request, Status
-from harness.metrics import err_final, trajectory_grid
-from harness.registry import get_problem
-from problems.linear import dahlquist, parse_eigenvalues, prothero_robinson
+from gear_harness.core import Request, Status
+from gear_harness.metrics import err_final, trajectory_grid
+from gear_harness.problems.linear import dahlquist, parse_eigenvalues, prothero_robinson
+from gear_harness.registry import get_problem
 
 # ---------------------------------------------------------------------------------------------
 # Prothero-Robinson

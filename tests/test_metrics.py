@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from harness import metrics
+from gear_harness import metrics
 
 
 def test_err_final_skips_tiny_reference_components():

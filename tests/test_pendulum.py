@@ -5,7 +5,7 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from harness.registry import get_problem
+from gear_harness.registry import get_problem
 
 
 def test_peak_angle_matches_the_paper():

@@ -5,7 +5,7 @@ import subprocess
 
 import pytest
 
-from harness.provenance import _git_commit
+from gear_harness.provenance import _git_commit
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")

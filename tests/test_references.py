@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from harness import references
-from harness.core import Capabilities, Method, Reference, Solution, Status
-from harness.metrics import err_final, trajectory_grid
-from harness.references import ComputedReference, ComputedReferenceSpec, ReferenceUnavailable, resolve
-from harness.registry import register_method, unregister
-from problems.linear import dahlquist
-from problems.testset import rober
+from gear_harness import references
+from gear_harness.core import Capabilities, Method, Reference, Solution, Status
+from gear_harness.metrics import err_final, trajectory_grid
+from gear_harness.problems.linear import dahlquist
+from gear_harness.problems.testset import rober
+from gear_harness.references import ComputedReference, ComputedReferenceSpec, ReferenceUnavailable, resolve
+from gear_harness.registry import register_method, unregister
 
 
 class CountingSolver(Method):
@@ -193,9 +193,9 @@ def test_default_spec_through_the_registry(tmp_path, monkeypatch):
 def test_a_reference_restarts_at_switches(tmp_path, monkeypatch):
     """An oscillator whose spring stiffens beyond |x| = 0.5 (f continuous, with a kink): at tight
     tolerance the restarted reference conserves the energy far better than a solve across the kinks."""
-    import harness
-    from harness.core import Event
-    from harness.references import ComputedReferenceSpec, resolve
+    import gear_harness
+    from gear_harness.core import Event
+    from gear_harness.references import ComputedReferenceSpec, resolve
 
     monkeypatch.setenv("GEAR_HARNESS_CACHE", str(tmp_path))
 
@@ -208,7 +208,7 @@ def test_a_reference_restarts_at_switches(tmp_path, monkeypatch):
         return 0.5 * v * v + 0.5 * x * x + 1.5 * max(abs(x) - 0.5, 0.0) ** 2
 
     def kinked(switches):
-        return harness.Problem(
+        return gear_harness.Problem(
             name="kinked", rhs=rhs, y0=[0.0, 1.0], t_span=(0.0, 20.0), description="kink", citation="test",
             reference=ComputedReferenceSpec(solvers=(("scipy-dop853", 1e-13), ("scipy-lsoda", 1e-12))),
             switches=switches, atol_for=lambda r: 1e-2 * r,

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import harness
-from harness.registry import UnknownNameError, get_method, get_problem, parse_spec, register_method, unregister
-from methods.fixed_step import Euler
+import gear_harness
+from gear_harness.methods.fixed_step import Euler
+from gear_harness.registry import UnknownNameError, get_method, get_problem, parse_spec, register_method, unregister
 
 EXAMPLE = Path(__file__).parent / "example_plugin"
 
@@ -32,8 +32,8 @@ def test_name_clash_raises_unless_replace():
 
 
 def test_register_refuses_what_is_not_a_method():
-    with pytest.raises(TypeError, match="not a harness.Method"):
-        harness.register_method(object())
+    with pytest.raises(TypeError, match="not a gear_harness.Method"):
+        gear_harness.register_method(object())
 
 
 def test_unknown_names_suggest_close_ones():
@@ -51,7 +51,7 @@ def test_parse_spec():
 
 
 def test_list_functions():
-    assert "cvode-bdf" in harness.list_methods() and "pendulum" in harness.list_problems()
+    assert "cvode-bdf" in gear_harness.list_methods() and "pendulum" in gear_harness.list_problems()
 
 
 @pytest.fixture(scope="module")
@@ -69,21 +69,21 @@ def _with_plugin(plugin_path, *args):
 
 
 def test_entry_point_plugins_are_discovered_and_broken_ones_listed(plugin_path):
-    out = _with_plugin(plugin_path, "-m", "harness", "list", "methods")
+    out = _with_plugin(plugin_path, "-m", "gear_harness", "list", "methods")
     assert out.returncode == 0, out.stderr
     lines = {line.split()[0]: line for line in out.stdout.splitlines() if line.strip()}
     assert "available" in lines["example-midpoint"].split()
     assert "unavailable" in lines["example-broken"] and "ModuleNotFoundError" in out.stdout
     assert "cvode-bdf" in lines and "rk4" in lines  # the others are still listed
-    out = _with_plugin(plugin_path, "-m", "harness", "list", "problems")
+    out = _with_plugin(plugin_path, "-m", "gear_harness", "list", "problems")
     assert "example-decay" in out.stdout
 
 
 def test_a_plugin_passes_the_conformance_kit_and_runs(plugin_path, tmp_path):
     code = (
-        "import harness; from harness.testing import check_method, check_problem;"
-        "check_method(harness.get_method('example-midpoint')); check_problem(harness.get_problem('example-decay'));"
-        f"df = harness.run(['example-decay:rate=3'], ['example-midpoint'], h=[0.01], db={str(tmp_path / 'p.db')!r},"
+        "import gear_harness as gh; from gear_harness.testing import check_method, check_problem;"
+        "check_method(gh.get_method('example-midpoint')); check_problem(gh.get_problem('example-decay'));"
+        f"df = gh.run(['example-decay:rate=3'], ['example-midpoint'], h=[0.01], db={str(tmp_path / 'p.db')!r},"
         " repeats=1); print(df.iloc[0]['status'], df.iloc[0]['err_final'])"
     )
     out = _with_plugin(plugin_path, "-c", code)
@@ -93,7 +93,7 @@ def test_a_plugin_passes_the_conformance_kit_and_runs(plugin_path, tmp_path):
 
 
 def test_conformance_kit_catches_a_broken_method():
-    from harness.testing import check_method
+    from gear_harness.testing import check_method
 
     class Wrong(Euler):
         name = "wrong"
@@ -106,9 +106,9 @@ def test_conformance_kit_catches_a_broken_method():
 
 
 def test_conformance_kit_catches_a_wrong_jacobian():
-    from harness.testing import check_problem
+    from gear_harness.testing import check_problem
 
-    bad = harness.Problem(name="bad-jac", rhs=lambda t, y: -2 * y, jac=lambda t, y: np.array([[-1.0]]), y0=[1.0],
+    bad = gear_harness.Problem(name="bad-jac", rhs=lambda t, y: -2 * y, jac=lambda t, y: np.array([[-1.0]]), y0=[1.0],
                           t_span=(0, 1), description="d", citation="c")
     with pytest.raises(AssertionError, match="finite differences"):
         check_problem(bad)
@@ -117,7 +117,7 @@ def test_conformance_kit_catches_a_wrong_jacobian():
 def test_distribution_names_the_package_of_an_entry_point_and_not_a_replacement():
     import copy
 
-    from harness.registry import distribution, methods, register_method, restore
+    from gear_harness.registry import distribution, methods, register_method, restore
 
     original = methods()["rk4"]
     assert distribution("method", "rk4").startswith("gear-harness ")
@@ -131,7 +131,7 @@ def test_distribution_names_the_package_of_an_entry_point_and_not_a_replacement(
 
 CLASH_MODULE = '''
 import numpy as np
-from harness.core import Capabilities, Method, Solution, Status
+from gear_harness.core import Capabilities, Method, Solution, Status
 
 
 class Clash(Method):
@@ -159,7 +159,7 @@ def _clashing_distributions(root):
 
 
 def test_two_distributions_registering_one_name_are_both_unavailable_until_one_is_chosen(tmp_path, monkeypatch):
-    from harness.registry import METHOD_GROUP, PREFER_ENV, Unavailable, _Registry
+    from gear_harness.registry import METHOD_GROUP, PREFER_ENV, Unavailable, _Registry
 
     _clashing_distributions(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))

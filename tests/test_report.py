@@ -4,10 +4,10 @@ import struct
 
 import pytest
 
-import harness
-from harness.core import Capabilities, Method
-from harness.report import check_name, escape, write_report
-from harness.testing import registered
+import gear_harness
+from gear_harness.core import Capabilities, Method
+from gear_harness.report import check_name, escape, write_report
+from gear_harness.testing import registered
 
 
 class Shouty(Method):
@@ -27,7 +27,7 @@ def png_size(path):
 
 def test_report_has_tables_figures_failures_and_provenance(tmp_path, db):
     with registered(Shouty()):
-        harness.run(["pendulum"], ["scipy-dop853", "rk4", "shouty"], rtol=[1e-6, 1e-9], h=[0.01, 0.001], db=db,
+        gear_harness.run(["pendulum"], ["scipy-dop853", "rk4", "shouty"], rtol=[1e-6, 1e-9], h=[0.01, 0.001], db=db,
                     repeats=1)
     path = write_report("t1", db=db, results_dir=tmp_path)
     text = path.read_text()

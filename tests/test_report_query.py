@@ -6,9 +6,9 @@ import shlex
 
 import pytest
 
-from harness.cli import main
-from harness.report import write_report
-from harness.runner import Matrix, RunOptions, run_matrix
+from gear_harness.cli import main
+from gear_harness.report import write_report
+from gear_harness.runner import Matrix, RunOptions, run_matrix
 
 PROBLEMS = ["dahlquist", "pendulum:t_end=1"]
 
@@ -116,14 +116,14 @@ def test_a_report_json_listing_paths_outside_the_folder_removes_nothing_there(db
 
 def test_reproduce_regenerates_its_own_report_made_before_reports_recorded_their_query(tmp_path, monkeypatch):
     """`make reproduce` on a fresh clone: the committed results/pendulum/report.md has no report.json."""
-    import harness.cli as cli
+    import gear_harness.cli as cli
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "results" / "pendulum").mkdir(parents=True)
     (tmp_path / "results" / "pendulum" / "report.md").write_text("# an older report\n")
     monkeypatch.setattr(cli, "_run", lambda *args, **kwargs: 0)  # the run itself is tested elsewhere
     seen = {}
-    monkeypatch.setattr("harness.report.write_report", lambda name, **kw: seen.update(name=name, **kw) or
+    monkeypatch.setattr("gear_harness.report.write_report", lambda name, **kw: seen.update(name=name, **kw) or
                         tmp_path / "results" / name / "report.md")
     assert cli.main(["reproduce"]) == 0
     assert seen["name"] == "pendulum" and seen["replace"] is True

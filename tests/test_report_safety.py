@@ -14,10 +14,10 @@ import sqlite3
 import matplotlib.figure
 import pytest
 
-import harness
-from harness.cli import main
-from harness.report import escape, plain, write_report
-from harness.text import clean_text
+import gear_harness
+from gear_harness.cli import main
+from gear_harness.report import escape, plain, write_report
+from gear_harness.text import clean_text
 
 DROP = object()  #: a crafted row's field set to this is left out of the row
 UNMEASURED = {"err_final": DROP, "err_traj": DROP, "scd": DROP, "mescd": DROP, "at_reference_accuracy": DROP}
@@ -27,7 +27,7 @@ UNMEASURED = {"err_final": DROP, "err_traj": DROP, "scd": DROP, "mescd": DROP, "
 def base_db(tmp_path_factory):
     """A store holding one real row: pendulum, rk4, h=0.01."""
     path = tmp_path_factory.mktemp("base") / "base.sqlite"
-    harness.run(["pendulum"], ["rk4"], h=[0.01], db=str(path), repeats=1, progress=False)
+    gear_harness.run(["pendulum"], ["rk4"], h=[0.01], db=str(path), repeats=1, progress=False)
     return path
 
 
@@ -187,7 +187,7 @@ def test_a_report_failing_while_writing_leaves_the_previous_one(craft, tmp_path,
 
 def test_a_report_failing_part_way_keeps_the_old_figures_and_leaves_no_temporary_file(craft, tmp_path,
                                                                                       monkeypatch):
-    import harness.report
+    import gear_harness.report
 
     db = craft({})
     report_text(db, tmp_path)
@@ -198,7 +198,7 @@ def test_a_report_failing_part_way_keeps_the_old_figures_and_leaves_no_temporary
     def broken(*args, **kwargs):
         raise RuntimeError("the provenance could not be read")
 
-    monkeypatch.setattr(harness.report, "_provenance_footer", broken)
+    monkeypatch.setattr(gear_harness.report, "_provenance_footer", broken)
     with pytest.raises(RuntimeError, match="provenance"):
         write_report("r", db=db, results_dir=tmp_path / "out")
     assert folder_bytes(folder) == before
@@ -213,7 +213,7 @@ def test_a_report_failing_part_way_keeps_the_old_figures_and_leaves_no_temporary
 
 
 def test_report_does_not_create_a_missing_database(tmp_path):
-    from harness.store import StoreError
+    from gear_harness.store import StoreError
 
     missing = tmp_path / "absent" / "r.sqlite"
     with pytest.raises(StoreError) as info:

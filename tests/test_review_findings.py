@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from conftest import method_or_skip
 
-import harness
-from harness.core import Capabilities, Event, Method, QuantityOfInterest, Request, Setting, Solution, Status
-from harness.registry import get_method, register_method
-from harness.runner import Cell, Matrix, RunOptions, run_cell, run_matrix
-from harness.store import Store
-from harness.testing import registered
-from methods.fixed_step import RK4
+import gear_harness
+from gear_harness.core import Capabilities, Event, Method, QuantityOfInterest, Request, Setting, Solution, Status
+from gear_harness.methods.fixed_step import RK4
+from gear_harness.registry import get_method, register_method
+from gear_harness.runner import Cell, Matrix, RunOptions, run_cell, run_matrix
+from gear_harness.store import Store
+from gear_harness.testing import registered
 
 FAST = RunOptions(repeats=1, time_budget=0.05, time_limit=30.0)
 
@@ -21,11 +21,11 @@ def test_specs_that_resolve_to_the_same_parameters_are_one_cell():
 
 
 def test_a_method_hash_covers_the_modules_it_builds_on():
-    import methods.gear_k
-    from harness.fingerprint import module_closure
+    import gear_harness.methods.gear_k
+    from gear_harness.fingerprint import module_closure
 
-    names = {m.name for m in module_closure(methods.gear_k)}
-    assert {"methods.gear_k", "methods.fixed_step"} <= names
+    names = {m.name for m in module_closure(gear_harness.methods.gear_k)}
+    assert {"gear_harness.methods.gear_k", "gear_harness.methods.fixed_step"} <= names
 
 
 class Shaped(Method):
@@ -50,7 +50,7 @@ def test_a_solution_of_the_wrong_shape_is_a_failed_row(how):
 
 
 def test_a_metrics_failure_keeps_the_solved_row():
-    problem = harness.get_problem("pendulum")
+    problem = gear_harness.get_problem("pendulum")
     zero_exact = QuantityOfInterest("start", Event("theta_zero", lambda t, y: y[0], -1.0), lambda t, y: t, exact=0.0)
     import dataclasses
 
@@ -81,7 +81,7 @@ def test_a_crashed_cell_is_finished_and_not_rerun_on_resume(db):
 
 def test_cvode_finds_an_event_that_depends_on_time_only():
     method = method_or_skip("cvode-bdf")
-    solution = method.solve(harness.get_problem("pendulum"),
+    solution = method.solve(gear_harness.get_problem("pendulum"),
                             Request(rtol=1e-8, atol=1e-10, events=(Event("t=1", lambda t, y: t - 1.0, 1.0),)))
     assert np.allclose(solution.t_events[0], [1.0])
 
@@ -106,19 +106,19 @@ def test_qoi_of_a_method_without_events_uses_its_dense_output():
 def test_cvode_enforces_max_steps_over_the_whole_run():
     method = method_or_skip("cvode-adams")
     grid = np.linspace(0, 10, 101)
-    solution = method.solve(harness.get_problem("pendulum"), Request(rtol=1e-10, atol=1e-12, t_eval=grid,
+    solution = method.solve(gear_harness.get_problem("pendulum"), Request(rtol=1e-10, atol=1e-12, t_eval=grid,
                                                                      max_steps=100))
     assert solution.status == "failed" and "max_steps=100" in solution.message
 
 
 def test_scipy_methods_enforce_max_steps():
-    solution = get_method("scipy-rk45").solve(harness.get_problem("pendulum"),
+    solution = get_method("scipy-rk45").solve(gear_harness.get_problem("pendulum"),
                                               Request(rtol=1e-10, atol=1e-12, max_steps=100))
     assert solution.status == "failed" and "max_steps=100" in solution.message
 
 
 def test_the_conformance_kit_leaves_the_registry_as_it_was():
-    from harness.testing import check_method
+    from gear_harness.testing import check_method
 
     before = get_method("rk4")
     check_method(RK4())
@@ -126,7 +126,7 @@ def test_the_conformance_kit_leaves_the_registry_as_it_was():
 
 
 def test_a_tiny_step_is_refused_before_the_grid_is_laid():
-    solution = get_method("rk4").solve(harness.get_problem("pendulum"), Request(h=1e-12))
+    solution = get_method("rk4").solve(gear_harness.get_problem("pendulum"), Request(h=1e-12))
     assert solution.status == "failed" and "more than max_steps" in solution.message
 
 
@@ -142,11 +142,11 @@ def test_names_that_would_leave_a_folder_are_refused(name):
 
 def test_an_atol_array_through_the_api_is_refused():
     with pytest.raises(ValueError, match="give one number"):
-        harness.run(["pendulum"], ["scipy-rk45"], rtol=[1e-6], atol=np.array([1e-8, 1e-8]))
+        gear_harness.run(["pendulum"], ["scipy-rk45"], rtol=[1e-6], atol=np.array([1e-8, 1e-8]))
 
 
 def test_cli_checks_steps_only_for_fixed_step_methods_and_report_names(tmp_path, capsys):
-    from harness.cli import main
+    from gear_harness.cli import main
 
     db = str(tmp_path / "c.sqlite")
     assert main(["run", "-p", "dahlquist:t_end=0.005", "-m", "scipy-rk45", "--rtol", "1e-6", "--repeats", "1",
@@ -161,8 +161,8 @@ def test_the_report_leaves_out_stale_rows(tmp_path, db):
 
     method = Versioned()
     with registered(method):
-        harness.run(["pendulum"], ["rk4-versioned", "scipy-rk45"], rtol=[1e-6], h=[0.01], db=db, repeats=1)
+        gear_harness.run(["pendulum"], ["rk4-versioned", "scipy-rk45"], rtol=[1e-6], h=[0.01], db=db, repeats=1)
         method.version = "2"
-        text = harness.write_report("stale", db=db, results_dir=tmp_path).read_text()
+        text = gear_harness.write_report("stale", db=db, results_dir=tmp_path).read_text()
     assert "| rk4-versioned " not in text and "| scipy-rk45 " in text and "stale" in text
     assert len(Store(db).frame()) == 2  # the stale row is kept in the store, only left out of the report

@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
-import harness
-from harness.core import Capabilities, Method, Setting, Solution, Status
-from harness.registry import register_method, unregister
-from harness.runner import Cell, Matrix, RunOptions, run_cell, run_matrix
-from harness.store import SchemaError, Store
+import gear_harness
+from gear_harness.core import Capabilities, Method, Setting, Solution, Status
+from gear_harness.registry import register_method, unregister
+from gear_harness.runner import Cell, Matrix, RunOptions, run_cell, run_matrix
+from gear_harness.store import SchemaError, Store
 
 
 class Misbehaving(Method):
@@ -84,9 +84,9 @@ def test_unsupported_and_unavailable_are_rows(db):
     register_method(NeedsSecondOrder(), replace=True)
     register_method(Missing(), replace=True)
     try:
-        problem = harness.Problem(name="no-2nd", rhs=lambda t, y: -y, y0=[1.0], t_span=(0, 1), description="d",
+        problem = gear_harness.Problem(name="no-2nd", rhs=lambda t, y: -y, y0=[1.0], t_span=(0, 1), description="d",
                                   citation="c")
-        harness.register_problem(problem, replace=True)
+        gear_harness.register_problem(problem, replace=True)
         rows = {m: run_cell(Cell("no-2nd", (), m, Setting(rtol=1e-6)), RunOptions())
                 for m in ("needs-2nd", "missing-lib")}
     finally:
@@ -97,14 +97,14 @@ def test_unsupported_and_unavailable_are_rows(db):
 
 
 def test_timing_records_median_min_iqr_and_repeats(db):
-    frame = harness.run(["pendulum"], ["scipy-rk45"], rtol=[1e-6], repeats=4, time_budget=5.0, db=db)
+    frame = gear_harness.run(["pendulum"], ["scipy-rk45"], rtol=[1e-6], repeats=4, time_budget=5.0, db=db)
     row = frame.iloc[0]
     assert row["repeats"] == 4 and row["timer"] == "perf_counter"
     assert 0 < row["wall_min"] <= row["wall_median"] and row["wall_iqr"] >= 0 and row["cpu_median"] > 0
 
 
 def test_harness_counts_nfev_and_compares_with_the_backend(db):
-    frame = harness.run(["pendulum"], ["scipy-rk45", "scipy-bdf", "rk4"], rtol=[1e-6], h=[0.01], db=db, repeats=1)
+    frame = gear_harness.run(["pendulum"], ["scipy-rk45", "scipy-bdf", "rk4"], rtol=[1e-6], h=[0.01], db=db, repeats=1)
     rows = frame.set_index("method")
     # SciPy counts every call of fun, so the two counts agree exactly
     assert rows.loc["scipy-rk45", "nfev"] == rows.loc["scipy-rk45", "nfev_backend"] > 0
@@ -134,7 +134,7 @@ def test_a_changed_method_definition_marks_rows_stale(db):
         description = "test"
 
         def solve(self, problem, request):
-            return harness.get_method("scipy-rk45").solve(problem, request)
+            return gear_harness.get_method("scipy-rk45").solve(problem, request)
 
     method = Versioned()
     register_method(method, replace=True)
@@ -160,8 +160,8 @@ def test_schema_version_is_checked(db):
 SLOW_PLUGIN = textwrap.dedent(
     """
     import sys, time
-    import harness
-    from harness.core import Capabilities, Method
+    import gear_harness
+    from gear_harness.core import Capabilities, Method
 
     class Slow(Method):
         name = "slow"
@@ -169,12 +169,12 @@ SLOW_PLUGIN = textwrap.dedent(
         description = "solves, slowly"
         def solve(self, problem, request):
             time.sleep(0.4)
-            return harness.get_method("scipy-rk45").solve(problem, request)
+            return gear_harness.get_method("scipy-rk45").solve(problem, request)
 
-    harness.register_method(Slow(), replace=True)
+    gear_harness.register_method(Slow(), replace=True)
     RTOLS = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
     if __name__ == "__main__":
-        harness.run(["pendulum"], ["slow"], rtol=RTOLS, repeats=1, time_budget=0.01, db=sys.argv[1])
+        gear_harness.run(["pendulum"], ["slow"], rtol=RTOLS, repeats=1, time_budget=0.01, db=sys.argv[1])
     """
 )
 
@@ -200,7 +200,7 @@ def test_a_run_killed_outright_loses_only_cells_in_flight(tmp_path, db):
         import slow_plugin
 
         before = Store(db).finished()
-        frame = harness.run(["pendulum"], ["slow"], rtol=slow_plugin.RTOLS, repeats=1, time_budget=0.01, db=db)
+        frame = gear_harness.run(["pendulum"], ["slow"], rtol=slow_plugin.RTOLS, repeats=1, time_budget=0.01, db=db)
     finally:
         sys.path.remove(str(tmp_path))
         unregister("method", "slow")
@@ -212,7 +212,8 @@ def test_a_run_killed_outright_loses_only_cells_in_flight(tmp_path, db):
 
 
 def test_parallel_jobs_give_the_same_cells(db):
-    frame = harness.run(["pendulum"], ["scipy-rk45", "rk4", "euler"], rtol=[1e-6], h=[0.01], jobs=2, db=db, repeats=1)
+    frame = gear_harness.run(["pendulum"], ["scipy-rk45", "rk4", "euler"], rtol=[1e-6], h=[0.01], jobs=2, db=db,
+                             repeats=1)
     assert sorted(frame["method"]) == ["euler", "rk4", "scipy-rk45"] and (frame["status"] == "ok").all()
 
 
@@ -220,17 +221,17 @@ def test_invalid_numbers_are_named():
     for kwargs, words in (({"rtol": [0.0]}, "rtol=0.0"), ({"rtol": [float("nan")]}, "rtol=nan"),
                           ({"h": [-1e-3]}, "h=-0.001"), ({"repeats": 0}, "repeats=0")):
         with pytest.raises(ValueError, match=words):
-            harness.run(["pendulum"], ["rk4"], **kwargs)
+            gear_harness.run(["pendulum"], ["rk4"], **kwargs)
 
 
 def test_params_are_result_columns(db):
-    frame = harness.run(["pendulum:rate=0.5"], ["scipy-dop853"], rtol=[1e-8], db=db, repeats=1)
+    frame = gear_harness.run(["pendulum:rate=0.5"], ["scipy-dop853"], rtol=[1e-8], db=db, repeats=1)
     assert json.loads(frame.iloc[0]["params"])["rate"] == 0.5
     assert frame.iloc[0]["peak_angle_pct_err"] < 1e-4
 
 
 def test_the_default_memory_limit_is_never_below_the_least_allowed(monkeypatch):
-    import harness.runner as runner
+    import gear_harness.runner as runner
 
     monkeypatch.setattr(runner, "physical_memory", lambda: 8 * 2**30)
     assert runner.default_memory_limit(jobs=8) == runner.MIN_MEMORY_LIMIT
@@ -273,8 +274,8 @@ def test_a_sloppy_but_honest_result_keeps_its_status_and_message(how):
 
 
 def test_a_reference_solve_whose_alarm_a_solver_turned_into_its_own_error_is_a_timeout():
-    import harness.runner as runner
-    from harness.instrument import CellTimeout
+    import gear_harness.runner as runner
+    from gear_harness.instrument import CellTimeout
 
     def solve():  # what a C solver does with an exception raised in its callback
         try:

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from harness.core import Event, Request
-from harness.registry import get_method, get_problem
-from harness.testing import oscillator
+from gear_harness.core import Event, Request
+from gear_harness.registry import get_method, get_problem
+from gear_harness.testing import oscillator
 
 
 def test_nsteps_is_the_number_of_accepted_steps():

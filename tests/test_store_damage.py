@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from harness.store import SCHEMA_VERSION, Owner, SchemaError, Store, StoreError, process_start
+from gear_harness.store import SCHEMA_VERSION, Owner, SchemaError, Store, StoreError, process_start
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -91,7 +91,7 @@ def test_a_damaged_store_is_refused_and_left_as_it_was(tmp_path):
 def test_a_store_with_a_zeroed_last_page_is_refused_before_it_is_written(tmp_path):
     """The schema pages are intact, a data page is not: found by quick_check before the file is changed
     (before the fix, the switch to write-ahead-log mode changed the file, then reading failed)."""
-    from harness.runner import Matrix, RunOptions, run_matrix
+    from gear_harness.runner import Matrix, RunOptions, run_matrix
 
     db = tmp_path / "results.sqlite"
     run_matrix(Matrix(problems=["dahlquist"], methods=["rk4", "scipy-rk45"], rtols=(1e-4, 1e-6)), db=db,
@@ -319,7 +319,7 @@ def test_a_run_on_a_store_left_in_wal_mode_by_an_older_harness(tmp_path):
 NOT_ROOT_SCRIPT = textwrap.dedent(
     """
     import json, sys
-    from harness.store import Store, StoreError
+    from gear_harness.store import Store, StoreError
     out = {}
     for path in sys.argv[1:]:
         with Store(path, readonly=True) as store:

@@ -11,10 +11,10 @@ import pytest
 import scipy.sparse
 from conftest import method_or_skip
 
-import problems.testset as testset
-from harness.core import Problem, Request, Status
-from harness.metrics import err_final
-from harness.registry import get_problem
+import gear_harness.problems.testset as testset
+from gear_harness.core import Problem, Request, Status
+from gear_harness.metrics import err_final
+from gear_harness.registry import get_problem
 
 #: name -> (number of unknowns, Fortran file); the dimensions are those of the files' ``prob``
 TESTSET = {

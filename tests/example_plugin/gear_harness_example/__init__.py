@@ -8,8 +8,8 @@ plugin is listed as unavailable without breaking the others.)
 
 import numpy as np
 
-from harness import Capabilities, ExactReference, Parameter, Problem, ProblemFactory
-from methods.fixed_step import FixedStepMethod
+from gear_harness import Capabilities, ExactReference, Parameter, Problem, ProblemFactory
+from gear_harness.methods.fixed_step import FixedStepMethod
 
 
 class Midpoint(FixedStepMethod):

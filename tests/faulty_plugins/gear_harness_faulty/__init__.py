@@ -8,7 +8,7 @@ Importable once ``tests/faulty_plugins`` is on ``sys.path``. Two ways to use it:
   :func:`unregister_all` removes them again);
 * in a subprocess (the real command line): :func:`install` writes a minimal
   ``gear_harness_faulty-0.1.dist-info`` into a folder and returns the environment (``PYTHONPATH``) under
-  which ``gear-harness`` / ``python -m harness`` find every plugin here through its entry points.
+  which ``gear-harness`` / ``python -m gear_harness`` find every plugin here through its entry points.
 
 :data:`CONTRACT` says, for each fault, what row the fixed runner must store for it (status and the words
 its message must hold); the tests and ``benchmarks/fault_campaign.py`` read it from here.
@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from harness.core import (
+from gear_harness.core import (
     Capabilities,
     Counters,
     ExactReference,
@@ -49,7 +49,7 @@ from harness.core import (
     Solution,
     Status,
 )
-from harness.references import ComputedReferenceSpec
+from gear_harness.references import ComputedReferenceSpec
 
 DIST_NAME = "gear_harness_faulty"
 DIST_VERSION = "0.1"
@@ -436,7 +436,7 @@ _SAVED: dict[tuple[str, str], Any] = {}
 
 def register_all() -> None:
     """Register every faulty method and problem in this process (replacing any of the same name)."""
-    from harness import registry
+    from gear_harness import registry
 
     for kind, table, register in (("method", METHODS, registry.register_method),
                                   ("problem", PROBLEMS, registry.register_problem)):
@@ -449,7 +449,7 @@ def register_all() -> None:
 
 def unregister_all() -> None:
     """Undo :func:`register_all` (an entry registered before it, by entry point say, is put back)."""
-    from harness import registry
+    from gear_harness import registry
 
     for kind, table in (("method", METHODS), ("problem", PROBLEMS)):
         for name in table:

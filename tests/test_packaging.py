@@ -1,0 +1,91 @@
+"""One import name: the folders harness/, methods/ and problems/ install as gear_harness,
+gear_harness.methods and gear_harness.problems (pyproject.toml), in editable and regular installs, and
+nothing called ``harness``, ``methods`` or ``problems`` is installed for a user's own folders to clash with."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+PROBE = (
+    "import importlib.util, gear_harness, gear_harness.methods.gear as g, gear_harness.problems.pendulum as p;"
+    "from gear_harness import get_method, get_problem;"
+    "print(gear_harness.__file__); print(g.__file__); print(p.__file__);"
+    "print(type(get_method('gear')).__module__, get_problem('pendulum').name);"
+    "print([n for n in ('harness', 'methods', 'problems') if importlib.util.find_spec(n) is not None])"
+)
+
+
+def _probe(cwd: Path, env: dict | None = None) -> list[str]:
+    out = subprocess.run([sys.executable, "-c", PROBE], cwd=cwd, capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.splitlines()
+
+
+def test_the_editable_install_maps_the_three_folders_and_a_users_folders_do_not_shadow_them(tmp_path):
+    # a user's working directory with folders and modules of the generic names
+    (tmp_path / "methods").mkdir()
+    (tmp_path / "methods" / "__init__.py").write_text("raise ImportError('the user folder was imported')\n")
+    (tmp_path / "problems.py").write_text("raise ImportError('the user module was imported')\n")
+    package, gear, pendulum, registered, generic = _probe(tmp_path)
+    assert Path(package) == REPO / "harness" / "__init__.py"
+    assert Path(gear) == REPO / "methods" / "gear.py"
+    assert Path(pendulum) == REPO / "problems" / "pendulum.py"
+    assert registered.split() == ["gear_harness.methods.gear", "pendulum"]
+    assert generic == "['methods', 'problems']"  # only the user's own; the harness installs neither, nor harness
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    # built from a copy: a build writes build/ and gear_harness.egg-info beside the sources
+    source = tmp_path_factory.mktemp("source")
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        if (REPO / name).exists():
+            shutil.copy(REPO / name, source / name)
+    for folder in ("harness", "methods", "problems"):
+        shutil.copytree(REPO / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    out_dir = tmp_path_factory.mktemp("wheel")
+    done = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                           "-w", str(out_dir), str(source)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    (built,) = out_dir.glob("gear_harness-*.whl")
+    return built
+
+
+def test_the_regular_wheel_holds_one_package_and_its_entry_points_name_it(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}
+    assert tops == {"gear_harness"}
+    for module in ("gear_harness/__init__.py", "gear_harness/cli.py", "gear_harness/methods/gear.py",
+                   "gear_harness/methods/cvode.py", "gear_harness/problems/pendulum.py",
+                   "gear_harness/problems/testset.py"):
+        assert module in names
+    (entry_points,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
+    text = zipfile.ZipFile(wheel).read(entry_points).decode()
+    assert "gear-harness = gear_harness.cli:main" in text
+    targets = [line.split("=", 1)[1].strip() for line in text.splitlines() if "=" in line]
+    assert targets and all(t.startswith("gear_harness.") for t in targets), targets
+
+
+def test_the_regular_wheel_imports_and_registers_from_where_it_is_installed(wheel, tmp_path):
+    target = tmp_path / "site"
+    done = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target),
+                           str(wheel)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+
+
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    package, gear, pendulum, registered, generic = _probe(tmp_path, env)
+    assert Path(package) == target / "gear_harness" / "__init__.py"
+    assert Path(gear) == target / "gear_harness" / "methods" / "gear.py"
+    assert Path(pendulum) == target / "gear_harness" / "problems" / "pendulum.py"
+    assert registered.split() == ["gear_harness.methods.gear", "pendulum"]
+    assert generic == "[]"
