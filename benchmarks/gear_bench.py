@@ -47,9 +47,10 @@ from brusselator_bench import peak_rss_mb  # noqa: E402 - benchmarks/ is on the 
 
 import gear_harness  # noqa: E402
 from gear_harness.core import Request  # noqa: E402
+from gear_harness.figures import error_column  # noqa: E402
 from gear_harness.instrument import CallCounter, instrument  # noqa: E402
 from gear_harness.registry import get_method, get_problem  # noqa: E402
-from gear_harness.report import error_column, work_precision_figure  # noqa: E402
+from gear_harness.report import work_precision_figure  # noqa: E402
 
 OUT_DIR = ROOT / "results" / "benchmarks"
 REPORT = OUT_DIR / "gear.md"

@@ -21,7 +21,6 @@ Safety of what it writes:
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
@@ -36,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from .export import select
+from .figures import closing, numeric, save_png, work_precision_plot
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
 from .registry import NAME_PATTERN
 from .store import DEFAULT_DB, Store
@@ -116,19 +116,6 @@ def _fmt(value: object, kind: str = "g") -> str:
     return escape(value)
 
 
-def error_column(frame: pd.DataFrame) -> str:
-    """The error a problem's diagrams plot: the trajectory error where there is one, else err_final."""
-    if "err_traj" in frame and frame["err_traj"].notna().any():
-        return "err_traj"
-    return "err_final"
-
-
-def _numeric(frame: pd.DataFrame, column: str) -> pd.Series:
-    if column not in frame:
-        return pd.Series(np.nan, index=frame.index)
-    return pd.to_numeric(frame[column], errors="coerce")
-
-
 class _Staged:
     """Files written under temporary names in one folder, put in place together.
 
@@ -191,64 +178,15 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     return path
 
 
-def work_precision_figure(frame: pd.DataFrame, problem: str, path: Path) -> Path | None:
-    """Error vs median wall time and error vs nfev, log-log, one line per method, saved as PNG at ``path``
-    (atomically, see :func:`write_atomic`); None, writing nothing, when no ok row has a positive error."""
-    fig = _work_precision_plot(frame, problem)
+def work_precision_figure(frame: pd.DataFrame, problem: str, path: Path, **options) -> Path | None:
+    """The work-precision figure of ``frame`` (:func:`gear_harness.figures.work_precision_plot`, which
+    takes ``options``) saved as PNG at ``path`` atomically (see :func:`write_atomic`); None, writing
+    nothing, when it has no point to plot."""
+    fig = work_precision_plot(frame, problem, **options)
     if fig is None:
         return None
-    with _closing(fig):
-        return write_atomic(path, lambda target: _save_png(fig, target))
-
-
-def _save_png(fig, target: Path) -> None:
-    fig.savefig(target, dpi=110, format="png")  # the format named: a temporary name ends in .tmp
-
-
-@contextlib.contextmanager
-def _closing(fig):
-    """Close the matplotlib figure ``fig`` on leaving the block (pyplot keeps every open figure)."""
-    try:
-        yield fig
-    finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-
-
-def _work_precision_plot(frame: pd.DataFrame, problem: str):
-    """The work-precision figure of ``frame`` (a matplotlib Figure), or None when no ok row has a
-    positive error."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ok = frame[frame["status"] == "ok"].copy()
-    err = error_column(ok) if not ok.empty else "err_final"
-    ok["_err"] = _numeric(ok, err)
-    ok["_wall"] = _numeric(ok, "wall_median")
-    ok["_nfev"] = _numeric(ok, "nfev")
-    ok = ok[(ok["_err"] > 0) & np.isfinite(ok["_err"])]
-    if ok.empty:
-        return None
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
-    markers = "os^vD<>pPX*h"
-    colors = plt.cm.tab20.colors[::2] + plt.cm.tab20.colors[1::2]  # 10 strong colours, then 10 light ones
-    for i, (method, group) in enumerate(sorted(ok.groupby("method"), key=lambda kv: kv[0])):
-        group = group.sort_values(["rtol", "h"], ascending=False)  # along the tolerance or step axis
-        style = dict(marker=markers[i % len(markers)], color=colors[i % len(colors)], label=_one_line(method),
-                     linestyle="-" if len(group) > 1 else "none")
-        axes[0].loglog(group["_wall"], group["_err"], **style)
-        axes[1].loglog(group["_nfev"], group["_err"], **style)
-    axes[0].set_xlabel("median wall time per solve [s]")
-    axes[1].set_xlabel("right-hand side evaluations (nfev)")
-    for ax in axes:
-        ax.set_ylabel(f"error ({err})")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=8, loc="best")
-    fig.suptitle(f"{_one_line(problem)}: work-precision (lower left is better)")
-    return fig
+    with closing(fig):
+        return write_atomic(path, lambda target: save_png(fig, target))
 
 
 SUMMARY_COLUMNS = (
@@ -307,8 +245,8 @@ def summary_table(frame: pd.DataFrame) -> str:
         for column in REFERENCE_ERROR_COLUMNS:
             values = frame[column].astype(object) if column in frame else pd.Series(None, index=frame.index)
             frame[column] = values.where(~unmeasured, "n/a")
-    frame["wall_median_ms"] = _numeric(frame, "wall_median") * 1e3
-    frame["wall_iqr_ms"] = _numeric(frame, "wall_iqr") * 1e3
+    frame["wall_median_ms"] = numeric(frame, "wall_median") * 1e3
+    frame["wall_iqr_ms"] = numeric(frame, "wall_iqr") * 1e3
     # a computed or published reference has an error of its own: an error below it is not "exact"
     flags = frame["at_reference_accuracy"] if "at_reference_accuracy" in frame else [None] * len(frame)
     frame["at_ref"] = ["yes" if isinstance(v, (bool, np.bool_)) and v else "" for v in flags]
@@ -337,11 +275,11 @@ def paper_table(frame: pd.DataFrame) -> str:
     for method, step, seconds, angle, pct in PAPER_TABLE_1:
         lines.append(f"| paper (as printed) | {method} | h={step:g} | {seconds:g} | {angle:.10f} | {pct:.2e} |")
     ok = frame[frame["status"] == "ok"]
-    fixed = ok[_numeric(ok, "h").sub(0.001).abs() < 1e-12]
-    adaptive = ok[_numeric(ok, "rtol").notna()]
+    fixed = ok[numeric(ok, "h").sub(0.001).abs() < 1e-12]
+    adaptive = ok[numeric(ok, "rtol").notna()]
     if not adaptive.empty:
-        tightest = _numeric(adaptive, "rtol").min()
-        adaptive = adaptive[_numeric(adaptive, "rtol") == tightest]
+        tightest = numeric(adaptive, "rtol").min()
+        adaptive = adaptive[numeric(adaptive, "rtol") == tightest]
     for _, row in pd.concat([fixed, adaptive]).iterrows():
         lines.append(
             f"| measured | {escape(row['method'])} | {escape(row['setting'])} | {_fmt(row.get('wall_median'), 'e')} | "
@@ -383,14 +321,14 @@ def _value_text(value: object) -> str:
 
 
 def _numbers(values: pd.Series) -> list[float]:
-    return sorted({float(v) for v in pd.to_numeric(values, errors="coerce") if math.isfinite(v)}, reverse=True)
+    return sorted({float(v) for v in pd.tonumeric(values, errors="coerce") if math.isfinite(v)}, reverse=True)
 
 
 def rerun_commands(rows: pd.DataFrame, db: str | Path | None = None) -> list[str]:
     """``gear-harness run`` commands that compute ``rows`` (stale ones) again: one per problem with its
     parameters, atol, tolerances and steps, naming the methods that share them."""
     groups: dict[tuple, list[str]] = {}
-    rows = rows.assign(_atol=_numeric(rows, "atol"))
+    rows = rows.assign(_atol=numeric(rows, "atol"))
     for (problem, params, atol, method), cells in rows.groupby(["problem", "params", "_atol", "method"], sort=True,
                                                                dropna=False):
         atol = float(atol) if math.isfinite(atol) else None  # NaN: the problem's suggestion (NaN != NaN as a key)
@@ -685,11 +623,11 @@ def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged) -> list
 def _figure(sub: pd.DataFrame, problem: str, name: str, staged: _Staged) -> list[str]:
     """The work-precision figure of ``sub`` written to ``staged`` as ``name``, and the markdown showing it
     (nothing when it has no point to plot)."""
-    fig = _work_precision_plot(sub, problem)
+    fig = work_precision_plot(sub, problem)
     if fig is None:
         return []
-    with _closing(fig):
-        staged.write(name, lambda target: _save_png(fig, target))
+    with closing(fig):
+        staged.write(name, lambda target: save_png(fig, target))
     return [f"![work-precision diagram of {escape(problem)}]({name})", ""]
 
 
