@@ -2,10 +2,13 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 
-.PHONY: reproduce test bench reports lint install-cvode clean
+.PHONY: venv reproduce test bench reports lint install-cvode clean
 
 $(VENV)/.bootstrapped: pyproject.toml scripts/bootstrap.sh
 	bash scripts/bootstrap.sh
+
+## build .venv only (gear-harness installed editable, with its dev tools); then `source .venv/bin/activate`
+venv: $(VENV)/.bootstrapped
 
 ## run the paper's pendulum comparison with every method and write results/pendulum/report.md
 reproduce: $(VENV)/.bootstrapped

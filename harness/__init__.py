@@ -8,10 +8,14 @@ The Python API::
     rows = gear_harness.load(problems=["pendulum"])   # the stored rows, read-only
 
 Methods and problems are plugins (see :mod:`gear_harness.registry`); their contracts are in :mod:`gear_harness.core`.
+The bases a plugin method builds on are here too (imported on first use): :class:`FixedStepMethod` (the author
+writes one step), :class:`AdaptiveMethod` (one step and its error estimate) and :class:`OdeSolverMethod` (any
+``scipy.integrate.OdeSolver`` subclass, in one line).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -39,8 +43,23 @@ __all__ = [
     "Capabilities", "Counters", "Event", "ExactReference", "Method", "Parameter", "Problem", "ProblemFactory",
     "PublishedReference", "QuantityOfInterest", "Request", "SecondOrderForm", "Setting", "Solution", "Status",
     "get_method", "get_problem", "list_methods", "list_problems", "load", "register_method", "register_problem",
-    "run", "write_report",
+    "run", "write_report", "FixedStepMethod", "AdaptiveMethod", "OdeSolverMethod",
 ]
+
+#: the plugin bases, imported on first use (``gear_harness.OdeSolverMethod``): importing the package stays light
+_LAZY = {
+    "FixedStepMethod": "gear_harness.methods.fixed_step",
+    "AdaptiveMethod": "gear_harness.methods.adaptive",
+    "OdeSolverMethod": "gear_harness.methods.adapters",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'gear_harness' has no attribute {name!r}")
 
 
 def list_methods() -> list[str]:
@@ -90,9 +109,38 @@ def run(
     return run_matrix(matrix, db=db, options=run_options, jobs=jobs, force=force, progress=progress)
 
 
-def write_report(name: str, db: str | None = None, **kwargs: Any):
-    """Write ``results/<name>/report.md`` (with its figures) from the store; returns the path.
-    (The module :mod:`gear_harness.report` does the work; this is its entry point in the package.)"""
+def write_report(
+    name: str = "latest",
+    *,
+    problems: Sequence[str] | None = None,
+    methods: Sequence[str] | None = None,
+    db: str | None = None,
+    title: str | None = None,
+    error: str | None = None,
+    cost: Sequence[str] | None = None,
+    targets: Sequence[float] | None = None,
+    replace: bool = False,
+    results_dir: str | os.PathLike = "results",
+):
+    """Write ``<results_dir>/<name>/report.md`` (with its figures and ``report.json``) from the store, as
+    ``gear-harness report`` does with the same options; returns the path of report.md.
+
+    ``problems``/``methods``: the rows used (names or specs; methods by name). When neither is given and
+    ``results/<name>/report.json`` records a query, that query is made again (its problems and methods,
+    and its title, error, cost and targets where these are not given); with no ``report.json``, every
+    stored row is used. ``db``: the results database (default ``results/harness.sqlite``). ``title``:
+    the report's title (default ``"gear-harness report: <name>"``). ``error``: the error column of the
+    work-precision diagrams, the cost-to-accuracy and the order tables (err_final, err_traj, or a
+    ``<qoi>_abs_err``/``<qoi>_pct_err``; default err_traj where a problem has it, else err_final).
+    ``cost``: the cost columns of the diagrams and the cost-to-accuracy table, the first ranks it
+    (wall_median, nfev, nsteps, njev, nlu; default wall_median, nfev). ``targets``: the error targets of
+    that table (default 1e-3, 1e-6, 1e-9, those inside each problem's measured errors).
+    ``replace``: replace a report of another query in the folder (default: ``ValueError``).
+    ``results_dir``: the folder the report folder is made in (default ``results``).
+
+    ``ValueError`` (:class:`gear_harness.report.ReportOptionError` for a column or target not allowed,
+    naming the allowed ones) when the report cannot be made; the store is only read."""
     from .report import write_report as write
 
-    return write(name, db=db, **kwargs)
+    return write(name, db=db, problems=problems, methods=methods, title=title, replace=replace, error=error,
+                 cost=cost, targets=targets, results_dir=results_dir)

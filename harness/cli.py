@@ -14,11 +14,15 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
+import shutil
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from . import registry
 from .registry import Unavailable, UnknownNameError
@@ -106,6 +110,16 @@ def _numbers(name: str) -> Callable[[str], list[float]]:
     return convert
 
 
+def _names(name: str) -> Callable[[str], list[str]]:
+    """An argparse ``type`` reading a comma-separated list of names (``--cost``); the report checks them."""
+
+    def convert(text: str) -> list[str]:
+        return [item.strip() for item in text.split(",")]
+
+    convert.__name__ = name
+    return convert
+
+
 def _any_float(text: str) -> float:
     """An ASCII float literal; ``nan`` and ``inf`` are read too, for the range checks to name them."""
     return parse_float(text, finite=False)
@@ -130,23 +144,62 @@ def _list(args: argparse.Namespace) -> int:
             rows.append((name, "unavailable" if reason else "available", traits, reason or method.description))
         _print_table(("method", "status", "capabilities", "description"), rows)
     else:
-        rows = []
+        blocks = []
         for name, factory in sorted(registry.problems().items()):
             if isinstance(factory, Unavailable):
-                rows.append((name, "unavailable", "", "", factory.reason))
+                blocks.append((f"{name}: unavailable", [factory.reason]))
                 continue
             try:
                 problem = factory()
             except Exception as exc:  # noqa: BLE001 - a broken plugin is listed with its error
-                rows.append((name, "unavailable", "", "", f"{type(exc).__name__}: {exc}"))
+                blocks.append((f"{name}: unavailable", [f"{type(exc).__name__}: {exc}"]))
                 continue
             params = ", ".join(f"{p.name}={p.default:.6g}" if isinstance(p.default, float) else f"{p.name}={p.default}"
                                for p in factory.parameters)
-            rows.append((name, f"n={problem.n}", ", ".join(sorted(problem.tags)), params,
-                         f"{_shorten(factory.summary or problem.description, 120)} "
-                         f"[{_shorten(problem.citation, 90)}]"))
-        _print_table(("problem", "size", "tags", "parameters (defaults)", "description [citation]"), rows)
+            blocks.append((f"{name} (n={problem.n}; {', '.join(sorted(problem.tags))})",
+                           [f"suggested atol: {_atol_rule(problem)}", f"parameters (defaults): {params or 'none'}",
+                            f"{_shorten(factory.summary or problem.description, 200)} "
+                            f"[{_shorten(problem.citation, 120)}]"]))
+        _print_blocks(blocks)
     return 0
+
+
+def _print_blocks(blocks: Sequence[tuple[str, Sequence[str]]]) -> None:
+    """Each ``(heading, lines)`` as the heading, then its lines indented, every line wrapped to the terminal
+    (``COLUMNS``, else 100; at least :data:`MIN_LIST_WIDTH`)."""
+    import textwrap
+
+    width = max(shutil.get_terminal_size((100, 24)).columns, MIN_LIST_WIDTH)
+    for heading, lines in blocks:
+        print(textwrap.fill(_one_line(heading), width=width, subsequent_indent="    "))
+        for line in lines:
+            print(textwrap.fill(_one_line(line), width=width, initial_indent="    ", subsequent_indent="      "))
+
+
+def _atol_rule(problem) -> str:
+    """The problem's suggested atol as a rule of rtol: its ``atol_rule`` text when it has one; else, when
+    ``suggested_atol`` is proportional to rtol (the same at rtol 1e-4 and 1e-8), ``"k·rtol"`` (a range of k
+    when it differs per component); else its value at rtol=1e-6."""
+    rule = getattr(problem, "atol_rule", None)
+    if isinstance(rule, str) and rule.strip():
+        return _shorten(rule, 60)
+    try:
+        loose, tight, middle = (np.asarray(problem.suggested_atol(r), dtype=float).ravel() for r in (1e-4, 1e-8, 1e-6))
+    except Exception as exc:  # noqa: BLE001 - a broken plugin is listed with its error
+        return f"unknown ({type(exc).__name__})"
+    if loose.shape == tight.shape and np.allclose(loose / 1e-4, tight / 1e-8, rtol=1e-9, atol=0):
+        k = loose / 1e-4
+        if np.all(k == k[0]):
+            return "atol = rtol" if k[0] == 1 else f"atol = {_exp(k[0])}·rtol"
+        return f"atol = ({_exp(k.min())}…{_exp(k.max())})·rtol per component"
+    if np.all(middle == middle[0]):
+        return f"atol(1e-6) = {_exp(middle[0])}"
+    return f"atol(1e-6) = {_exp(middle.min())}…{_exp(middle.max())} per component"
+
+
+def _exp(value: float) -> str:
+    """``value`` to 3 significant digits, an exponent without leading zeros (``1e-6``, not ``1e-06``)."""
+    return re.sub(r"e([+-])0+(\d)", r"e\1\2", f"{value:.3g}")
 
 
 def _shorten(text: str, limit: int) -> str:
@@ -155,10 +208,29 @@ def _shorten(text: str, limit: int) -> str:
     return text if len(text) <= limit else text[: limit - 1].rsplit(" ", 1)[0] + " …"
 
 
+#: the narrowest a listing is made, whatever the terminal says
+MIN_LIST_WIDTH = 60
+#: the widest a wrapped middle column of a listing may be
+MAX_COLUMN_WIDTH = 24
+
+
 def _print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    """``rows`` as a plain table no wider than the terminal (``COLUMNS``, else 100; at least
+    :data:`MIN_LIST_WIDTH`): the first two columns as they are, the middle ones wrapped at
+    :data:`MAX_COLUMN_WIDTH`, the last (the description) wrapped in what is left."""
     from tabulate import tabulate
 
-    print(tabulate(rows, headers=header, tablefmt="simple", maxcolwidths=[None, None, 28, 34, 64]))
+    width = max(shutil.get_terminal_size((100, 24)).columns, MIN_LIST_WIDTH)
+    natural = [max([len(str(h))] + [len(str(r[i])) for r in rows]) for i, h in enumerate(header)]
+    middle = [min(w, MAX_COLUMN_WIDTH) for w in natural[2:-1]]
+    last = max(width - natural[0] - natural[1] - sum(middle) - 2 * (len(header) - 1), 12)
+    while True:
+        text = tabulate(rows, headers=header, tablefmt="simple", maxcolwidths=[None, None, *middle, last])
+        widest = max(len(line) for line in text.splitlines())
+        if widest <= width or last <= 12:
+            break
+        last = max(last - (widest - width), 12)
+    print(text)
 
 
 def _check_spec(spec: str) -> None:
@@ -363,12 +435,20 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     try:
         report.check_name(args.name)
+        report.check_options(args.error, args.cost, args.targets)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     _check_selection(args)
+    options = {"error": args.error, "cost": args.cost, "targets": args.targets}
+    query, recorded = report.resolve_query(args.name, args.db, args.problem, args.method, args.title, **options)
+    if recorded:
+        print(f"no -p/-m given: making the query recorded in {report.RESULTS_DIR / args.name / report.QUERY_FILE} "
+              f"again ({_one_line(report.report_command(query))}); give -p or -m to choose other rows")
     try:
         path = report.write_report(args.name, db=args.db, problems=args.problem, methods=args.method,
-                                   title=args.title, replace=getattr(args, "replace", False))
+                                   title=args.title, replace=getattr(args, "replace", False), **options)
+    except report.ReportOptionError as exc:  # a column the selected rows do not hold
+        raise BadInput(str(exc)) from None
     except ValueError as exc:  # no rows (an empty store, a filter that matches none, all stale), another report
         return _error(str(exc), EXIT_FAILED)
     print(f"wrote {path}")
@@ -394,7 +474,18 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    """The paper's comparison in one command: run the pendulum with every method, then the report."""
+    """The paper's comparison in one command: run the pendulum with every method, then the report. The report
+    options are checked before the run (``--error`` against the pendulum's error columns)."""
+    from . import report
+
+    try:
+        report.check_options(args.error, args.cost, args.targets)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    qoi = [f"{q.name}{suffix}" for q in registry.get_problem("pendulum").qoi for suffix in ("_abs_err", "_pct_err")]
+    if args.error is not None and args.error not in ("err_final", "err_traj", *qoi):
+        raise BadInput(f"error={args.error!r} is not an error column of the pendulum; allowed: "
+                       f"{', '.join(('err_final', 'err_traj', *qoi))}")
     code = _run(args, ["pendulum"], _all_methods(), REPRODUCE_RTOLS, REPRODUCE_STEPS)
     if code:
         return code
@@ -424,9 +515,25 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
                    help="rerun cells that are already in the database (default: finished cells are kept)")
 
 
+def _report_options(p: argparse.ArgumentParser) -> None:
+    from .tables import COST_COLUMNS, DEFAULT_COSTS, DEFAULT_TARGETS
+
+    p.add_argument("--error", default=None, metavar="COLUMN",
+                   help="error column of the work-precision diagrams, the cost-to-accuracy and the order tables: "
+                        "err_final, err_traj, or a quantity of interest's <qoi>_abs_err or <qoi>_pct_err, e.g. "
+                        "peak_angle_pct_err (default: err_traj where a problem has it, else err_final)")
+    p.add_argument("--cost", type=_names("cost"), default=None, metavar="COLUMN[,COLUMN]",
+                   help=f"comma-separated cost columns of the diagrams and the cost-to-accuracy table, the first "
+                        f"ranks it; allowed: {', '.join(COST_COLUMNS)} (default {','.join(DEFAULT_COSTS)})")
+    p.add_argument("--targets", type=_numbers("targets"), default=None, metavar="E[,E]",
+                   help="comma-separated error targets of the cost-to-accuracy table, each > 0 (default "
+                        f"{','.join(_exp(t) for t in DEFAULT_TARGETS)}, those inside each problem's measured "
+                        "errors)")
+
+
 def _debug_option(p: argparse.ArgumentParser, default: Any) -> None:
     p.add_argument("--debug", action="store_true", default=default,
-                   help="show the traceback of an unexpected error (instead of one line)")
+                   help="show the traceback of an unexpected error (default: one line on stderr)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -436,7 +543,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("list", help="list methods or problems")
     p.add_argument("what", choices=("methods", "problems"),
-                   help="methods (capabilities, availability) or problems (size, parameters with defaults)")
+                   help="methods (capabilities, availability) or problems (size, parameters with defaults, "
+                        "suggested atol); required, no default")
     p.set_defaults(func=_list)
 
     p = sub.add_parser("run", help="run problems x methods x settings into the database")
@@ -452,14 +560,22 @@ def build_parser() -> argparse.ArgumentParser:
     _common_run_options(p)
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("report", help="write results/<name>/report.md from the database")
+    p = sub.add_parser("report", help="write results/<name>/report.md from the database",
+                       description="Write results/<name>/report.md, its figures and report.json (the query) from "
+                                   "the database. With neither -p nor -m, a folder whose report.json records a "
+                                   "query makes that query again; without one, every stored row is used.")
     p.add_argument("--name", default="latest", help="report folder under results/ (default 'latest')")
-    p.add_argument("--problem", "-p", action="append", help="only these problems (repeatable; default: all)")
-    p.add_argument("--method", "-m", action="append", help="only these methods (repeatable; default: all)")
+    p.add_argument("--problem", "-p", action="append",
+                   help="only these problems (repeatable; default: the problems of the query recorded in "
+                        "results/<name>/report.json, else all)")
+    p.add_argument("--method", "-m", action="append",
+                   help="only these methods (repeatable; default: the methods of the query recorded in "
+                        "results/<name>/report.json, else all)")
     p.add_argument("--title", default=None, help="the report's title (default 'gear-harness report: <name>')")
     p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
     p.add_argument("--replace", action="store_true",
                    help="replace a report of another query in results/<name>/ (default: refuse)")
+    _report_options(p)
     p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("export", help="write the stored rows to a CSV, JSON or Parquet file")
@@ -473,11 +589,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="the paper's pendulum comparison, run and reported (results/pendulum)")
     _common_run_options(p)
+    _report_options(p)
     p.set_defaults(func=_cmd_reproduce)
 
     for command in sub.choices.values():  # `gear-harness run --debug …` as well as `gear-harness --debug run …`
         _debug_option(command, argparse.SUPPRESS)
     return parser
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's last flush into a closed pipe stays quiet."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor (a captured stdout in tests)
+        pass
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -501,6 +627,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         return _error(str(exc), getattr(exc, "exit_code", EXIT_FAILED))
+    except BrokenPipeError:  # the reader went away (`gear-harness list methods | head`): not an error
+        _silence_stdout()
+        return 0
     except (RuntimeError, OSError) as exc:  # an unavailable problem, a file the system refuses
         if debug:
             raise

@@ -2,12 +2,26 @@
 
 A figure is a matplotlib Figure made from stored rows only; :mod:`gear_harness.report` writes it
 (atomically) beside the report. Nothing here reads the store or the registry.
+
+The public pieces:
+
+- :func:`work_precision_plot` draws one problem's diagram: an error column on the y axis against one
+  panel per cost column, every cell shown (a cell that did not give a plottable error is an edge marker
+  with its status), one legend outside the panels.
+- :func:`method_style` is the colour and marker of a method, the same in every figure of every report.
+- :func:`validate_axes` checks an error column and cost columns before plotting (for the command line);
+  :data:`COST_LABELS` and :func:`error_columns` name what may be chosen.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
+import math
 import re
+import textwrap
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,10 +29,77 @@ import pandas as pd
 
 from .text import clean_text
 
+#: the cost columns a panel may plot, with the axis label that names the column and its unit
+COST_LABELS = {
+    "wall_median": "median wall time per solve [s]",
+    "wall_min": "fastest wall time per solve [s]",
+    "cpu_median": "median CPU time per solve [s]",
+    "wall_accuracy": "wall time of the accuracy run [s]",
+    "nfev": "right-hand side evaluations (nfev)",
+    "njev": "Jacobian evaluations (njev)",
+    "nlu": "LU factorizations (nlu)",
+    "nsteps": "accepted steps (nsteps)",
+    "nreject": "rejected step attempts (nreject)",
+}
+#: the error columns every row has (more come from a problem's quantities of interest, see :func:`error_columns`)
+ERROR_LABELS = {
+    "err_final": "error at t_end (err_final)",
+    "err_traj": "trajectory error (err_traj)",
+}
+#: the suffixes of a quantity of interest's error columns, with how their axis label ends
+QOI_ERROR_SUFFIXES = {"_pct_err": "error [%]", "_abs_err": "absolute error"}
+DEFAULT_COSTS = ("wall_median", "nfev")
+
+#: fixed styles of the built-in methods (and of planned ones): one hue family per origin (ours: reds and
+#: oranges; fixed-step and the paper's methods: greys, browns, olive, purples; CVODE: blues; SciPy: greens
+#: and teals), markers distinct within a family, every colour distinct. No light colour: a point's label
+#: is written in its colour. "x" is not here: it marks the cells that are not ok.
+BUILTIN_STYLES = {
+    "gear": ("#d62728", "o"),
+    "gear-k": ("#ff7f0e", "s"),
+    "gear-adams": ("#a50f15", "^"),
+    "adams": ("#e7298a", "D"),
+    "euler": ("#7f7f7f", "v"),
+    "rk4": ("#252525", "p"),
+    "instantaneous-linear": ("#bcbd22", "<"),
+    "state-space": ("#8c564b", ">"),
+    "taylor": ("#9467bd", "h"),
+    "heyoka": ("#54278f", "*"),
+    "cvode-bdf": ("#1f77b4", "o"),
+    "cvode-adams": ("#74a9cf", "D"),
+    "cvode-bdf-spgmr": ("#08306b", "s"),
+    "cvode-bdf-spgmr-lu": ("#6a51f3", "^"),
+    "scipy-bdf": ("#2ca02c", "s"),
+    "scipy-lsoda": ("#00441b", "o"),
+    "scipy-radau": ("#66a61e", "^"),
+    "scipy-rk45": ("#17becf", "v"),
+    "scipy-dop853": ("#35978f", "D"),
+}
+#: colours and markers a method without a fixed style draws from, by a hash of its name
+HASHED_COLORS = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d", "#31a354",
+                 "#756bb1", "#636363", "#ad494a", "#a55194")
+HASHED_MARKERS = ("o", "s", "^", "v", "D", "<", ">", "p", "h", "*", "d", "8")
+
+#: how a cell that is not on the error scale is drawn (at the top edge of each panel, in its method's colour)
+EDGE_MARKER = "x"
+#: the share of a panel's height above the data where the edge markers sit
+EDGE_BAND = 0.12
+#: at most this many major ticks on a log axis
+MAX_LOG_TICKS = 6
+LABEL_FONT = 6.5
+#: with more curves than this in a panel only the ends of each curve are labelled
+MAX_CURVES_LABELLED_INSIDE = 6
+#: inches of one panel and of the legend beside the panels
+PANEL_WIDTH, LEGEND_WIDTH = 4.6, 2.4
+#: characters of the title's font per inch (to wrap the title within the panels)
+TITLE_CHARS_PER_INCH = 11
+#: the longest parameter text in a title before it is cut with "…"
+TITLE_PARAMS_LIMIT = 360
+
 
 def _one_line(text: object) -> str:
     """``text`` as one line of clean text (a label): each run of whitespace one space."""
-    if text is None or (isinstance(text, float) and np.isnan(text)):
+    if text is None or text is pd.NA or (isinstance(text, float) and np.isnan(text)):
         return ""
     return clean_text(re.sub(r"\s+", " ", str(text))).strip()
 
@@ -34,7 +115,7 @@ def numeric(frame: pd.DataFrame, column: str) -> pd.Series:
     """``frame[column]`` as floats (NaN where not a number, all NaN when there is no such column)."""
     if column not in frame:
         return pd.Series(np.nan, index=frame.index)
-    return pd.to_numeric(frame[column], errors="coerce")
+    return pd.to_numeric(frame[column], errors="coerce").astype(float)
 
 
 def save_png(fig, target: Path) -> None:
@@ -53,36 +134,395 @@ def closing(fig):
         plt.close(fig)
 
 
-def work_precision_plot(frame: pd.DataFrame, problem: str):
-    """The work-precision figure of ``frame`` (a matplotlib Figure), or None when no ok row has a
-    positive error."""
+def method_style(name: str) -> dict[str, str]:
+    """The colour and marker of method ``name``: ``{"color": "#rrggbb", "marker": <matplotlib marker>}``.
+
+    The same name always gets the same style, whatever else a figure shows, in every process: a built-in
+    method its entry in :data:`BUILTIN_STYLES` (all distinct), any other name a colour and a marker picked
+    by a SHA-256 of the name (not Python's salted ``hash``), which may coincide with another method's."""
+    if name in BUILTIN_STYLES:
+        color, marker = BUILTIN_STYLES[name]
+    else:
+        digest = hashlib.sha256(str(name).encode("utf-8", "surrogatepass")).digest()
+        color = HASHED_COLORS[digest[0] % len(HASHED_COLORS)]
+        marker = HASHED_MARKERS[digest[1] % len(HASHED_MARKERS)]
+    return {"color": color, "marker": marker}
+
+
+def error_columns(columns: Iterable[str]) -> list[str]:
+    """The error columns a diagram may plot on its y axis, given a frame's ``columns``: err_final and
+    err_traj (always: every row has them, possibly empty), then each ``<qoi>_pct_err`` and
+    ``<qoi>_abs_err`` among ``columns`` (sorted)."""
+    qoi = sorted(c for c in columns if any(c.endswith(s) and len(c) > len(s) for s in QOI_ERROR_SUFFIXES))
+    return [*ERROR_LABELS, *qoi]
+
+
+def axis_label(column: str) -> str:
+    """The axis label of a cost or error column: what it is, with its unit or its column name."""
+    if column in COST_LABELS:
+        return COST_LABELS[column]
+    if column in ERROR_LABELS:
+        return ERROR_LABELS[column]
+    for suffix, what in QOI_ERROR_SUFFIXES.items():
+        if column.endswith(suffix):
+            return f"{column[: -len(suffix)]} {what} ({column})"
+    return column
+
+
+def validate_axes(columns: Iterable[str], error: str | None = None,
+                  costs: Sequence[str] = DEFAULT_COSTS) -> tuple[str | None, tuple[str, ...]]:
+    """Check the axes of a work-precision diagram for a frame with ``columns``; returns ``(error, costs)``
+    with ``costs`` a tuple (a single string is one name).
+
+    ``error`` must be None (chosen per frame by :func:`error_column`) or one of :func:`error_columns`
+    ``(columns)``; ``costs`` must be one or more distinct names of :data:`COST_LABELS` (a known column
+    the frame lacks is plotted as missing everywhere: no point, a note in its panel). Otherwise
+    ``ValueError`` naming the bad column and the allowed ones."""
+    costs = (costs,) if isinstance(costs, str) else tuple(costs)
+    if error is not None:
+        allowed = error_columns(columns)
+        if error not in allowed:
+            raise ValueError(f"error column {error!r} is not allowed here; allowed: {', '.join(allowed)}")
+    allowed_costs = ", ".join(COST_LABELS)
+    if not costs:
+        raise ValueError(f"no cost column given; allowed: {allowed_costs}")
+    for cost in costs:
+        if cost not in COST_LABELS:
+            raise ValueError(f"cost column {cost!r} is not allowed; allowed: {allowed_costs}")
+    repeated = sorted({c for c in costs if costs.count(c) > 1})
+    if repeated:
+        raise ValueError(f"cost column {repeated[0]!r} is given more than once; give each of {allowed_costs} "
+                         "at most once")
+    return error, costs
+
+
+def short_number(value: float) -> str:
+    """``value`` in at most three significant digits, exponent form without padding: ``1e-6``, ``2.5e-3``."""
+    mantissa, exponent = f"{value:.2e}".split("e")
+    mantissa = mantissa.rstrip("0").rstrip(".")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def setting_label(row: pd.Series) -> str:
+    """The short label of a row's setting: its rtol (``1e-6``), its step (``h=1e-3``), else its setting text."""
+    rtol, h = _float(row.get("rtol")), _float(row.get("h"))
+    if math.isfinite(rtol):
+        return short_number(rtol)
+    if math.isfinite(h):
+        return f"h={short_number(h)}"
+    return _one_line(row.get("setting"))
+
+
+def _float(value: object) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def figure_title(frame: pd.DataFrame, problem: str, width: int = 100) -> str:
+    """The default title: the problem and, when ``frame`` has one parameter set, its ``key=value`` pairs
+    (numbers in 4 significant digits; wrapped at ``width`` characters, and cut with "…" past
+    :data:`TITLE_PARAMS_LIMIT`); with several sets, how many."""
+    head = f"{_one_line(problem)}: work-precision (lower left is better)"
+    values = frame["params"].dropna().unique() if "params" in frame else []
+    if len(values) > 1:
+        return f"{head}\n{len(values)} parameter sets"
+    if len(values) == 0:
+        return head
+    try:
+        params = json.loads(values[0])
+    except (TypeError, ValueError):
+        params = None
+    if not isinstance(params, dict):
+        text = _one_line(values[0])
+    else:
+        text = ", ".join(f"{_one_line(k)}={_param_text(v)}" for k, v in sorted(params.items()))
+    if not text:
+        return head
+    if len(text) > TITLE_PARAMS_LIMIT:
+        text = text[: TITLE_PARAMS_LIMIT - 1] + "…"
+    return head + "\n" + "\n".join(textwrap.wrap(text, width))
+
+
+def _param_text(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return _one_line(value if not isinstance(value, (list, dict)) else json.dumps(value))
+
+
+def _edge_reason(row: pd.Series, error: float) -> str:
+    """Why a row is not on the error scale (its status; for an ok row what is wrong with its error)."""
+    status = _one_line(row.get("status")) or "no status"
+    if status != "ok":
+        return status
+    if math.isnan(error):
+        return "error not measured"
+    return "error 0" if error == 0 else f"error {error:g}"
+
+
+def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None = None,
+                        costs: Sequence[str] = DEFAULT_COSTS, title: str | None = None):
+    """The work-precision diagram of one problem's rows ``frame`` (a matplotlib Figure), or None.
+
+    1. Axes: ``error`` on a shared log y axis (None: :func:`error_column` of ``frame``), one log-log
+       panel per column of ``costs``, labelled by :func:`axis_label`; bad choices raise ``ValueError``
+       (:func:`validate_axes`).
+    2. Points: each ok row with a positive finite error and a positive finite cost, one curve per method
+       from the loosest setting to the tightest, in :func:`method_style`; points are labelled with
+       :func:`setting_label` (see :func:`_label_points`: the ends of each curve first, and a label that
+       would overlap a marker or a label already written is left out).
+    3. Rows that are not on the error scale (status not ok, or an error that is NaN, infinite or not
+       positive) are never dropped: each is an ``x`` in its method's colour at the top edge of each panel
+       where its cost is known, in a grey band above the data, with its status (see :func:`_edge_reason`)
+       and setting written beside it; a note in a panel says how many rows
+       (and of which methods) it could not place because their cost is missing or not positive.
+    4. One legend for all panels, to the right of the last panel (outside every axes): the methods in
+       ``frame`` (sorted) and, when there are edge markers, what they mean.
+    5. Title: ``title`` when given (as one line of clean text), else :func:`figure_title`; centred over
+       the panels.
+    6. Log axes: at most about :data:`MAX_LOG_TICKS` labelled major ticks (see :func:`_fix_log_ticks`),
+       no label on a minor tick.
+
+    None when no row has a point on the error scale in any panel (edge markers alone have no scale)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    ok = frame[frame["status"] == "ok"].copy()
-    err = error_column(ok) if not ok.empty else "err_final"
-    ok["_err"] = numeric(ok, err)
-    ok["_wall"] = numeric(ok, "wall_median")
-    ok["_nfev"] = numeric(ok, "nfev")
-    ok = ok[(ok["_err"] > 0) & np.isfinite(ok["_err"])]
-    if ok.empty:
+    error, costs = validate_axes(frame.columns, error, costs)
+    error = error or error_column(frame)
+    rows = frame.copy()
+    rows["_err"] = numeric(rows, error)
+    rows["_order_rtol"] = numeric(rows, "rtol")
+    rows["_order_h"] = numeric(rows, "h")
+    rows = rows.sort_values(["method", "_order_rtol", "_order_h"], ascending=[True, False, False],
+                            na_position="last", kind="stable")
+    on_scale = (rows["status"].astype(object) == "ok") & np.isfinite(rows["_err"]) & (rows["_err"] > 0)
+    costs_of = {cost: numeric(rows, cost) for cost in costs}
+    placeable = [on_scale & np.isfinite(c) & (c > 0) for c in costs_of.values()]
+    if not any(p.any() for p in placeable):
         return None
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
-    markers = "os^vD<>pPX*h"
-    colors = plt.cm.tab20.colors[::2] + plt.cm.tab20.colors[1::2]  # 10 strong colours, then 10 light ones
-    for i, (method, group) in enumerate(sorted(ok.groupby("method"), key=lambda kv: kv[0])):
-        group = group.sort_values(["rtol", "h"], ascending=False)  # along the tolerance or step axis
-        style = dict(marker=markers[i % len(markers)], color=colors[i % len(colors)], label=_one_line(method),
-                     linestyle="-" if len(group) > 1 else "none")
-        axes[0].loglog(group["_wall"], group["_err"], **style)
-        axes[1].loglog(group["_nfev"], group["_err"], **style)
-    axes[0].set_xlabel("median wall time per solve [s]")
-    axes[1].set_xlabel("right-hand side evaluations (nfev)")
+
+    fig, axes = plt.subplots(1, len(costs), figsize=(PANEL_WIDTH * len(costs) + LEGEND_WIDTH, 5.2),
+                             sharey=True, squeeze=False, layout="constrained")
+    axes = list(axes[0])
+    errors = rows.loc[on_scale, "_err"]
+    has_edge = any(not _edge_rows(rows, on_scale, c).empty for c in costs_of.values())
+    y_low, y_high = _error_limits(errors.to_numpy(), has_edge)
+    methods = sorted(rows["method"].astype(str).unique())
+    for ax, cost in zip(axes, costs):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylim(y_low, y_high)
+        ax.set_xlabel(axis_label(cost))
+        ax.grid(True, which="major", alpha=0.35)
+        ax.grid(True, which="minor", alpha=0.12)
+        _draw_curves(ax, rows, on_scale, costs_of[cost])
+        _draw_edge_markers(ax, rows, on_scale, costs_of[cost])
+        limits = _cost_limits(costs_of[cost])
+        if limits is not None:
+            ax.set_xlim(*limits)
+    axes[0].set_ylabel(axis_label(error))
+    handles = [Line2D([], [], linestyle="-", label=_one_line(m), **method_style(m)) for m in methods]
+    if has_edge:
+        handles.append(Line2D([], [], linestyle="none", marker=EDGE_MARKER, color="black",
+                              label="not ok / no error (top edge,\nstatus beside it)"))
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False,
+               ncols=1 if len(handles) <= 22 else 2)
+    title_width = int(TITLE_CHARS_PER_INCH * (PANEL_WIDTH * len(costs) - 0.6))
+    heading = fig.suptitle(_one_line(title) if title is not None else figure_title(frame, problem, title_width),
+                           fontsize=10)
+    edge_top = math.log10(y_high) - EDGE_BAND * (math.log10(y_high) - math.log10(y_low))
+    fig.draw_without_rendering()  # the layout and the limits fixed before labels are measured
+    heading.set_x((axes[0].get_position().x0 + axes[-1].get_position().x1) / 2)  # over the panels
     for ax in axes:
-        ax.set_ylabel(f"error ({err})")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=8, loc="best")
-    fig.suptitle(f"{_one_line(problem)}: work-precision (lower left is better)")
+        ax.set_xlim(*ax.get_xlim())  # no more autoscaling: the labels are placed in these limits
+        _fix_log_ticks(ax.xaxis, *ax.get_xlim())
+        _fix_log_ticks(ax.yaxis, y_low, y_high)
+        if has_edge:
+            ax.axhspan(10**edge_top, y_high, color="0.92", zorder=0, linewidth=0)
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+    for ax, cost in zip(axes, costs):
+        placed = _marker_boxes(ax, renderer)
+        _label_edge_rows(ax, rows, on_scale, costs_of[cost], renderer, placed)
+        _label_points(ax, rows, on_scale, costs_of[cost], renderer, placed)
+        _note_unplaced(ax, rows, costs_of[cost], cost)
     return fig
+
+
+def _cost_limits(cost: pd.Series) -> tuple[float, float] | None:
+    """x limits holding every positive cost of the panel (points and edge markers alike) with a margin,
+    at least one decade wide (a single point or a narrow curve is centred); None when there is no cost."""
+    values = cost[np.isfinite(cost) & (cost > 0)].to_numpy(float)
+    if values.size == 0:
+        return None
+    low, high = math.log10(values.min()), math.log10(values.max())
+    margin = max(0.06 * (high - low), 0.1)
+    low, high = low - margin, high + margin
+    if high - low < 1.0:
+        middle = (low + high) / 2
+        low, high = middle - 0.5, middle + 0.5
+    return 10**low, 10**high
+
+
+def _error_limits(errors: np.ndarray, edge_band: bool) -> tuple[float, float]:
+    """The y limits: the errors with a margin below and above, and (``edge_band``) a band on top for the
+    edge markers, :data:`EDGE_BAND` of the height."""
+    low, high = math.log10(errors.min()), math.log10(errors.max())
+    margin = max(0.08 * (high - low), 0.25)
+    low, high = low - margin, high + margin
+    top = high + EDGE_BAND / (1 - EDGE_BAND) * (high - low) if edge_band else high
+    return 10**low, 10**top
+
+
+def _draw_curves(ax, rows: pd.DataFrame, on_scale: pd.Series, cost: pd.Series) -> None:
+    """One curve per method through its rows that have an error and a cost (loosest setting first)."""
+    shown = on_scale & np.isfinite(cost) & (cost > 0)
+    for method, group in rows[shown].groupby("method", sort=True):
+        style = method_style(str(method))
+        ax.plot(cost[group.index], group["_err"], linestyle="-" if len(group) > 1 else "none",
+                markersize=5.5, linewidth=1.3, gid=f"curve:{method}", **style)
+
+
+def _fix_log_ticks(axis, low: float, high: float) -> None:
+    """At most :data:`MAX_LOG_TICKS` major ticks labelled as powers of ten, none on minor ticks; a span
+    with fewer than two powers of ten gets ticks at 1, 2 and 5 per decade instead (labelled ``2×10³``)."""
+    from matplotlib import ticker
+
+    decades = math.floor(math.log10(high)) - math.ceil(math.log10(low)) + 1
+    if decades >= 2:
+        axis.set_major_locator(ticker.LogLocator(base=10, numticks=MAX_LOG_TICKS))
+        axis.set_major_formatter(ticker.LogFormatterSciNotation(labelOnlyBase=True))
+    else:
+        axis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0), numticks=MAX_LOG_TICKS))
+        axis.set_major_formatter(ticker.FuncFormatter(_sub_decade_label))
+    axis.set_minor_locator(ticker.LogLocator(base=10, subs=tuple(range(2, 10)), numticks=12))
+    axis.set_minor_formatter(ticker.NullFormatter())
+
+
+def _sub_decade_label(value: float, _pos=None) -> str:
+    if value <= 0:
+        return ""
+    exponent = math.floor(math.log10(value) + 1e-9)
+    mantissa = round(value / 10**exponent, 3)
+    power = f"10^{{{exponent}}}"
+    return f"${power}$" if mantissa == 1 else f"${mantissa:g}\\times{power}$"
+
+
+def _marker_boxes(ax, renderer) -> list:
+    """The display boxes of the markers drawn in ``ax`` (curves and edge markers): labels avoid them."""
+    from matplotlib.transforms import Bbox
+
+    boxes = []
+    for line in ax.get_lines():
+        radius = line.get_markersize() / 2 * renderer.points_to_pixels(1.0)
+        for x, y in line.get_transform().transform(line.get_xydata()):
+            boxes.append(Bbox.from_extents(x - radius, y - radius, x + radius, y + radius))
+    return boxes
+
+
+def _overlaps(box, placed: list) -> bool:
+    return any(box.overlaps(other) for other in placed)
+
+
+def _place_text(ax, x: float, y: float, text: str, offsets, renderer, placed: list, transform=None,
+                force: bool = False, **kwargs):
+    """Write ``text`` near ``(x, y)`` at the first of ``offsets`` (points, alignment) where it stays inside
+    the axes and overlaps no box in ``placed`` (its box is added); where none does, at the first offset
+    with ``force``, else not at all. Returns the annotation or None."""
+    inside = ax.get_window_extent(renderer)
+
+    def write(dx, dy, ha, va):
+        label = ax.annotate(text, (x, y), xycoords=transform or "data", xytext=(dx, dy),
+                            textcoords="offset points", ha=ha, va=va, fontsize=LABEL_FONT,
+                            annotation_clip=False, **kwargs)
+        label.set_in_layout(False)  # the layout is fixed: labels must not move the panels
+        return label, label.get_window_extent(renderer)
+
+    for offset in offsets:
+        label, box = write(*offset)
+        if (box.x0 >= inside.x0 and box.x1 <= inside.x1 and box.y0 >= inside.y0 and box.y1 <= inside.y1
+                and not _overlaps(box, placed)):
+            placed.append(box)
+            return label
+        label.remove()
+    if not force:
+        return None
+    label, box = write(*offsets[0])
+    placed.append(box)
+    return label
+
+
+#: where a setting label may go, tried in order: (dx, dy) in points and the alignment
+POINT_OFFSETS = ((4, 3, "left", "bottom"), (-4, -3, "right", "top"), (4, -3, "left", "top"),
+                 (-4, 3, "right", "bottom"))
+#: where a status label may go beside its edge marker: right of it, left of it, then lower rows
+EDGE_OFFSETS = tuple((dx, dy, ha, "center") for dy in (0, -8, -16, -24, -32)
+                     for dx, ha in ((5, "left"), (-5, "right")))
+
+
+def _edge_rows(rows: pd.DataFrame, on_scale: pd.Series, cost: pd.Series) -> pd.DataFrame:
+    """The rows that are not on the error scale but have a positive cost in this panel."""
+    return rows[~on_scale & np.isfinite(cost) & (cost > 0)]
+
+
+def _edge_transform(ax):
+    """x in data, y in axes coordinates: a point at the top edge whatever the error limits."""
+    from matplotlib.transforms import blended_transform_factory
+
+    return blended_transform_factory(ax.transData, ax.transAxes)
+
+
+def _draw_edge_markers(ax, rows: pd.DataFrame, on_scale: pd.Series, cost: pd.Series) -> None:
+    """An ``x`` in the method's colour at the top edge, at its cost, for each row not on the error scale."""
+    for index, row in _edge_rows(rows, on_scale, cost).iterrows():
+        (line,) = ax.plot([cost[index]], [1 - EDGE_BAND / 2], transform=_edge_transform(ax), linestyle="none",
+                          marker=EDGE_MARKER, color=method_style(str(row["method"]))["color"], markersize=7,
+                          markeredgewidth=1.6, clip_on=False, gid=f"edge:{row['method']}")
+        line.set_in_layout(False)  # unclipped: it must not take part in the layout (see _cost_limits)
+
+
+def _label_edge_rows(ax, rows: pd.DataFrame, on_scale: pd.Series, cost: pd.Series, renderer,
+                     placed: list) -> None:
+    """Beside each edge marker its status (or what is wrong with its error) and its setting."""
+    for index, row in _edge_rows(rows, on_scale, cost).iterrows():
+        reason, setting = _edge_reason(row, row["_err"]), setting_label(row)
+        _place_text(ax, cost[index], 1 - EDGE_BAND / 2, f"{reason} ({setting})" if setting else reason,
+                    EDGE_OFFSETS, renderer, placed, transform=_edge_transform(ax), force=True,
+                    color=method_style(str(row["method"]))["color"], gid=f"status:{row['method']}")
+
+
+def _label_points(ax, rows: pd.DataFrame, on_scale: pd.Series, cost: pd.Series, renderer, placed: list) -> None:
+    """Each point's setting beside it: the ends of every curve first, then (with at most
+    :data:`MAX_CURVES_LABELLED_INSIDE` curves) the points between, each only where it overlaps no marker
+    or label already written."""
+    shown = rows[on_scale & np.isfinite(cost) & (cost > 0)]
+    ends, middles = [], []
+    groups = shown.groupby("method", sort=True)
+    for _, group in groups:
+        indices = list(group.index)
+        ends += [indices[0]] + ([indices[-1]] if len(indices) > 1 else [])
+        middles += indices[1:-1]
+    for index in ends + (middles if len(groups) <= MAX_CURVES_LABELLED_INSIDE else []):
+        row = shown.loc[index]
+        color = method_style(str(row["method"]))["color"]
+        _place_text(ax, cost[index], row["_err"], setting_label(row), POINT_OFFSETS, renderer, placed,
+                    color=color, gid=f"setting:{row['method']}")
+
+
+def _note_unplaced(ax, rows: pd.DataFrame, cost: pd.Series, column: str) -> None:
+    """A note in the panel naming how many rows (of which methods) have no positive ``column`` to place."""
+    missing = rows[~(np.isfinite(cost) & (cost > 0))]
+    if missing.empty:
+        return
+    methods = ", ".join(sorted({_one_line(m) for m in missing["method"]}))
+    if len(methods) > 80:
+        methods = methods[:79] + "…"
+    plural = "s" if len(missing) != 1 else ""
+    text = f"not shown, no {column}: {len(missing)} row{plural} ({methods})"
+    note = ax.text(0.01, 0.01, text, transform=ax.transAxes, fontsize=LABEL_FONT, ha="left", va="bottom",
+                   color="0.3", gid="note:unplaced", wrap=True)
+    note.set_in_layout(False)

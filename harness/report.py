@@ -2,12 +2,21 @@
 
 A report reads stored rows only; it never runs a solver, and it opens the store read-only (a missing
 database is an error, never created). ``write_report(name)`` writes ``results/<name>/report.md``, the
-PNG figures beside it, and ``report.json``: the query that made it (problems, methods, title, database),
-the harness version and the files written. A report never silently replaces another: a folder whose
-``report.json`` records another query (problems, methods or database), or that holds a report.md and no
-``report.json`` (made by an unknown query), is refused unless ``replace=True`` (``--replace``); the same
-query regenerates it. Replacing removes the figures the old ``report.json`` lists and the new report
-does not write, and no other file.
+PNG figures beside it, and ``report.json``: the query that made it (problems, methods, title, database,
+error column, cost columns, error targets), the harness version and the files written. With neither
+problems nor methods given, a folder whose ``report.json`` records a query makes that query again
+(:func:`resolve_query`). A report never silently replaces another: a folder whose ``report.json``
+records another query (problems, methods, database, error, cost or targets), or that holds a report.md
+and no ``report.json`` (made by an unknown query), is refused unless ``replace=True`` (``--replace``);
+the same query regenerates it. Replacing removes the figures the old ``report.json`` lists and the new
+report does not write, and no other file.
+
+What a report shows, per problem and parameter set: the work-precision figure (the chosen error against
+each chosen cost), the summary table (one time unit for the whole report, chosen by its median time; the
+IQR only when some cell was timed more than once; the status says when errors could not be measured),
+the cost to reach each error target and the observed order of the fixed-step methods
+(:mod:`gear_harness.tables` computes both and documents the interpolation and the fit), and, once, a
+glossary of every column.
 
 Safety of what it writes:
 
@@ -29,16 +38,29 @@ import re
 import secrets
 import shlex
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from .export import select
-from .figures import closing, numeric, save_png, work_precision_plot
+from .figures import closing, error_column, numeric, save_png, short_number, work_precision_plot
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
 from .registry import NAME_PATTERN
 from .store import DEFAULT_DB, Store
+from .tables import (
+    COST_COLUMNS,
+    DEFAULT_COSTS,
+    TIME_UNITS,
+    cost_columns,
+    cost_to_accuracy,
+    default_targets,
+    error_columns,
+    has_repeats,
+    observed_orders,
+    time_unit,
+)
 from .text import clean_text
 
 RESULTS_DIR = Path("results")
@@ -197,13 +219,14 @@ SUMMARY_COLUMNS = (
     ("err_final", "err_final", "e"),
     ("err_traj", "err_traj", "e"),
     ("≤ ref. error", "at_ref", None),
+    ("atol used", "atol_used", "g"),
     ("nfev", "nfev", None),
     ("njev", "njev", None),
     ("nlu", "nlu", None),
     ("nsteps", "nsteps", None),
     ("nreject", "nreject", None),
-    ("wall_median [ms]", "wall_median_ms", "g"),
-    ("IQR [ms]", "wall_iqr_ms", "g"),
+    ("wall_median [{unit}]", "wall_median_unit", "g"),
+    ("IQR [{unit}]", "wall_iqr_unit", "g"),
     ("repeats", "repeats", None),
 )
 
@@ -234,10 +257,12 @@ def _unmeasured_reason(row: pd.Series) -> str:
     return _stored(row, "metrics_message") or ""
 
 
-def summary_table(frame: pd.DataFrame) -> str:
-    """The summary table of one problem as markdown (``DataFrame.to_markdown``). A row whose errors were
-    not measured (:func:`errors_not_measured`) has the status "ok, errors not measured" and "n/a" in the
-    error columns that need the reference."""
+def summary_table(frame: pd.DataFrame, unit: tuple[str, float] = TIME_UNITS[1]) -> str:
+    """The summary table of one problem as markdown (``DataFrame.to_markdown``), times in ``unit`` (its name
+    and seconds per unit; see :func:`gear_harness.tables.time_unit`). A row whose errors were not measured
+    (:func:`errors_not_measured`) has the status "ok, errors not measured" and "n/a" in the error columns
+    that need the reference. The IQR column is there only when some row was timed more than once, and is
+    empty in a row timed once."""
     frame = frame.copy()
     unmeasured = errors_not_measured(frame) != ""
     if unmeasured.any():
@@ -245,21 +270,28 @@ def summary_table(frame: pd.DataFrame) -> str:
         for column in REFERENCE_ERROR_COLUMNS:
             values = frame[column].astype(object) if column in frame else pd.Series(None, index=frame.index)
             frame[column] = values.where(~unmeasured, "n/a")
-    frame["wall_median_ms"] = numeric(frame, "wall_median") * 1e3
-    frame["wall_iqr_ms"] = numeric(frame, "wall_iqr") * 1e3
+    unit_name, seconds = unit
+    frame["wall_median_unit"] = numeric(frame, "wall_median") / seconds
+    # the IQR of a single timing run is 0 by construction, not a spread: left empty
+    frame["wall_iqr_unit"] = (numeric(frame, "wall_iqr") / seconds).where(numeric(frame, "repeats") > 1)
     # a computed or published reference has an error of its own: an error below it is not "exact"
     flags = frame["at_reference_accuracy"] if "at_reference_accuracy" in frame else [None] * len(frame)
     frame["at_ref"] = ["yes" if isinstance(v, (bool, np.bool_)) and v else "" for v in flags]
-    columns = [c for c in SUMMARY_COLUMNS if c[1] != "at_ref" or (frame["at_ref"] == "yes").any()]
+    columns = [c for c in SUMMARY_COLUMNS if (c[1] != "at_ref" or (frame["at_ref"] == "yes").any())
+               and (c[1] != "wall_iqr_unit" or has_repeats(frame))]
     qois = sorted(c[: -len("_pct_err")] for c in frame.columns if c.endswith("_pct_err") and frame[c].notna().any())
+    at = next(i for i, c in enumerate(columns) if c[1] == "err_traj") + 1
     for q in qois:
-        columns.insert(6, (f"{escape(q)} error [%]", f"{q}_pct_err", "e"))
-        columns.insert(6, (escape(q), f"{q}_value", "full"))
+        columns.insert(at, (f"{escape(q)} error [%]", f"{q}_pct_err", "e"))
+        columns.insert(at, (escape(q), f"{q}_value", "full"))
     table = {}
     for title, column, kind in columns:
+        title = title.format(unit=unit_name)
         values = frame[column] if column in frame else pd.Series([None] * len(frame), index=frame.index)
         if kind == "full":
             table[title] = [f"{v:.13f}" if isinstance(v, float) and math.isfinite(v) else "" for v in values]
+        elif column == "atol_used":
+            table[title] = [_atol_text(v) for v in values]
         elif kind is None and column in ("nfev", "njev", "nlu", "nsteps", "nreject", "repeats"):
             table[title] = [_fmt(int(v)) if isinstance(v, (int, float)) and math.isfinite(v) else "" for v in values]
         else:
@@ -267,13 +299,31 @@ def summary_table(frame: pd.DataFrame) -> str:
     return pd.DataFrame(table).to_markdown(index=False, disable_numparse=True)
 
 
-def paper_table(frame: pd.DataFrame) -> str:
+def _atol_text(value: object) -> str:
+    """The stored ``atol_used`` (JSON: a number, or one per component) as a short cell: the number, or
+    "lo…hi (n comp.)" when the components differ; ``""`` when there is none (a fixed-step row)."""
+    if not isinstance(value, str):
+        return ""
+    try:
+        atol = np.asarray(json.loads(value), dtype=float).ravel()
+    except (ValueError, TypeError):
+        return escape(value)
+    if atol.size == 0:
+        return ""
+    if np.all(atol == atol[0]):
+        return f"{atol[0]:.3g}"
+    return f"{atol.min():.3g}…{atol.max():.3g} ({atol.size} comp.)"
+
+
+def paper_table(frame: pd.DataFrame, unit: tuple[str, float] = TIME_UNITS[2]) -> str:
     """The paper's Table 1 beside our measurement of the pendulum at the paper's step 0.001 s (and the
-    adaptive methods at their tightest tolerance)."""
-    lines = ["| source | method | step / tolerance | time [s] | maximum angle [rad] | error [%] |",
+    adaptive methods at their tightest tolerance); times, the paper's too, in ``unit`` (name, seconds)."""
+    unit_name, seconds = unit
+    lines = [f"| source | method | step / tolerance | time [{unit_name}] | maximum angle [rad] | error [%] |",
              "|---|---|---|---|---|---|"]
-    for method, step, seconds, angle, pct in PAPER_TABLE_1:
-        lines.append(f"| paper (as printed) | {method} | h={step:g} | {seconds:g} | {angle:.10f} | {pct:.2e} |")
+    for method, step, paper_seconds, angle, pct in PAPER_TABLE_1:
+        lines.append(f"| paper (as printed) | {method} | h={step:g} | {paper_seconds / seconds:.4g} | {angle:.10f} | "
+                     f"{pct:.2e} |")
     ok = frame[frame["status"] == "ok"]
     fixed = ok[numeric(ok, "h").sub(0.001).abs() < 1e-12]
     adaptive = ok[numeric(ok, "rtol").notna()]
@@ -281,8 +331,9 @@ def paper_table(frame: pd.DataFrame) -> str:
         tightest = numeric(adaptive, "rtol").min()
         adaptive = adaptive[numeric(adaptive, "rtol") == tightest]
     for _, row in pd.concat([fixed, adaptive]).iterrows():
+        wall = pd.to_numeric(row.get("wall_median"), errors="coerce")
         lines.append(
-            f"| measured | {escape(row['method'])} | {escape(row['setting'])} | {_fmt(row.get('wall_median'), 'e')} | "
+            f"| measured | {escape(row['method'])} | {escape(row['setting'])} | {_fmt(wall / seconds, 'g')} | "
             f"{row.get('peak_angle_value', math.nan):.13f} | {row.get('peak_angle_pct_err', math.nan):.2e} |"
         )
     return "\n".join(lines)
@@ -321,7 +372,7 @@ def _value_text(value: object) -> str:
 
 
 def _numbers(values: pd.Series) -> list[float]:
-    return sorted({float(v) for v in pd.tonumeric(values, errors="coerce") if math.isfinite(v)}, reverse=True)
+    return sorted({float(v) for v in pd.to_numeric(values, errors="coerce") if math.isfinite(v)}, reverse=True)
 
 
 def rerun_commands(rows: pd.DataFrame, db: str | Path | None = None) -> list[str]:
@@ -399,16 +450,61 @@ def _provenance_footer(frame: pd.DataFrame, store: Store) -> str:
 #: the file beside report.md that records the query that made the report
 QUERY_FILE = "report.json"
 #: the parts of a query that decide whether a report may regenerate another (the title may change)
-QUERY_KEYS = ("problems", "methods", "db")
+QUERY_KEYS = ("problems", "methods", "db", "error", "cost", "targets")
+
+
+class ReportOptionError(ValueError):
+    """An error column, cost column or error target a report cannot use (bad input: the CLI's exit 2)."""
+
+
+def check_options(error: str | None, cost: Sequence[str] | None, targets: Sequence[float] | None) -> None:
+    """``ReportOptionError`` naming an ``error`` or ``cost`` that is no error or cost column at all, or a
+    target that is not a finite number > 0. (Whether the rows hold the column is checked on the rows.)"""
+    if error is not None and not (error in ("err_final", "err_traj") or
+                                  re.fullmatch(r"[A-Za-z0-9_.-]+_(abs|pct)_err", str(error))):
+        raise ReportOptionError(f"error={error!r} is not an error column; allowed: err_final, err_traj, or a "
+                                "quantity of interest's <qoi>_abs_err or <qoi>_pct_err")
+    for column in cost or ():
+        if column not in COST_COLUMNS:
+            raise ReportOptionError(f"cost={column!r} is not a cost column; allowed: {', '.join(COST_COLUMNS)}")
+    repeated = sorted({c for c in cost or () if list(cost).count(c) > 1})
+    if repeated:
+        raise ReportOptionError(f"cost={','.join(cost)!r} names {', '.join(repeated)} more than once; allowed: "
+                                f"each of {', '.join(COST_COLUMNS)} at most once")
+    if cost is not None and not list(cost):
+        raise ReportOptionError(f"cost={cost!r} is empty; allowed: one or more of {', '.join(COST_COLUMNS)}")
+    for target in targets or ():
+        if not (isinstance(target, (int, float)) and math.isfinite(target) and target > 0):
+            raise ReportOptionError(f"targets={target!r} is not allowed; allowed: error targets, finite numbers > 0")
+    if targets is not None and not list(targets):
+        raise ReportOptionError("targets=[] is empty; give one or more error targets > 0 (or none: the default)")
+
+
+def _check_columns(frame: pd.DataFrame, error: str | None, cost: Sequence[str]) -> None:
+    """``ReportOptionError`` when the selected rows hold no number in the ``error`` or a ``cost`` column,
+    naming the columns they do hold."""
+    errors, costs = error_columns(frame), cost_columns(frame)
+    if error is not None and error not in errors:
+        raise ReportOptionError(f"error={error!r} is not a column of the selected rows; allowed here: "
+                                f"{', '.join(errors) or 'none'}")
+    for column in cost:
+        if column not in costs:
+            raise ReportOptionError(f"cost={column!r} is not a column of the selected rows; allowed here: "
+                                    f"{', '.join(costs) or 'none'}")
 
 
 def report_query(name: str, db: str | Path | None = None, problems: Sequence[str] | None = None,
-                 methods: Sequence[str] | None = None, title: str | None = None) -> dict:
+                 methods: Sequence[str] | None = None, title: str | None = None, error: str | None = None,
+                 cost: Sequence[str] | None = None, targets: Sequence[float] | None = None) -> dict:
     """The query of a report as ``report.json`` records it: problems as given and methods, each sorted
-    (None: all), the title, and the database as given (or the default)."""
+    (None: all), the title, the database as given (or the default), the error column (None: each
+    problem's default), the cost columns (None: the default wall_median, nfev) and the error targets
+    (None: the default ones), as floats."""
+    cost = list(cost) if cost is not None and tuple(cost) != DEFAULT_COSTS else None
     return {"name": name, "problems": sorted(problems) if problems else None,
             "methods": sorted(methods) if methods else None, "title": title,
-            "db": str(db) if db else str(DEFAULT_DB)}
+            "db": str(db) if db else str(DEFAULT_DB), "error": error, "cost": cost,
+            "targets": [float(t) for t in targets] if targets else None}
 
 
 def report_command(query: dict) -> str:
@@ -422,7 +518,42 @@ def report_command(query: dict) -> str:
         words += ["--title", query["title"]]
     if query.get("db") and query["db"] != str(DEFAULT_DB):
         words += ["--db", query["db"]]
+    if query.get("error"):
+        words += ["--error", query["error"]]
+    if query.get("cost"):
+        words += ["--cost", ",".join(query["cost"])]
+    if query.get("targets"):
+        words += ["--targets", ",".join(repr(float(t)) for t in query["targets"])]
     return _one_line(shlex.join(words))
+
+
+def resolve_query(name: str, db: str | Path | None = None, problems: Sequence[str] | None = None,
+                  methods: Sequence[str] | None = None, title: str | None = None, error: str | None = None,
+                  cost: Sequence[str] | None = None, targets: Sequence[float] | None = None,
+                  results_dir: str | Path = RESULTS_DIR) -> tuple[dict, bool]:
+    """The query a report of these arguments makes, and whether it is the one recorded in
+    ``<results_dir>/<name>/report.json``: when neither ``problems`` nor ``methods`` is given and that file
+    records a query, its problems and methods are used, and its title, error, cost and targets where these
+    are not given (the database is the one given, or the default: another one is another query)."""
+    query = report_query(name, db, problems, methods, title, error, cost, targets)
+    if problems or methods:
+        return query, False
+    previous, _ = _previous_report(Path(results_dir) / name)
+    if previous is None:
+        return query, False
+    old = previous["query"]
+    for key in ("problems", "methods", "cost"):
+        value = old.get(key)
+        if key in ("problems", "methods") or cost is None:
+            query[key] = value if isinstance(value, list) and all(isinstance(v, str) for v in value) else None
+    if title is None and isinstance(old.get("title"), str):
+        query["title"] = old["title"]
+    if error is None and isinstance(old.get("error"), str):
+        query["error"] = old["error"]
+    value = old.get("targets")
+    if targets is None and isinstance(value, list) and all(isinstance(v, (int, float)) for v in value):
+        query["targets"] = [float(v) for v in value]
+    return query, True
 
 
 def _code_span(text: str) -> str:
@@ -484,30 +615,52 @@ def write_report(
     title: str | None = None,
     results_dir: str | Path = RESULTS_DIR,
     replace: bool = False,
+    *,
+    error: str | None = None,
+    cost: Sequence[str] | None = None,
+    targets: Sequence[float] | None = None,
 ) -> Path:
     """Write ``<results_dir>/<name>/report.md``, its figures and ``report.json`` (the query) from the rows
-    in the store; returns the path of the markdown file. ``problems``/``methods`` restrict the rows used.
+    in the store; returns the path of the markdown file. ``problems``/``methods`` restrict the rows used;
+    when neither is given and the folder's ``report.json`` records a query, that query is made again
+    (see :func:`resolve_query`); with no ``report.json``, every row is used.
 
-    ``ValueError`` when the folder holds a report made by another query (problems, methods or database;
-    or an unknown one: a report.md with no ``report.json``), unless ``replace``: then the figures the
-    old ``report.json`` lists that this report does not write are removed."""
+    ``error``: the error column of the work-precision diagrams, the cost-to-accuracy and the order tables
+    (None: err_traj where a problem has it, else err_final); ``cost``: the cost columns of the diagrams
+    and the cost-to-accuracy table, the first ranks (None: wall_median, nfev); ``targets``: the error
+    targets of that table (None: 1e-3, 1e-6, 1e-9 where inside each problem's measured errors).
+    :class:`ReportOptionError` (a ``ValueError``) for a column that is not allowed or that the selected
+    rows do not hold, naming the allowed ones.
+
+    ``ValueError`` when the folder holds a report made by another query (problems, methods, database,
+    error, cost or targets; or an unknown one: a report.md with no ``report.json``), unless ``replace``:
+    then the figures the old ``report.json`` lists that this report does not write are removed."""
     from .provenance import _version
 
     check_name(name)
+    check_options(error, cost, targets)
     out_dir = Path(results_dir) / name
-    query = report_query(name, db, problems, methods, title)
+    query, _ = resolve_query(name, db, problems, methods, title, error, cost, targets, results_dir)
+    check_options(query["error"], query["cost"], query["targets"])
     previous, exists = _previous_report(out_dir)
     _check_replace(out_dir, name, query, previous, exists, replace)
+    options = ReportOptions(query["error"], tuple(query["cost"] or DEFAULT_COSTS),
+                            tuple(query["targets"]) if query["targets"] else None)
     with Store(db or DEFAULT_DB, readonly=True) as store:
-        frame, old, reasons = _rows(store, db, problems, methods)
+        frame, old, reasons = _rows(store, db, query["problems"], query["methods"])
+        _check_columns(frame, options.error, options.cost)
+        options = ReportOptions(options.error, options.cost, options.targets, time_unit(frame))
         out_dir.mkdir(parents=True, exist_ok=True)
         with _Staged(out_dir) as staged:
-            parts = [f"# {plain(title or 'gear-harness report: ' + name)}", "",
-                     f"Made by: {_code_span(report_command(query))}", "", _headline(frame), ""]
+            parts = [f"# {plain(query['title'] or 'gear-harness report: ' + name)}", "",
+                     f"Made by: {_code_span(report_command(query))}", "", _headline(frame), "",
+                     f"Times are in {options.unit[0]} throughout this report's tables (the figures' axes say "
+                     "their own unit).", ""]
+            parts += _glossary(options)
             if not old.empty:
                 parts += _stale_section(old, reasons, db)
             for problem, group in frame.groupby("problem", sort=True):
-                parts += _problem_section(problem, group, staged)
+                parts += _problem_section(problem, group, staged, options)
             parts.append(_provenance_footer(frame, store))
             text = clean_text("\n".join(parts) + "\n")  # a last guard: every part is clean already
             staged.write("report.md", lambda target: target.write_text(text, encoding="utf-8"))
@@ -520,6 +673,18 @@ def write_report(
         if orphan not in written:
             (out_dir / orphan).unlink(missing_ok=True)
     return out_dir / "report.md"
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """How a report shows its rows: the ``error`` column (None: each problem's default), the ``cost``
+    columns (the first ranks the cost-to-accuracy table), the error ``targets`` (None: each problem's
+    default ones) and the time ``unit`` (name, seconds per unit)."""
+
+    error: str | None = None
+    cost: tuple[str, ...] = DEFAULT_COSTS
+    targets: tuple[float, ...] | None = None
+    unit: tuple[str, float] = TIME_UNITS[1]
 
 
 def _rows(store: Store, db: str | Path | None, problems: Sequence[str] | None,
@@ -573,10 +738,51 @@ def _differing_params(group: pd.DataFrame) -> dict[str, str]:
     return {text: ", ".join(f"{k}={values.get(k)}" for k in varying) for text, values in sets.items()}
 
 
-def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged) -> list[str]:
+def _glossary(options: ReportOptions) -> list[str]:
+    """The section that explains, once, every column of the report's tables."""
+    unit = options.unit[0]
+    entries = (
+        ("setting", "the point of the method's axis: rtol (and atol when given) of an adaptive method, the step h "
+                    "of a fixed-step one"),
+        ("atol used", "the absolute tolerance the method was given: the run's --atol, or the problem's suggestion "
+                      "for that rtol (lo…hi when it differs per component)"),
+        ("status", f"ok, or why the cell did not solve (failed, timeout, …); \"{UNMEASURED_STATUS}\" when it solved "
+                   "but the reference or the metrics could not be computed (the error columns then say n/a; "
+                   "\"Errors not measured\" gives the reason)"),
+        ("scd", "significant correct digits, −log10(err_final)"),
+        ("err_final", "max-norm relative error at the end of the span (components with |ref| < 1e-200 skipped)"),
+        ("err_traj", "the largest error on 101 equally spaced times, relative per component to its largest |ref|"),
+        ("≤ ref. error", "yes when err_final is at or below the reference's own error: the error is then not "
+                         "measured more finely than the reference allows"),
+        ("<qoi>, <qoi> error [%]", "a quantity of interest (e.g. the pendulum's peak angle) and its error in "
+                                   "percent of the exact value; <qoi>_abs_err is its absolute error"),
+        ("nfev, njev, nlu", "right-hand side evaluations (counted by the harness), Jacobian evaluations, LU "
+                            "factorizations; empty where the backend does not report one"),
+        ("nsteps, nreject", "accepted and rejected steps"),
+        (f"wall_median [{unit}]", "median wall time of one solve over the timing runs, after one warm-up"),
+        (f"IQR [{unit}]", "interquartile range of those wall times (shown only when some cell was timed more "
+                          "than once)"),
+        ("repeats", "the number of timing runs"),
+        ("cost to reach", "the least cost at which a method's work-precision curve reaches an error target: "
+                          "interpolated linearly in log10(cost) against log10(error) between the two neighbouring "
+                          "settings whose errors lie on both sides of the target, or a measured setting already at "
+                          "or below it (the least of these); never extrapolated (\"not reached\"); ranked by the "
+                          f"first cost ({options.cost[0]})"),
+        ("observed order", "least-squares slope of log10(error) against log10(h) of a fixed-step method, from the "
+                           "largest h down to the last step before the error stops decreasing (later steps, on the "
+                           "round-off floor, and cells not ok are left out); nominal: the method's stated order"),
+    )
+    error = options.error or "err_traj where the problem has it, else err_final"
+    return (["## Columns", "", f"Error column of the diagrams and of the cost and order tables: {plain(error)}; "
+             f"cost columns: {', '.join(options.cost)}.", ""]
+            + [f"- **{name}**: {text}" for name, text in entries] + [""])
+
+
+def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged,
+                     options: ReportOptions = ReportOptions()) -> list[str]:
     """The markdown of one problem: per parameter set its description, work-precision figure (written to
-    ``staged``), summary table, the paper's table (the pendulum), warnings, rows whose errors were not
-    measured, and rows that are not ok."""
+    ``staged``), summary table, cost-to-accuracy and observed-order tables, the paper's table (the
+    pendulum), warnings, rows whose errors were not measured, and rows that are not ok."""
     first = group.iloc[0]
     parts = [f"## {plain(problem)}", ""]
     if isinstance(first.get("problem_citation"), str):
@@ -596,13 +802,20 @@ def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged) -> list
         slug = problem  # a registry name: already safe in a file name, and unique
         if several:
             slug += "-" + hashlib.sha256(params.encode()).hexdigest()[:8]
-        parts += _figure(sub, problem, f"wp-{slug}.png", staged)
-        parts += [summary_table(sub.sort_values(["method", "rtol", "h"], na_position="last")), ""]
+        error = options.error or error_column(sub)
+        measured = numeric(sub, error).notna().any()
+        if not measured:
+            parts += [f"No {escape(error)} was measured for these cells: no diagram, cost or order table.", ""]
+        parts += _figure(sub, problem, f"wp-{slug}.png", staged, error=error, costs=options.cost)
+        parts += [summary_table(sub.sort_values(["method", "rtol", "h"], na_position="last"), options.unit), ""]
+        if measured:
+            parts += _cost_part(sub, error, options, level)
+            parts += _order_part(sub, error, level)
         if problem == "pendulum" and "peak_angle_value" in sub:
             parts += [f"{level}# The paper's Table 1 beside our measurement", "",
                       "The paper's times are from its own (unnamed) 2006 machine; ours are medians on this one. "
                       "Error [%] is |θmax − exact| / exact × 100 with the exact θmax = 2 arcsin(θ'(0)/(2ω0)).", "",
-                      paper_table(sub), ""]
+                      paper_table(sub, options.unit), ""]
         if "warnings" in sub and sub["warnings"].notna().any():
             parts += [f"{level}# Warnings raised during the accuracy runs", "", "| method | setting | warnings |",
                       "|---|---|---|"]
@@ -620,10 +833,74 @@ def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged) -> list
     return parts
 
 
-def _figure(sub: pd.DataFrame, problem: str, name: str, staged: _Staged) -> list[str]:
-    """The work-precision figure of ``sub`` written to ``staged`` as ``name``, and the markdown showing it
-    (nothing when it has no point to plot)."""
-    fig = work_precision_plot(sub, problem)
+def _cost_part(sub: pd.DataFrame, error: str, options: ReportOptions, level: str) -> list[str]:
+    """The cost-to-accuracy table of one parameter set (nothing when it has no error to reach)."""
+    targets = options.targets or default_targets(sub, error)
+    costs = [c for c in options.cost if numeric(sub, c).notna().any()]
+    if not targets or not costs:
+        return []
+    table = cost_to_accuracy(sub, error, costs, targets)
+    unit_name, seconds = options.unit
+    titles = [f"{c} [{unit_name}]" if c == "wall_median" else c for c in costs]
+    lines = [f"{level}# Cost to reach an error target", "",
+             f"The least {', '.join(costs)} at which each method reaches {escape(error)} ≤ target, interpolated "
+             f"log-log between neighbouring settings (see \"Columns\"), ranked by {costs[0]}"
+             + (" (default targets: 1e-3, 1e-6, 1e-9 inside the measured errors)" if not options.targets else "")
+             + ".", "",
+             "| target | rank | method | " + " | ".join(titles) + f" | how ({costs[0]}) |",
+             "|---|---|---|" + "---|" * len(costs) + "---|"]
+    for r in table.itertuples(index=False):
+        values = r._asdict()
+        cells = []
+        for c in costs:
+            v = values[c]
+            if math.isnan(v):
+                cells.append(f"n/a (no {c})" if c in r.unknown else "not reached")
+            else:  # a count interpolated is still a count: shown whole
+                cells.append(_fmt(v / seconds, "g") if c == "wall_median" else str(round(v)))
+        rank = "" if r.rank is None or (isinstance(r.rank, float) and math.isnan(r.rank)) else str(int(r.rank))
+        lines.append(f"| {short_number(r.target)} | {rank} | {escape(r.method)} | " + " | ".join(cells) +
+                     f" | {escape(r.how)} |")
+    return lines + [""]
+
+
+def _nominal_order(method: str) -> str:
+    """The order a method states (its ``order`` trait, or "≤ max_order"), from the registry; "" when not
+    known (a method not registered here, or no order stated)."""
+    from .registry import get_method
+
+    try:
+        capabilities = get_method(method).capabilities
+        order, max_order = getattr(capabilities, "order", None), getattr(capabilities, "max_order", None)
+    except Exception:  # noqa: BLE001 - an unregistered, unavailable or broken method: no stated order
+        return ""
+    if isinstance(order, int) and order > 0:
+        return str(order)
+    return f"≤ {max_order}" if isinstance(max_order, int) and max_order > 0 else ""
+
+
+def _order_part(sub: pd.DataFrame, error: str, level: str) -> list[str]:
+    """The observed-order table of the fixed-step methods of one parameter set (nothing when none)."""
+    orders = observed_orders(sub, error)
+    if not orders:
+        return []
+    lines = [f"{level}# Observed convergence order (fixed-step methods)", "",
+             f"Slope of log10({escape(error)}) against log10(h), least squares; the fit runs from the largest h "
+             "down to the last step before the error stops decreasing (see \"Columns\").", "",
+             "| method | observed order | nominal order | fitted h from | to | points | left out |",
+             "|---|---|---|---|---|---|---|"]
+    for method, o in orders.items():
+        slope = f"{o.order:.2f}" if math.isfinite(o.order) else "n/a (fewer than 2 points)"
+        lines.append(f"| {escape(method)} | {slope} | {escape(_nominal_order(method))} | {_fmt(o.h_from)} | "
+                     f"{_fmt(o.h_to)} | {o.points} | {o.left_out} |")
+    return lines + [""]
+
+
+def _figure(sub: pd.DataFrame, problem: str, name: str, staged: _Staged, *, error: str | None = None,
+            costs: Sequence[str] = DEFAULT_COSTS) -> list[str]:
+    """The work-precision figure of ``sub`` on ``error`` against ``costs`` written to ``staged`` as
+    ``name``, and the markdown showing it (nothing when it has no point to plot)."""
+    fig = work_precision_plot(sub, problem, error=error, costs=tuple(costs))
     if fig is None:
         return []
     with closing(fig):

@@ -84,15 +84,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse
-from scipy.integrate import OdeSolution, OdeSolver
+from scipy.integrate import OdeSolver
 from scipy.integrate._ivp.base import DenseOutput
 from scipy.integrate._ivp.common import validate_first_step, validate_max_step, validate_tol, warn_extraneous
 from scipy.linalg import get_lapack_funcs
 from scipy.sparse.linalg import splu
 
-from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
-from gear_harness.interpolate import locate_events
+from gear_harness.core import Capabilities
 
+from .adapters import OdeSolverMethod
 from .nordsieck import (
     MAX_ORDER_ADAMS,
     MAX_ORDER_BDF,
@@ -818,97 +818,22 @@ class GearAdams(GearBDF):
 # ---------------------------------------------------------------------------------------------
 
 
-class _TrajectoryDense:
-    """``dense(t)`` in the harness's layout (rows are times) over the interpolants of all steps."""
-
-    def __init__(self, solution: OdeSolution):
-        self.solution = solution
-
-    def __call__(self, t):
-        y = self.solution(t)
-        return y.T if np.ndim(t) else y
+GEAR_CITATION = (
+    "Gear, Numerical Initial Value Problems in ODEs (1971), DIFSUB; Byrne & Hindmarsh, ACM TOMS 1 (1975); "
+    "Hindmarsh et al., SUNDIALS/CVODE, ACM TOMS 31 (2005)"
+)
 
 
-class GearMethod(Method):
-    """The registry's face of :class:`GearBDF` / :class:`GearAdams`.
-
-    It drives the solver step by step up to t_end, stops with status ``failed`` at ``max_steps``
-    steps or on the solver's own failure (its message says which), fills ``y_eval`` from the
-    Nordsieck interpolants and locates events on them (only then are the interpolants kept).
+class GearMethod(OdeSolverMethod):
+    """The registry's face of :class:`GearBDF` / :class:`GearAdams`: the :class:`OdeSolverMethod` adapter
+    with Gear's citation (see the adapter for what it reads and derives). It stops with status ``failed`` at
+    ``max_steps`` steps or on the solver's own failure (its message says which), fills ``y_eval`` from the
+    Nordsieck interpolants and locates events on them (only then are the interpolants kept). ``nsteps``
+    counted by the adapter equals ``GearBDF.nsteps``; ``nreject`` is ``GearBDF.nreject``.
     """
 
     def __init__(self, name: str, solver_class: type[GearBDF], capabilities: Capabilities, description: str):
-        self.name = name
-        self.solver_class = solver_class
-        self.capabilities = capabilities
-        self.description = description
-        self.citation = (
-            "Gear, Numerical Initial Value Problems in ODEs (1971), DIFSUB; Byrne & Hindmarsh, ACM TOMS 1 (1975); "
-            "Hindmarsh et al., SUNDIALS/CVODE, ACM TOMS 31 (2005)"
-        )
-
-    def solve(self, problem: Problem, request: Request) -> Solution:
-        if request.rtol is None:
-            return Solution.failure(Status.FAILED, f"{self.name} needs rtol")
-        atol = request.atol if request.atol is not None else problem.suggested_atol(request.rtol)
-        options = dict(rtol=request.rtol, atol=atol)
-        if self.capabilities.uses_jacobian:
-            options["jac"] = problem.jac
-            if problem.jac is None and problem.jac_sparsity is not None:
-                options["jac_sparsity"] = problem.jac_sparsity
-        solver = self.solver_class(problem.rhs, problem.t0, problem.y0, problem.t_end, **options)
-        keep = request.t_eval is not None or bool(request.events)
-        ts, ys, interpolants = [solver.t], [solver.y.copy()], []
-        status, message = Status.OK, ""
-        while solver.status == "running":
-            if solver.nsteps >= request.max_steps:
-                status = Status.FAILED
-                message = f"step limit reached: max_steps={request.max_steps} at t={solver.t:.8g}"
-                break
-            failure = solver.step()
-            if solver.status == "failed":
-                status, message = Status.FAILED, failure
-                break
-            if keep:
-                ts.append(solver.t)
-                ys.append(solver.y)
-                interpolants.append(solver.dense_output())
-        y_final = solver.y.copy()
-        if not np.isfinite(y_final).all():
-            status, message = Status.DIVERGED, f"non-finite state at t={solver.t:.8g}"
-        counters = Counters(
-            njev=solver.njev,
-            nlu=solver.nlu,
-            nsteps=solver.nsteps,
-            nreject=solver.nreject,
-            nfev_backend=solver.nfev,
-        )
-        dense = y_eval = None
-        t_events: tuple[np.ndarray, ...] = ()
-        y_events: tuple[np.ndarray, ...] = ()
-        if request.t_eval is not None:
-            t_eval = np.asarray(request.t_eval, dtype=float)
-            y_eval = np.full((t_eval.size, problem.n), np.nan)
-            y_eval[t_eval == problem.t0] = problem.y0
-        if keep and interpolants:
-            dense = _TrajectoryDense(OdeSolution(np.array(ts), interpolants))
-            if request.t_eval is not None:
-                inside = t_eval <= solver.t
-                if inside.any():
-                    y_eval[inside] = dense(t_eval[inside])
-            if request.events:
-                t_events, y_events = locate_events(request.events, np.array(ts), np.array(ys), dense)
-        return Solution(
-            status=status,
-            message=message,
-            t_final=float(solver.t),
-            y_final=y_final,
-            y_eval=y_eval,
-            t_events=t_events,
-            y_events=y_events,
-            counters=counters,
-            dense=dense,
-        )
+        super().__init__(name, solver_class, capabilities=capabilities, description=description, citation=GEAR_CITATION)
 
 
 gear = GearMethod(

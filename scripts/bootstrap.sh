@@ -26,6 +26,8 @@ SCIKITS_ODES_SHA256=a71e19e1485893754ae8c050668232fcc694f17b83602e75fbebf7bf9f97
 # patched: 2.7.0 from its sdist, sunrealtype declared double (SUNDIALS 6); newer: scikits.odes 3.x (SUNDIALS 7+);
 # pypi: PyPI's 2.7.0 as it is (refused by the self-check). The default follows the installed SUNDIALS.
 sundials_major() { sed -n 's/^#define SUNDIALS_VERSION_MAJOR \([0-9]*\).*/\1/p' /usr/include/sundials/sundials_config.h 2>/dev/null; }
+sundials_version() { sed -n 's/^#define SUNDIALS_VERSION "\(.*\)".*/\1/p' /usr/include/sundials/sundials_config.h 2>/dev/null; }
+installed_version() { "$VENV/bin/python" -c "import importlib.metadata as m; print(m.version('$1'))" 2>/dev/null; }
 
 # The patched binding: download the sdist, check its hash, declare sunrealtype double, build and install it.
 install_patched_scikits_odes() (
@@ -60,11 +62,14 @@ binding_needs_build() {
   return 1
 }
 
-if [[ ! -f $SUNDIALS_HEADER ]]; then
+if [[ -f $SUNDIALS_HEADER ]]; then
+  echo "bootstrap: SUNDIALS $(sundials_version || true) found at $SUNDIALS_HEADER (apt step skipped)"
+else
   if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
-    echo "bootstrap: installing libsundials-dev (SUNDIALS) with apt-get"
+    echo "bootstrap: SUNDIALS not found at $SUNDIALS_HEADER; installing libsundials-dev with apt-get"
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libsundials-dev >/dev/null
+    echo "bootstrap: libsundials-dev installed (SUNDIALS $(sundials_version))"
   else
     echo "bootstrap: SUNDIALS is missing; to enable the CVODE methods run:"
     echo "    sudo apt-get install libsundials-dev && make install-cvode"
@@ -76,20 +81,35 @@ if [[ ${CI:-} == true && ! -f $SUNDIALS_HEADER ]]; then
   exit 1
 fi
 
-if [[ ! -x $VENV/bin/python ]]; then
+if [[ -x $VENV/bin/python ]]; then
+  echo "bootstrap: $VENV exists, reused ($("$VENV/bin/python" --version))"
+else
+  echo "bootstrap: creating $VENV with $PYTHON ($("$PYTHON" --version))"
   "$PYTHON" -m venv "$VENV"
 fi
+echo "bootstrap: installing gear-harness into $VENV (editable, with its dev tools; pip keeps what is up to date)"
 "$VENV/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
 # A gear_harness.egg-info left in the checkout by an older build (pip install ., setup.py) holds old entry
 # points; Python reads it before the installed metadata whenever the checkout is on sys.path (python -m
 # pytest here), so it goes.
-rm -rf gear_harness.egg-info
+if [[ -e gear_harness.egg-info ]]; then
+  echo "bootstrap: removing a stale gear_harness.egg-info from the checkout"
+  rm -rf gear_harness.egg-info
+fi
 "$VENV/bin/python" -m pip install --quiet -e '.[dev]'
 if [[ -z ${CVODE_BINDING:-} ]]; then
   major=$(sundials_major)
   CVODE_BINDING=$([[ -n $major && $major -ge 7 ]] && echo newer || echo patched)
 fi
-if [[ -f $SUNDIALS_HEADER ]] && binding_needs_build; then
+if [[ ! -f $SUNDIALS_HEADER ]]; then
+  echo "bootstrap: no SUNDIALS, so no CVODE binding (build skipped; the CVODE methods are listed as unavailable)"
+elif ! binding_needs_build; then
+  if [[ $CVODE_BINDING == patched ]]; then
+    echo "bootstrap: scikits.odes $(installed_version scikits.odes) already built against double precision, build skipped"
+  else
+    echo "bootstrap: scikits.odes $(installed_version scikits.odes) already installed ($CVODE_BINDING), build skipped"
+  fi
+else
   echo "bootstrap: building scikits.odes $SCIKITS_ODES_VERSION ($CVODE_BINDING) against SUNDIALS (a few minutes, once)"
   if [[ $CVODE_BINDING == pypi ]]; then
     built() { "$VENV/bin/python" -m pip install --quiet --force-reinstall --no-deps "scikits.odes==$SCIKITS_ODES_VERSION"; }
@@ -118,3 +138,4 @@ if [[ -f $SUNDIALS_HEADER ]]; then
   fi
 fi
 touch "$VENV/.bootstrapped"
+echo "bootstrap: $VENV ready; run 'source $VENV/bin/activate' once per shell for gear-harness and python"

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates every committed report under results/ (`make reports`): the paper's pendulum comparison, the
-# stiff test set, the gear pair, and the three benchmarks. Cells are stored in results/harness.sqlite as
+# stiff test set, the gear pair, the three benchmarks and the fault campaign. Cells are stored in results/harness.sqlite as
 # they finish, so an interrupted run resumes where it stopped (`make clean` empties the store first).
-# About 25 minutes on 2 cores; commit from a clean work tree, so that the reports' provenance names the commit.
+# About 30 minutes on 2 cores; commit from a clean work tree, so that the reports' provenance names the commit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 GH=.venv/bin/gear-harness
@@ -29,3 +29,6 @@ echo "reports: benchmarks (results/benchmarks)"
 $PY benchmarks/gear_bench.py
 $PY benchmarks/tolerance_bench.py
 $PY benchmarks/brusselator_bench.py
+
+echo "reports: the fault campaign (results/benchmarks/faults.md)"
+$PY benchmarks/fault_campaign.py --seed 8

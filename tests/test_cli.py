@@ -70,3 +70,63 @@ def test_report_of_a_missing_store_is_bad_input_and_creates_nothing(tmp_path, ca
     assert main(["report", "--name", "none", "--db", str(tmp_path / "none.sqlite")]) == 2
     assert "no results database at" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_list_problems_fits_100_columns_and_shows_the_suggested_atol():
+    import os
+
+    out = subprocess.run([sys.executable, "-m", "gear_harness", "list", "problems"], capture_output=True, text=True,
+                         timeout=120, env={**os.environ, "COLUMNS": "100"})
+    assert out.returncode == 0
+    lines = out.stdout.splitlines()
+    assert max(len(line) for line in lines) <= 100
+    pendulum = lines.index(next(line for line in lines if line.startswith("pendulum ")))
+    assert "suggested atol: atol = 0.01·rtol" in lines[pendulum + 1]  # the pendulum's atol_for: 1e-2 * rtol
+    assert any("suggested atol: atol = rtol" in line for line in lines)  # dahlquist: atol = rtol
+
+
+def test_the_atol_rule_of_a_problem():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from gear_harness.cli import _atol_rule
+
+    def rule(atol_for, **extra):
+        return _atol_rule(SimpleNamespace(suggested_atol=atol_for, **extra))
+
+    assert rule(lambda r: r) == "atol = rtol"
+    assert rule(lambda r: 1e-3 * r) == "atol = 0.001·rtol"
+    assert rule(lambda r: r * np.array([1e-6, 1.0])) == "atol = (1e-6…1)·rtol per component"
+    assert rule(lambda r: 1e-12) == "atol(1e-6) = 1e-12"  # not proportional: its value at rtol=1e-6
+    assert rule(lambda r: r, atol_rule="atol = rtol × the species' scale") == "atol = rtol × the species' scale"
+
+
+def test_every_option_has_a_help_that_states_its_default():
+    import argparse
+
+    from gear_harness.cli import build_parser
+
+    def parsers(parser):
+        yield parser
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    yield from parsers(sub)
+
+    for parser in parsers(build_parser()):
+        for action in parser._actions:
+            if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
+                continue
+            assert action.help, f"{parser.prog} {action.dest} has no help"
+            assert "default" in action.help or "required" in action.help, f"{parser.prog} {action.option_strings}"
+
+
+def test_a_reader_that_stops_early_is_not_an_error():
+    """``gear-harness list methods | head -1``: the closed pipe ends the command quietly, with exit 0."""
+    proc = subprocess.Popen([sys.executable, "-m", "gear_harness", "list", "methods"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # at once: the child is still importing, so its first write meets a closed pipe
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, stderr
+    assert "Error" not in stderr and "Traceback" not in stderr, stderr

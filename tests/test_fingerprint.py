@@ -143,7 +143,9 @@ def test_a_report_in_a_fresh_process_keeps_the_rows_of_a_run(plugins, tmp_path):
             "--repeats", "1", "--time-budget", "0.05", "--db", db, cwd=tmp_path)
     _python(plugins, "-m", "gear_harness", "report", "--name", "x", "-p", "fp-decay", "--db", db, cwd=tmp_path)
     text = (tmp_path / "results" / "x" / "report.md").read_text()
-    assert text.count("| fp-midpoint ") == 2 and "stale" not in text
+    summary = [line for line in text.splitlines() if line.startswith("| fp-midpoint | h=")]
+    assert sorted(line.split("|")[2].strip() for line in summary) == ["h=0.001", "h=0.01"], summary
+    assert "stale" not in text
 
 
 @pytest.fixture

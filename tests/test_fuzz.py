@@ -189,7 +189,7 @@ class Recorder:
         return f"results/{name}/report.md"
 
 
-def _check_accepted_run(matrix, options, jobs):
+def _check_accepted_run(matrix, options, jobs, steps_given):
     assert isinstance(options, runner.RunOptions)  # built (and so validated) by the command line
     assert options.hard_limit <= runner.MAX_WAIT and options.time_limit >= cli.MIN_TIME_LIMIT
     assert 1 <= jobs <= 4 * (os.cpu_count() or 1)
@@ -201,8 +201,10 @@ def _check_accepted_run(matrix, options, jobs):
         problem = registry.get_problem(spec)
         span = problem.t_end - problem.t0
         assert math.isfinite(span) and span > 0
-        if any(registry.get_method(c.method).capabilities.fixed_step for c in cells):
-            assert all(0 < h <= span and span / h <= options.max_steps for h in matrix.steps)
+        assert all(0 < h for h in matrix.steps)
+        if steps_given and any(registry.get_method(c.method).capabilities.fixed_step for c in cells):
+            # given steps must suit every problem; the default ones may not (their rows say so)
+            assert all(h <= span and span / h <= options.max_steps for h in matrix.steps)
 
 
 @settings(max_examples=600, **FUZZ)
@@ -226,7 +228,7 @@ def test_fuzzed_command_lines_exit_0_or_2_with_one_line(tmp_path_factory, argv):
         assert not recorder.runs and not recorder.reports
         return
     for matrix, options, jobs in recorder.runs:
-        _check_accepted_run(matrix, options, jobs)
+        _check_accepted_run(matrix, options, jobs, steps_given=any(a.split("=")[0] in ("--h", "--step") for a in argv))
     for name in recorder.reports:
         check_name(name)
     if argv[0] in ("run", "reproduce"):

@@ -30,7 +30,7 @@ def test_report_json_records_the_query_and_the_files(db, tmp_path):
                         results_dir=tmp_path)
     record = json.loads((path.parent / "report.json").read_text())
     assert record["query"] == {"name": "q", "problems": sorted(PROBLEMS), "methods": ["scipy-rk45"],
-                               "title": "T", "db": db}
+                               "title": "T", "db": db, "error": None, "cost": None, "targets": None}
     assert "harness_version" in record
     assert set(record["files"]) == {p.name for p in path.parent.iterdir()}
     assert {"report.md", "report.json", "wp-dahlquist.png", "wp-pendulum.png"} <= set(record["files"])

@@ -1,0 +1,200 @@
+"""The analysis tables of a report, computed from stored rows only: cost to accuracy and observed order.
+
+Everything here is a pure function of a DataFrame of rows (the store's columns); nothing reads the store,
+the registry or runs a solver. :mod:`gear_harness.report` formats the results as markdown.
+
+Cost to accuracy (:func:`cost_to_accuracy`): for an error target, the least cost at which a method's
+work-precision curve reaches the target. The curve of a method is its ok rows with a finite positive error
+and cost, ordered along its setting axis (rtol, then h, from the loosest to the tightest). Between two
+neighbouring points on that axis whose errors lie on both sides of the target, the cost is interpolated
+linearly in log10(cost) against log10(error); a measured point whose error is already at or below the
+target counts as it is; the least of these is the answer. A curve that never reaches the target gives
+"not reached": the curve is never extrapolated beyond its measured points.
+
+Observed order (:func:`observed_order`): the least-squares slope of log10(error) against log10(h) over the
+ok rows of a fixed-step method with a finite positive error, from the largest step down; the fit stops at
+the first step whose error is not smaller than the error of the previous (larger) step: that point and
+every smaller step are on the round-off floor (or past it) and are left out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .figures import numeric
+
+#: the error columns every row may have (besides a quantity of interest's ``<qoi>_abs_err``/``<qoi>_pct_err``)
+BASE_ERROR_COLUMNS = ("err_final", "err_traj")
+#: the suffixes of a quantity of interest's error columns
+QOI_ERROR_SUFFIXES = ("_abs_err", "_pct_err")
+#: the cost columns a work-precision diagram and the cost-to-accuracy table may use
+COST_COLUMNS = ("wall_median", "nfev", "nsteps", "njev", "nlu")
+#: the default cost axes: time and right-hand side evaluations
+DEFAULT_COSTS = ("wall_median", "nfev")
+#: the default error targets, kept where they lie inside the errors measured
+DEFAULT_TARGETS = (1e-3, 1e-6, 1e-9)
+
+
+def error_columns(frame: pd.DataFrame) -> list[str]:
+    """The error columns of ``frame`` that hold at least one number: err_final, err_traj, then the quantities
+    of interest's ``<qoi>_abs_err``/``<qoi>_pct_err``, sorted."""
+    qoi = sorted(c for c in frame.columns if c.endswith(QOI_ERROR_SUFFIXES))
+    return [c for c in (*BASE_ERROR_COLUMNS, *qoi) if c in frame and numeric(frame, c).notna().any()]
+
+
+def cost_columns(frame: pd.DataFrame) -> list[str]:
+    """The cost columns (:data:`COST_COLUMNS`, in that order) of ``frame`` that hold at least one number."""
+    return [c for c in COST_COLUMNS if c in frame and numeric(frame, c).notna().any()]
+
+
+def _curve_points(frame: pd.DataFrame, error: str) -> pd.DataFrame:
+    """The ok rows of ``frame`` with a finite positive ``error`` (as ``_err``), ordered along the setting
+    axis from the loosest setting to the tightest (rtol, then h, each decreasing)."""
+    ok = frame[frame["status"] == "ok"].assign(_err=numeric(frame, error), _rtol=numeric(frame, "rtol"),
+                                               _h=numeric(frame, "h"))
+    ok = ok[np.isfinite(ok["_err"]) & (ok["_err"] > 0)]
+    return ok.sort_values(["_rtol", "_h"], ascending=False, na_position="last")
+
+
+def default_targets(frame: pd.DataFrame, error: str) -> tuple[float, ...]:
+    """The error targets of ``frame`` when none are given: those of :data:`DEFAULT_TARGETS` inside the range of
+    the errors measured (ok rows, finite and positive); when none is, the decade nearest the geometric middle
+    of that range; ``()`` when there is no error at all."""
+    errors = _curve_points(frame, error)["_err"]
+    if errors.empty:
+        return ()
+    low, high = float(errors.min()), float(errors.max())
+    inside = tuple(t for t in DEFAULT_TARGETS if low <= t <= high)
+    if inside:
+        return inside
+    middle = 10.0 ** round((math.log10(low) + math.log10(high)) / 2)
+    return (min(max(middle, low), high),)
+
+
+@dataclass(frozen=True)
+class Reach:
+    """How one method reaches one error target at one cost: ``cost`` (NaN: not reached) and ``how`` (the
+    measured setting, or the two settings interpolated between; ``"not reached"``)."""
+
+    cost: float
+    how: str
+
+
+def least_cost(points: pd.DataFrame, cost: str, target: float) -> Reach:
+    """The least ``cost`` at which the curve ``points`` (rows ordered along the setting axis, error in
+    ``_err``) reaches ``target``: interpolated log-log between two neighbours on both sides of the target, or
+    a measured point at or below it; never extrapolated (see the module docstring)."""
+    err = points["_err"].to_numpy(float)
+    work = numeric(points, cost).to_numpy(float)
+    settings = [str(s) for s in points["setting"]]
+    usable = np.isfinite(work) & (work >= 0)  # a count of 0 (no Jacobian at all) is a cost too
+    if not usable.any():
+        return Reach(math.nan, f"n/a (no {cost} recorded)")
+    err, work, settings = err[usable], work[usable], [s for s, u in zip(settings, usable) if u]
+    best = Reach(math.nan, "not reached")
+
+    def better(candidate: float, how: str) -> None:
+        nonlocal best
+        if math.isnan(best.cost) or candidate < best.cost:
+            best = Reach(candidate, how)
+
+    for i, (e, w) in enumerate(zip(err, work)):
+        if e <= target:
+            better(float(w), f"measured at {settings[i]}")
+        if i and (err[i - 1] > target) != (e > target) and err[i - 1] != e and work[i - 1] > 0 and w > 0:
+            x0, x1 = math.log10(err[i - 1]), math.log10(e)
+            y0, y1 = math.log10(work[i - 1]), math.log10(w)
+            y = y0 + (math.log10(target) - x0) * (y1 - y0) / (x1 - x0)
+            better(10.0**y, f"between {settings[i - 1]} and {settings[i]}")
+    return best
+
+
+def cost_to_accuracy(frame: pd.DataFrame, error: str, costs: Sequence[str],
+                     targets: Sequence[float]) -> pd.DataFrame:
+    """For each target and method of ``frame`` (one problem, one parameter set), the least of each of
+    ``costs`` at which the method's work-precision curve on ``error`` reaches the target (see
+    :func:`least_cost`). Columns: ``target``, ``rank`` (1 the cheapest by the first cost; empty when not
+    reached), ``method``, each cost, ``how`` (for the first cost) and ``unknown`` (the costs the method
+    has no value of at all: "n/a", not "not reached"). Within a target, rows are ordered by
+    the first cost, the methods that do not reach it last (by name)."""
+    rows = []
+    for target in targets:
+        block = []
+        for method, group in frame.groupby("method", sort=True):
+            points = _curve_points(group, error)
+            reaches = [least_cost(points, cost, target) for cost in costs]
+            block.append({"target": target, "method": method, **{c: r.cost for c, r in zip(costs, reaches)},
+                          "how": reaches[0].how, "unknown": [c for c, r in zip(costs, reaches)
+                                                             if r.how.startswith("n/a")]})
+        block.sort(key=lambda r: (math.isnan(r[costs[0]]), 0.0 if math.isnan(r[costs[0]]) else r[costs[0]],
+                                  r["method"]))
+        for rank, row in enumerate(block, start=1):
+            row["rank"] = rank if not math.isnan(row[costs[0]]) else None
+        rows += block
+    return pd.DataFrame(rows, columns=["target", "rank", "method", *costs, "how", "unknown"])
+
+
+@dataclass(frozen=True)
+class Order:
+    """The observed order of one fixed-step method: the slope ``order`` (NaN with fewer than two points),
+    the steps fitted (``h_from`` the largest, ``h_to`` the smallest), the number of ``points`` fitted and of
+    the points ``left_out`` (on the round-off floor, or not ok, or without a positive error)."""
+
+    order: float
+    h_from: float
+    h_to: float
+    points: int
+    left_out: int
+
+
+def observed_order(rows: pd.DataFrame, error: str) -> Order:
+    """The observed order of one fixed-step method's ``rows`` (those with ``h`` set) on ``error``: the
+    least-squares slope of log10(error) against log10(h) over the steps before the error stops decreasing
+    (see the module docstring)."""
+    rows = rows[numeric(rows, "h").notna()]
+    points = _curve_points(rows, error)
+    h = numeric(points, "h").to_numpy(float)
+    err = points["_err"].to_numpy(float)
+    keep = len(h)
+    for i in range(1, len(h)):
+        if not (h[i] < h[i - 1] and err[i] < err[i - 1]):
+            keep = i
+            break
+    h, err = h[:keep], err[:keep]
+    left_out = len(rows) - keep
+    if keep < 2:
+        return Order(math.nan, float(h[0]) if keep else math.nan, float(h[-1]) if keep else math.nan, keep,
+                     left_out)
+    slope = float(np.polyfit(np.log10(h), np.log10(err), 1)[0])
+    return Order(slope, float(h[0]), float(h[-1]), keep, left_out)
+
+
+def observed_orders(frame: pd.DataFrame, error: str) -> dict[str, Order]:
+    """:func:`observed_order` of each method of ``frame`` that has rows with ``h`` set, by method name."""
+    fixed = frame[numeric(frame, "h").notna()]
+    return {method: observed_order(group, error) for method, group in fixed.groupby("method", sort=True)}
+
+
+#: the time units a report may use: (name, seconds per unit), from the smallest
+TIME_UNITS = (("µs", 1e-6), ("ms", 1e-3), ("s", 1.0))
+
+
+def time_unit(frame: pd.DataFrame) -> tuple[str, float]:
+    """The one time unit of a report of ``frame``: µs when the median of its wall_median values is below
+    1 ms, ms when below 1 s, else s (ms when there is no time at all). Returns ``(name, seconds per unit)``."""
+    walls = numeric(frame, "wall_median")
+    walls = walls[np.isfinite(walls) & (walls > 0)]
+    if walls.empty:
+        return TIME_UNITS[1]
+    median = float(walls.median())
+    return TIME_UNITS[0] if median < 1e-3 else TIME_UNITS[1] if median < 1.0 else TIME_UNITS[2]
+
+
+def has_repeats(frame: pd.DataFrame) -> bool:
+    """Whether any row of ``frame`` was timed more than once (only then does an IQR say anything)."""
+    return bool((numeric(frame, "repeats") > 1).any())

@@ -1,0 +1,266 @@
+"""Work-precision figures: styles per method, failed cells on the edge, titles, axes, ticks, legend."""
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gear_harness.figures import (
+    BUILTIN_STYLES,
+    COST_LABELS,
+    EDGE_BAND,
+    EDGE_MARKER,
+    MAX_LOG_TICKS,
+    closing,
+    error_columns,
+    figure_title,
+    method_style,
+    setting_label,
+    short_number,
+    validate_axes,
+    work_precision_plot,
+)
+
+GEAR_PAIR = {"backlash": "exact", "zeta": 0.05, "Omega": 0.6648359696654728}
+
+
+def row(method, *, rtol=None, h=None, status="ok", err=None, nfev=None, wall=None, nsteps=None, params=None,
+        **extra):
+    """One stored row as the runner writes it (the columns a figure reads)."""
+    setting = f"rtol={rtol:.3g}" if rtol is not None else f"h={h:.6g}"
+    return {"problem": "p", "params": json.dumps(params or {}, sort_keys=True), "method": method,
+            "setting": setting, "rtol": rtol, "atol": None, "h": h, "status": status,
+            "message": "" if status == "ok" else f"{status} because", "err_final": err, "err_traj": None,
+            "nfev": nfev, "njev": None, "nlu": None, "nsteps": nsteps, "wall_median": wall, **extra}
+
+
+def adaptive(method, scale=1.0, params=None, rtols=(1e-4, 1e-6, 1e-8)):
+    """A method's rows along ``rtols``: error ~ rtol, work growing as the tolerance tightens."""
+    return [row(method, rtol=r, err=scale * r, nfev=int(1e3 * (1e-4 / r) ** 0.3 / scale),
+                wall=1e-3 * (1e-4 / r) ** 0.3 / scale, nsteps=int(100 * (1e-4 / r) ** 0.3), params=params)
+            for r in rtols]
+
+
+def frame_of(*groups):
+    return pd.DataFrame([r for g in groups for r in (g if isinstance(g, list) else [g])])
+
+
+@pytest.fixture
+def plot():
+    """``plot(frame, problem, **options)``: the figure, drawn, closed after the test."""
+    figures = []
+
+    def make(frame, problem="p", **options):
+        fig = work_precision_plot(frame, problem, **options)
+        if fig is not None:
+            fig.canvas.draw()
+            figures.append(fig)
+        return fig
+
+    yield make
+    for fig in figures:
+        with closing(fig):
+            pass
+
+
+def gids(ax, prefix):
+    return [a for a in ax.get_children() if isinstance(a.get_gid(), str) and a.get_gid().startswith(prefix)]
+
+
+# --- styles -----------------------------------------------------------------------------------------------
+
+def test_builtin_styles_are_distinct_and_leave_the_edge_marker_free():
+    styles = [method_style(name) for name in BUILTIN_STYLES]
+    assert len({s["color"].lower() for s in styles}) == len(styles)
+    assert all(s["marker"] != EDGE_MARKER for s in styles)
+    for family in ("cvode-", "scipy-", "gear"):
+        markers = [method_style(n)["marker"] for n in BUILTIN_STYLES if n.startswith(family)]
+        assert len(set(markers)) == len(markers), family
+
+
+def test_a_name_without_a_fixed_style_gets_the_same_style_in_every_process():
+    code = "from gear_harness.figures import method_style; print(method_style('my-plugin-solver'))"
+    outputs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                              env={**os.environ, "PYTHONHASHSEED": seed}).stdout for seed in ("1", "2")}
+    assert len(outputs) == 1 and outputs.pop().strip() == str(method_style("my-plugin-solver"))
+    names = [f"plugin-{i}" for i in range(30)]
+    assert len({tuple(method_style(n).values()) for n in names}) > 10  # spread, not one style for all
+
+
+def test_a_method_has_its_style_whatever_the_other_methods(plot):
+    small = plot(frame_of(adaptive("gear"), adaptive("rk4", 3.0)))
+    large = plot(frame_of(adaptive("aaa-plugin", 2.0), adaptive("scipy-bdf", 5.0), adaptive("gear"),
+                          adaptive("cvode-bdf", 0.5)))
+    for fig in (small, large):
+        for ax in fig.axes:
+            (curve,) = gids(ax, "curve:gear")
+            assert (curve.get_color(), curve.get_marker()) == (method_style("gear")["color"],
+                                                               method_style("gear")["marker"])
+        legend = {t.get_text(): h for t, h in zip(fig.legends[0].get_texts(), fig.legends[0].legend_handles)}
+        assert legend["gear"].get_color() == method_style("gear")["color"]
+
+
+# --- failed cells -----------------------------------------------------------------------------------------
+
+def test_failed_cells_are_edge_markers_with_their_status(plot):
+    failed = [row("euler", h=1e-2, status="diverged", nfev=400),
+              row("rk4", h=1e-3, status="timeout", nfev=9e5),
+              row("scipy-rk45", rtol=1e-8, status="failed", nfev=2e4),
+              row("gear", rtol=1e-10, err=float("nan"), nfev=3e3, wall=2e-3)]  # ok, error not measured
+    fig = plot(frame_of(adaptive("gear"), adaptive("cvode-bdf"), *failed))
+    wall, nfev = fig.axes
+    edges = gids(nfev, "edge:")
+    assert len(edges) == 4
+    assert sorted(float(e.get_xdata()[0]) for e in edges) == [400, 3e3, 2e4, 9e5]
+    assert all(e.get_ydata()[0] == pytest.approx(1 - EDGE_BAND / 2) and e.get_marker() == EDGE_MARKER
+               for e in edges)
+    texts = " | ".join(t.get_text() for t in gids(nfev, "status:"))
+    for status in ("diverged (h=1e-2)", "timeout (h=1e-3)", "failed (1e-8)", "error not measured (1e-10)"):
+        assert status in texts
+    # the wall panel has only the ok row without an error (the failed ones have no wall time), and says so
+    assert len(gids(wall, "edge:")) == 1
+    (note,) = gids(wall, "note:")
+    assert "3 rows" in note.get_text() and "euler" in note.get_text() and "wall_median" in note.get_text()
+    # every edge marker lies at the top, above each point that has an error
+    top = min(e.get_transform().transform(e.get_xydata())[0][1] for e in edges)
+    points = [y for c in gids(nfev, "curve:") for _, y in c.get_transform().transform(c.get_xydata())]
+    assert top > max(points)
+    assert any("not ok" in t.get_text() for t in fig.legends[0].get_texts())
+
+
+def test_no_figure_when_no_cell_has_an_error_to_plot(plot):
+    frame = frame_of(row("euler", h=1e-2, status="diverged", nfev=400), row("gear", rtol=1e-4, status="failed"))
+    assert plot(frame) is None
+
+
+def test_without_failed_cells_there_is_no_edge_entry(plot):
+    fig = plot(frame_of(adaptive("gear")))
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["gear"]
+
+
+# --- labels, titles, axes ---------------------------------------------------------------------------------
+
+def test_setting_labels_are_short():
+    assert short_number(1e-6) == "1e-6" and short_number(2.5e-3) == "2.5e-3" and short_number(10.0) == "1e1"
+    assert setting_label(pd.Series(row("gear", rtol=1e-6))) == "1e-6"
+    assert setting_label(pd.Series(row("rk4", h=0.001))) == "h=1e-3"
+
+
+def test_points_are_labelled_with_their_setting(plot):
+    fig = plot(frame_of(adaptive("gear")))
+    for ax in fig.axes:
+        labels = [t.get_text() for t in gids(ax, "setting:gear")]
+        assert "1e-4" in labels and "1e-8" in labels and len(labels) == len(set(labels))
+
+
+def test_title_names_the_problem_and_its_parameters(plot):
+    exact = frame_of(adaptive("gear", params=GEAR_PAIR))
+    poly = frame_of(adaptive("gear", params={**GEAR_PAIR, "backlash": "poly7"}))
+    titles = [plot(f, "gear-pair").get_suptitle() for f in (exact, poly)]
+    assert all(t.startswith("gear-pair") for t in titles) and titles[0] != titles[1]
+    assert "backlash=exact" in titles[0] and "zeta=0.05" in titles[0] and "Omega=0.6648" in titles[0]
+    assert "2 parameter sets" in figure_title(pd.concat([exact, poly]), "gear-pair")
+    assert plot(exact, "gear-pair", title="My own title").get_suptitle() == "My own title"
+    assert "\n" not in figure_title(frame_of(adaptive("gear")), "e5")  # no parameters: one line
+
+
+def test_the_chosen_axes_are_plotted(plot):
+    frame = frame_of(adaptive("gear"), adaptive("rk4", 2.0))
+    frame["peak_angle_pct_err"] = [1e-3, 1e-5, 1e-7, 2e-3, 2e-5, 2e-7]
+    fig = plot(frame, error="peak_angle_pct_err", costs=("nsteps", "nfev", "wall_median"))
+    assert [ax.get_xlabel() for ax in fig.axes] == [COST_LABELS["nsteps"], COST_LABELS["nfev"],
+                                                   COST_LABELS["wall_median"]]
+    assert "accepted steps" in fig.axes[0].get_xlabel() and "[s]" in fig.axes[2].get_xlabel()
+    assert "peak_angle_pct_err" in fig.axes[0].get_ylabel() and "[%]" in fig.axes[0].get_ylabel()
+    (curve,) = gids(fig.axes[0], "curve:gear")
+    assert list(curve.get_ydata()) == [1e-3, 1e-5, 1e-7]
+    assert list(curve.get_xdata()) == list(frame["nsteps"][:3])
+    # the default error: err_traj where there is one
+    frame["err_traj"] = [5e-4, 5e-6, 5e-8, 1e-3, 1e-5, 1e-7]
+    assert "err_traj" in plot(frame).axes[0].get_ylabel()
+
+
+@pytest.mark.parametrize(("error", "costs", "bad", "allowed"), [
+    ("nope", ("nfev",), "'nope'", "err_final, err_traj, peak_angle_pct_err"),
+    (None, ("walltime",), "'walltime'", "wall_median"),
+    (None, ("nfev", "nfev"), "'nfev'", "nsteps"),
+    (None, (), "no cost column", "nfev"),
+])
+def test_a_bad_axis_is_refused_naming_the_allowed_ones(error, costs, bad, allowed):
+    columns = list(frame_of(adaptive("gear")).columns) + ["peak_angle_pct_err"]
+    with pytest.raises(ValueError) as info:
+        validate_axes(columns, error, costs)
+    assert bad in str(info.value) and allowed in str(info.value)
+    with pytest.raises(ValueError):
+        work_precision_plot(frame_of(adaptive("gear")), "p", error=error, costs=costs)
+
+
+def test_validate_axes_returns_the_choice():
+    assert validate_axes(["err_final"], None, "nfev") == (None, ("nfev",))
+    assert validate_axes(["x_abs_err"], "x_abs_err", ["nlu", "njev"]) == ("x_abs_err", ("nlu", "njev"))
+    assert error_columns(["a_pct_err", "method", "_pct_err"]) == ["err_final", "err_traj", "a_pct_err"]
+
+
+# --- ticks and legend -------------------------------------------------------------------------------------
+
+def visible_tick_labels(axis):
+    low, high = sorted(axis.get_view_interval())
+    return [t.label1 for t in axis.get_major_ticks()
+            if t.label1.get_visible() and t.label1.get_text() and low <= t.get_loc() <= high]
+
+
+@pytest.mark.parametrize("nfev_span", [(1.5e3, 7e3), (1.2e3, 2.5e5), (10, 1e9)])
+def test_log_axes_have_few_tick_labels_that_do_not_overlap(plot, nfev_span):
+    low, high = nfev_span
+    rtols = np.logspace(-2, -12, 8)
+    frame = frame_of([row("gear", rtol=r, err=r, nfev=n, wall=n * 1e-5, nsteps=n / 3)
+                      for r, n in zip(rtols, np.geomspace(low, high, len(rtols)))])
+    fig = plot(frame)
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            labels = visible_tick_labels(axis)
+            if axis is ax.yaxis and ax is not fig.axes[0]:
+                continue  # the shared y axis is labelled on the first panel only
+            assert 2 <= len(labels) <= MAX_LOG_TICKS + 2, [t.get_text() for t in labels]
+            boxes = [t.get_window_extent(renderer) for t in labels]
+            assert not any(a.overlaps(b) for a, b in itertools.combinations(boxes, 2))
+            assert not any(t.label1.get_visible() and t.label1.get_text() for t in axis.get_minor_ticks())
+
+
+@pytest.mark.parametrize("count", [2, 20])
+def test_the_legend_is_outside_every_panel(plot, count):
+    names = list(BUILTIN_STYLES)[:count]
+    frame = frame_of(*[adaptive(n, 1.0 + i) for i, n in enumerate(names)],
+                     row("euler", h=1e-2, status="diverged", nfev=400))
+    fig = plot(frame)
+    renderer = fig.canvas.get_renderer()
+    (legend,) = fig.legends
+    box = legend.get_window_extent(renderer)
+    assert len(legend.get_texts()) == len(set(names) | {"euler"}) + 1
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent(renderer))
+        assert not box.overlaps(ax.get_tightbbox(renderer))
+    figure = fig.bbox
+    assert figure.x0 <= box.x0 and box.x1 <= figure.x1 and figure.y0 <= box.y0 and box.y1 <= figure.y1
+
+
+def test_setting_and_status_labels_stay_apart(plot):
+    frame = frame_of(*[adaptive(n, 1.0 + 0.1 * i) for i, n in enumerate(list(BUILTIN_STYLES)[:12])],
+                     *[row("rk4", h=h, status="timeout", nfev=1e4 * (1 + 0.01 * i)) for i, h in
+                       enumerate((1e-1, 1e-2, 1e-3))])
+    fig = plot(frame)
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        boxes = [t.get_window_extent(renderer) for t in gids(ax, "setting:") + gids(ax, "status:")]
+        assert len(gids(ax, "status:")) == (3 if ax.get_xlabel() == COST_LABELS["nfev"] else 0)
+        assert not any(a.overlaps(b) for a, b in itertools.combinations(boxes, 2))
