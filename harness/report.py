@@ -235,6 +235,20 @@ SUMMARY_COLUMNS = (
 REFERENCE_ERROR_COLUMNS = ("scd", "err_final", "err_traj")
 #: the status shown for a row that solved but whose errors against the reference were not measured
 UNMEASURED_STATUS = "ok, errors not measured"
+#: the status shown for a cell whose accuracy run solved but whose timing runs did not
+UNTIMED_STATUS = "ok, not timed"
+
+
+def not_timed(frame: pd.DataFrame) -> pd.Series:
+    """Per row, why it has no wall time although it solved (its ``timing_message``: a timing run, which has
+    no output grid, failed or stopped), or ``""``."""
+    if "timing_message" not in frame:
+        return pd.Series("", index=frame.index)
+    solved = frame["status"].astype(object) == "ok"
+    missing = numeric(frame, "wall_median").isna()
+    messages = frame["timing_message"].astype(object)
+    has = messages.map(lambda m: isinstance(m, str) and m != "")
+    return messages.where(solved & missing & has, "").map(lambda m: m if isinstance(m, str) else "")
 
 
 def errors_not_measured(frame: pd.DataFrame) -> pd.Series:
@@ -264,7 +278,10 @@ def summary_table(frame: pd.DataFrame, unit: tuple[str, float] = TIME_UNITS[1]) 
     that need the reference. The IQR column is there only when some row was timed more than once, and is
     empty in a row timed once."""
     frame = frame.copy()
+    untimed = not_timed(frame) != ""
     unmeasured = errors_not_measured(frame) != ""
+    if untimed.any():
+        frame["status"] = frame["status"].where(~untimed, UNTIMED_STATUS)
     if unmeasured.any():
         frame["status"] = frame["status"].where(~unmeasured, UNMEASURED_STATUS)
         for column in REFERENCE_ERROR_COLUMNS:
@@ -748,7 +765,8 @@ def _glossary(options: ReportOptions) -> list[str]:
                       "for that rtol (lo…hi when it differs per component)"),
         ("status", f"ok, or why the cell did not solve (failed, timeout, …); \"{UNMEASURED_STATUS}\" when it solved "
                    "but the reference or the metrics could not be computed (the error columns then say n/a; "
-                   "\"Errors not measured\" gives the reason)"),
+                   "\"Errors not measured\" gives the reason); \"" + UNTIMED_STATUS + "\" when the accuracy run "
+                   "solved but a timing run did not (\"Not timed\" gives its message)"),
         ("scd", "significant correct digits, −log10(err_final)"),
         ("err_final", "max-norm relative error at the end of the span (components with |ref| < 1e-200 skipped)"),
         ("err_traj", "the largest error on 101 equally spaced times, relative per component to its largest |ref|"),
@@ -823,6 +841,7 @@ def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged,
                 parts.append(f"| {escape(w['method'])} | {escape(w['setting'])} | {escape(w['warnings'])} |")
             parts.append("")
         parts += _unmeasured_part(sub, level)
+        parts += _untimed_part(sub, level)
         bad = sub[sub["status"] != "ok"]
         if not bad.empty:
             parts += [f"{level}# Not ok", "", "| method | setting | status | message |", "|---|---|---|---|"]
@@ -906,6 +925,22 @@ def _figure(sub: pd.DataFrame, problem: str, name: str, staged: _Staged, *, erro
     with closing(fig):
         staged.write(name, lambda target: save_png(fig, target))
     return [f"![work-precision diagram of {escape(problem)}]({name})", ""]
+
+
+def _untimed_part(sub: pd.DataFrame, level: str) -> list[str]:
+    """The table of the rows that solved in the accuracy run but have no wall time, with the timing run's
+    message (nothing when none). Their costs other than time (nfev, nsteps …) are the accuracy run's."""
+    reasons = not_timed(sub)
+    rows = sub[reasons != ""]
+    if rows.empty:
+        return []
+    parts = [f"{level}# Not timed", "",
+             "These cells solved in the accuracy run (with the output grid), but a timing run (without it) did "
+             "not finish, so they have no wall time; they are left out of the time axis and of the time ranking:",
+             "", "| method | setting | timing run |", "|---|---|---|"]
+    for index, row in rows.iterrows():
+        parts.append(f"| {escape(row['method'])} | {escape(row['setting'])} | {escape(reasons[index])} |")
+    return parts + [""]
 
 
 def _unmeasured_part(sub: pd.DataFrame, level: str) -> list[str]:

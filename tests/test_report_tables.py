@@ -292,3 +292,16 @@ def test_targets_are_shown_as_given_and_a_repeated_cost_is_bad_input(stores, tmp
     assert main(["report", "--name", "dup", "--db", stores[0], "--cost", "nfev,nfev"]) == 2
     err = capsys.readouterr().err
     assert "nfev more than once" in err and not (tmp_path / "results" / "dup").exists()
+
+
+def test_a_cell_whose_timing_runs_failed_says_so_in_its_status_and_why():
+    from gear_harness.report import UNTIMED_STATUS, _untimed_part, not_timed
+
+    rows = curve("cvode-bdf", [2e-2, 8e-5], [float("nan"), 0.02], rtols=[1e-4, 1e-6]).assign(
+        timing_message=["a timing run ended with failed: CVODE flag -3", None], err_final=[2e-2, 8e-5])
+    assert list(not_timed(rows)) == ["a timing run ended with failed: CVODE flag -3", ""]
+    table = summary_table(rows)
+    assert table.count(UNTIMED_STATUS) == 1 and "| ok " in table
+    part = "\n".join(_untimed_part(rows, "##"))
+    assert "### Not timed" in part and "CVODE flag -3" in part and "rtol=0.0001" in part
+    assert _untimed_part(rows.assign(timing_message=None), "##") == []
