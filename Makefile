@@ -10,7 +10,7 @@ $(VENV)/.bootstrapped: pyproject.toml scripts/bootstrap.sh
 ## build .venv only (gear-harness installed editable, with its dev tools); then `source .venv/bin/activate`
 venv: $(VENV)/.bootstrapped
 
-## run the paper's pendulum comparison with every method and write results/pendulum/report.md
+## run the paper's pendulum comparison with every built-in method and write results/pendulum/report.md
 reproduce: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness reproduce
 

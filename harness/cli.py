@@ -35,7 +35,7 @@ EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
-#: the paper's comparison (Wang & Wen 2006, Table 1): the pendulum, every method, tolerances and steps
+#: the paper's comparison (Wang & Wen 2006, Table 1): the pendulum, every built-in method, tolerances and steps
 REPRODUCE_RTOLS = (1e-4, 1e-6, 1e-8, 1e-10)
 REPRODUCE_STEPS = (1e-2, 1e-3, 1e-4)
 #: the steps of fixed-step methods when ``--h`` is not given
@@ -415,6 +415,16 @@ def _all_methods() -> list[str]:
     return sorted(registry.methods())
 
 
+#: the distribution whose methods are the built-in ones
+BUILTIN_DISTRIBUTION = "gear-harness"
+
+
+def _builtin_methods() -> list[str]:
+    """The methods gear-harness itself registers (installed plugins and run-time registrations left out)."""
+    return [name for name in _all_methods()
+            if (registry.distribution("method", name) or "").split(" ")[0] == BUILTIN_DISTRIBUTION]
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     problems = args.problem or ["pendulum"]
     methods = args.method or _all_methods()
@@ -474,7 +484,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    """The paper's comparison in one command: run the pendulum with every method, then the report. The report
+    """The paper's comparison in one command: run the pendulum with every built-in method, then the report
+    (of those methods only: an installed plugin neither runs here nor enters results/pendulum). The report
     options are checked before the run (``--error`` against the pendulum's error columns)."""
     from . import report
 
@@ -486,10 +497,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.error is not None and args.error not in ("err_final", "err_traj", *qoi):
         raise BadInput(f"error={args.error!r} is not an error column of the pendulum; allowed: "
                        f"{', '.join(('err_final', 'err_traj', *qoi))}")
-    code = _run(args, ["pendulum"], _all_methods(), REPRODUCE_RTOLS, REPRODUCE_STEPS)
+    methods = _builtin_methods()
+    code = _run(args, ["pendulum"], methods, REPRODUCE_RTOLS, REPRODUCE_STEPS)
     if code:
         return code
-    args.name, args.problem, args.method = "pendulum", ["pendulum"], None
+    args.name, args.problem, args.method = "pendulum", ["pendulum"], methods
     args.title = "Wang & Wen (2006), Table 1 revisited: the nonlinear pendulum"
     args.replace = True  # results/pendulum is this command's own report: it is regenerated, whatever made it
     return _cmd_report(args)

@@ -90,6 +90,8 @@ def check_method(method: Method) -> None:
     caps = method.capabilities
     assert caps.adaptive or caps.fixed_step, f"{method.name}: a method must be adaptive or fixed_step (or both)"
     assert method.description, f"{method.name}: give a description"
+    assert isinstance(method.citation, str) and method.citation.strip(), \
+        f"{method.name}: give a citation (where the method comes from: a paper, a book, a library)"
     reason = method.availability()
     assert reason is None, f"{method.name} is unavailable here: {reason}"
 

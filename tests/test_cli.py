@@ -130,3 +130,23 @@ def test_a_reader_that_stops_early_is_not_an_error():
     stderr = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 0, stderr
     assert "Error" not in stderr and "Traceback" not in stderr, stderr
+
+
+def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch):
+    """An installed or registered plugin method neither runs in `reproduce` nor enters results/pendulum."""
+    import gear_harness.cli as cli
+    from gear_harness.methods.fixed_step import Euler
+    from gear_harness.registry import distribution, methods
+    from gear_harness.testing import registered
+
+    seen = {}
+    monkeypatch.setattr(cli, "_run", lambda args, problems, names, *rest: seen.update(run=list(names)) or 0)
+    monkeypatch.setattr(cli, "_cmd_report", lambda args: seen.update(report=list(args.method)) or 0)
+    plugin = Euler()
+    plugin.name = "my-plugin-euler"
+    with registered(plugin):
+        assert "my-plugin-euler" in methods()
+        assert cli.main(["reproduce"]) == 0
+    builtins = sorted(n for n in methods() if (distribution("method", n) or "").startswith("gear-harness "))
+    assert {"gear", "cvode-bdf", "rk4", "gear-k", "instantaneous-linear"} <= set(builtins)
+    assert seen["run"] == seen["report"] == builtins and "my-plugin-euler" not in seen["run"]

@@ -24,3 +24,15 @@ def test_every_built_in_is_loadable():
     broken = {n: m.reason for n, m in methods().items() if isinstance(m, Unavailable)}
     broken.update({n: p.reason for n, p in problems().items() if isinstance(p, Unavailable)})
     assert not broken
+
+
+def test_the_kit_asks_a_method_for_a_citation():
+    from gear_harness.methods.fixed_step import Euler
+    from gear_harness.testing import check_method
+
+    method = Euler()
+    check_method(method)
+    for missing in ("", "   "):
+        method.citation = missing
+        with pytest.raises(AssertionError, match="give a citation"):
+            check_method(method)
