@@ -394,7 +394,8 @@ def _summary(frame, db: str | None) -> str:
     counts: dict[str, int] = {}
     if ran and not frame.empty:
         counts = frame[frame["key"].isin(ran)]["status"].value_counts().to_dict()
-    text = f"{total} cells in {db or 'results/harness.sqlite'}: {len(skipped)} already stored, {len(ran)} run"
+    cells = "cell" if total == 1 else "cells"
+    text = f"{total} {cells} in {db or 'results/harness.sqlite'}: {len(skipped)} already stored, {len(ran)} run"
     if counts:
         text += " (" + ", ".join(f"{n} {s}" for s, n in sorted(counts.items(), key=lambda i: (-i[1], i[0]))) + ")"
     if held:

@@ -61,9 +61,9 @@ def test_run_matrix_counts_refused_claims_as_held(db, monkeypatch):
 def test_run_prints_stored_and_run_counts(db, capsys):
     args = ["run", "-p", "dahlquist", "-m", "scipy-rk45", *FAST, "--db", db]
     assert cli.main(args) == 0
-    assert capsys.readouterr().out.strip() == f"1 cells in {db}: 0 already stored, 1 run (1 ok)"
+    assert capsys.readouterr().out.strip() == f"1 cell in {db}: 0 already stored, 1 run (1 ok)"
     assert cli.main(args) == 0
-    assert capsys.readouterr().out.strip() == f"1 cells in {db}: 1 already stored, 0 run"
+    assert capsys.readouterr().out.strip() == f"1 cell in {db}: 1 already stored, 0 run"
 
 
 def test_run_where_every_method_is_unavailable_exits_1_with_the_reason(db, missing, capsys):
