@@ -238,10 +238,7 @@ def _check_spec(spec: str) -> None:
     building valid parameters costs its own rows, not the run). ``RuntimeError`` for an unavailable plugin."""
     try:
         name, params = registry.parse_spec(spec)
-        factory = registry.get_problem_factory(name)
-        if isinstance(factory, Unavailable):
-            raise RuntimeError(f"problem {name!r} is unavailable: {factory.reason}")
-        factory.values(**params)
+        registry.available_problem_factory(name).values(**params)
     except (UnknownNameError, ValueError, TypeError) as exc:
         raise BadInput(str(exc)) from None
 

@@ -19,7 +19,6 @@ import contextlib
 import hashlib
 import json
 import math
-import re
 import textwrap
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -27,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .text import clean_text
+from .text import one_line
 
 #: the cost columns a panel may plot, with the axis label that names the column and its unit
 COST_LABELS = {
@@ -48,6 +47,7 @@ ERROR_LABELS = {
 }
 #: the suffixes of a quantity of interest's error columns, with how their axis label ends
 QOI_ERROR_SUFFIXES = {"_pct_err": "error [%]", "_abs_err": "absolute error"}
+#: the default cost axes: time and right-hand side evaluations
 DEFAULT_COSTS = ("wall_median", "nfev")
 
 #: fixed styles of the built-in methods (and of planned ones): one hue family per origin (ours: reds and
@@ -95,13 +95,6 @@ PANEL_WIDTH, LEGEND_WIDTH = 4.6, 2.4
 TITLE_CHARS_PER_INCH = 11
 #: the longest parameter text in a title before it is cut with "…"
 TITLE_PARAMS_LIMIT = 360
-
-
-def _one_line(text: object) -> str:
-    """``text`` as one line of clean text (a label): each run of whitespace one space."""
-    if text is None or text is pd.NA or (isinstance(text, float) and np.isnan(text)):
-        return ""
-    return clean_text(re.sub(r"\s+", " ", str(text))).strip()
 
 
 def error_column(frame: pd.DataFrame) -> str:
@@ -210,7 +203,7 @@ def setting_label(row: pd.Series) -> str:
         return short_number(rtol)
     if math.isfinite(h):
         return f"h={short_number(h)}"
-    return _one_line(row.get("setting"))
+    return one_line(row.get("setting"))
 
 
 def _float(value: object) -> float:
@@ -224,7 +217,7 @@ def figure_title(frame: pd.DataFrame, problem: str, width: int = 100) -> str:
     """The default title: the problem and, when ``frame`` has one parameter set, its ``key=value`` pairs
     (numbers in 4 significant digits; wrapped at ``width`` characters, and cut with "…" past
     :data:`TITLE_PARAMS_LIMIT`); with several sets, how many."""
-    head = f"{_one_line(problem)}: work-precision (lower left is better)"
+    head = f"{one_line(problem)}: work-precision (lower left is better)"
     values = frame["params"].dropna().unique() if "params" in frame else []
     if len(values) > 1:
         return f"{head}\n{len(values)} parameter sets"
@@ -235,9 +228,9 @@ def figure_title(frame: pd.DataFrame, problem: str, width: int = 100) -> str:
     except (TypeError, ValueError):
         params = None
     if not isinstance(params, dict):
-        text = _one_line(values[0])
+        text = one_line(values[0])
     else:
-        text = ", ".join(f"{_one_line(k)}={_param_text(v)}" for k, v in sorted(params.items()))
+        text = ", ".join(f"{one_line(k)}={_param_text(v)}" for k, v in sorted(params.items()))
     if not text:
         return head
     if len(text) > TITLE_PARAMS_LIMIT:
@@ -248,12 +241,12 @@ def figure_title(frame: pd.DataFrame, problem: str, width: int = 100) -> str:
 def _param_text(value: object) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
-    return _one_line(value if not isinstance(value, (list, dict)) else json.dumps(value))
+    return one_line(value if not isinstance(value, (list, dict)) else json.dumps(value))
 
 
 def _edge_reason(row: pd.Series, error: float) -> str:
     """Why a row is not on the error scale (its status; for an ok row what is wrong with its error)."""
-    status = _one_line(row.get("status")) or "no status"
+    status = one_line(row.get("status")) or "no status"
     if status != "ok":
         return status
     if math.isnan(error):
@@ -325,14 +318,14 @@ def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None 
         if limits is not None:
             ax.set_xlim(*limits)
     axes[0].set_ylabel(axis_label(error))
-    handles = [Line2D([], [], linestyle="-", label=_one_line(m), **method_style(m)) for m in methods]
+    handles = [Line2D([], [], linestyle="-", label=one_line(m), **method_style(m)) for m in methods]
     if has_edge:
         handles.append(Line2D([], [], linestyle="none", marker=EDGE_MARKER, color="black",
                               label="not ok / no error (top edge,\nstatus beside it)"))
     fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False,
                ncols=1 if len(handles) <= 22 else 2)
     title_width = int(TITLE_CHARS_PER_INCH * (PANEL_WIDTH * len(costs) - 0.6))
-    heading = fig.suptitle(_one_line(title) if title is not None else figure_title(frame, problem, title_width),
+    heading = fig.suptitle(one_line(title) if title is not None else figure_title(frame, problem, title_width),
                            fontsize=10)
     edge_top = math.log10(y_high) - EDGE_BAND * (math.log10(y_high) - math.log10(y_low))
     fig.draw_without_rendering()  # the layout and the limits fixed before labels are measured
@@ -518,7 +511,7 @@ def _note_unplaced(ax, rows: pd.DataFrame, cost: pd.Series, column: str) -> None
     missing = rows[~(np.isfinite(cost) & (cost > 0))]
     if missing.empty:
         return
-    methods = ", ".join(sorted({_one_line(m) for m in missing["method"]}))
+    methods = ", ".join(sorted({one_line(m) for m in missing["method"]}))
     if len(methods) > 80:
         methods = methods[:79] + "…"
     plural = "s" if len(missing) != 1 else ""

@@ -244,6 +244,15 @@ def get_problem_factory(name: str) -> ProblemFactory | Unavailable:
     return _PROBLEMS.get(name)
 
 
+def available_problem_factory(name: str) -> ProblemFactory:
+    """The problem family ``name``, ready to build: :class:`UnknownNameError` when there is none,
+    ``RuntimeError`` naming the reason when its plugin is unavailable."""
+    factory = _PROBLEMS.get(name)
+    if isinstance(factory, Unavailable):
+        raise RuntimeError(f"problem {name!r} is unavailable: {factory.reason}")
+    return factory
+
+
 def get_problem(spec: str, **params: Any) -> Problem:
     """Build the problem ``spec`` with ``params``.
 
@@ -251,10 +260,7 @@ def get_problem(spec: str, **params: Any) -> Problem:
     ``"gear-pair:backlash=poly7,Omega=0.8"``; keyword arguments override those.
     """
     name, spec_params = parse_spec(spec)
-    factory = _PROBLEMS.get(name)
-    if isinstance(factory, Unavailable):
-        raise RuntimeError(f"problem {name!r} is unavailable: {factory.reason}")
-    return factory(**{**spec_params, **params})
+    return available_problem_factory(name)(**{**spec_params, **params})
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, str]]:

@@ -61,7 +61,7 @@ from .tables import (
     observed_orders,
     time_unit,
 )
-from .text import clean_text
+from .text import clean_text, one_line
 
 RESULTS_DIR = Path("results")
 
@@ -91,14 +91,6 @@ CELL_LIMIT = 300
 _ACTIVE_SCHEME = re.compile(r"(javascript|vbscript|data):", re.IGNORECASE)
 
 
-def _one_line(text: object) -> str:
-    """``text`` as one line of clean text: ``""`` for None or NaN, each run of whitespace (newlines,
-    tabs …) one space, then :func:`gear_harness.text.clean_text` (no lone surrogate, NUL or control character)."""
-    if text is None or text is pd.NA or (isinstance(text, float) and math.isnan(text)):
-        return ""
-    return clean_text(re.sub(r"\s+", " ", str(text))).strip()
-
-
 def _inert(s: str) -> str:
     """Clean one-line text as markdown that renders as that text: backslashes, pipes, backticks and
     square brackets backslash-escaped (so no link, image or code span forms, and no ``](``), ``& < >`` as
@@ -113,10 +105,10 @@ def _inert(s: str) -> str:
 
 
 def escape(text: object, limit: int | None = CELL_LIMIT) -> str:
-    """Foreign text safe inside a markdown table cell: one line, clean (see :func:`_one_line`), with no
+    """Foreign text safe inside a markdown table cell: one line, clean (see :func:`gear_harness.text.one_line`), with no
     pipe, HTML, code span, link, image or live scheme (see :func:`_inert`); cut at ``limit`` characters
     of the text (None: never) with "…". ``""`` for None or NaN."""
-    s = _one_line(text)
+    s = one_line(text)
     cut = limit is not None and len(s) > limit
     return _inert(s[:limit] if cut else s) + ("…" if cut else "")
 
@@ -541,7 +533,7 @@ def report_command(query: dict) -> str:
         words += ["--cost", ",".join(query["cost"])]
     if query.get("targets"):
         words += ["--targets", ",".join(repr(float(t)) for t in query["targets"])]
-    return _one_line(shlex.join(words))
+    return one_line(shlex.join(words))
 
 
 def resolve_query(name: str, db: str | Path | None = None, problems: Sequence[str] | None = None,

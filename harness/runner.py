@@ -18,6 +18,7 @@ best for timing; ``jobs > 1`` runs that many cells at once), so another engine c
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gc
 import json
@@ -49,7 +50,7 @@ from .fingerprint import (
 )
 from .instrument import CallCounter, CellTimeout, instrument
 from .interpolate import hermite_dense, locate_events
-from .registry import Unavailable, distribution, get_method, get_problem, get_problem_factory, parse_spec
+from .registry import Unavailable, available_problem_factory, distribution, get_method, get_problem, parse_spec
 from .text import clean_text
 
 #: seconds a killed child is given to go before it is killed for good
@@ -185,9 +186,7 @@ def resolved_params(spec: str) -> dict[str, Any]:
     A bad name or value raises (``UnknownNameError``, ``ValueError``); a factory that raises while it
     builds valid parameters does not: its validated values stand in, and its cells become failure rows."""
     name, given = parse_spec(spec)
-    factory = get_problem_factory(name)
-    if isinstance(factory, Unavailable):
-        raise RuntimeError(f"problem {name!r} is unavailable: {factory.reason}")
+    factory = available_problem_factory(name)
     values = factory.values(**given)
     try:
         return dict(factory(**given).params)
@@ -268,6 +267,26 @@ class _Alarm:
 
 
 _ALARM = _Alarm()
+
+
+@contextlib.contextmanager
+def _armed(seconds: float):
+    """The block under the cell's alarm, ``seconds`` from now: armed in the main thread only (signals are
+    delivered there), ``_ALARM.fired`` reset first and read by the caller after the block; disarmed on
+    leaving the block, however it is left."""
+    use_alarm = threading.current_thread() is threading.main_thread()
+    _ALARM.fired = False
+    if use_alarm:
+        _ALARM.start(seconds)
+    try:
+        yield
+    finally:
+        if use_alarm:
+            _ALARM.stop()
+
+
+def _timed_out(limit: float, counters: Counters = Counters()) -> Solution:
+    return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached", counters=counters)
 #: the memory limit of this process (bytes), set in a cell's child process; 0 when none
 _MEMORY_LIMIT = 0
 
@@ -279,33 +298,27 @@ def _memory_text(limit: int) -> str:
 def _guarded_solve(method: Method, problem: Problem, counter: CallCounter, request: Request, limit: float) -> Solution:
     """One solve that never raises: exceptions, time-outs, NaNs and breaches of the method contract
     (:func:`_contract_breach`) become a failed Solution."""
-    use_alarm = threading.current_thread() is threading.main_thread()
     counter.reset(deadline=time.perf_counter() + limit)
     y0_before = np.array(problem.y0, copy=True)
-    _ALARM.fired = False
     try:
-        if use_alarm:
-            _ALARM.start(limit + 1.0)
-        solution = method.solve(problem, request)
+        with _armed(limit + 1.0):  # the counter's deadline stops it first; the alarm is the backstop
+            solution = method.solve(problem, request)
     except CellTimeout:
-        return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+        return _timed_out(limit)
     except Exception as exc:  # noqa: BLE001 - a failing method is a row, never a crash
         cause = counter.error or exc
         if isinstance(cause, CellTimeout):
-            return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+            return _timed_out(limit)
         where = traceback.extract_tb(cause.__traceback__)[-1] if cause.__traceback__ else None
         at = f" (at {os.path.basename(where.filename)}:{where.lineno})" if where else ""
         if isinstance(cause, MemoryError) and _MEMORY_LIMIT:
             return Solution.failure(Status.FAILED, f"memory limit of {_memory_text(_MEMORY_LIMIT)} reached: "
                                                    f"MemoryError: {cause}{at}")
         return Solution.failure(Status.FAILED, f"{type(cause).__name__}: {cause}{at}")
-    finally:
-        if use_alarm:
-            _ALARM.stop()
     if isinstance(counter.error, CellTimeout) or _ALARM.fired:
         counters = solution.counters if isinstance(solution, Solution) and isinstance(solution.counters, Counters) \
             else Counters()
-        return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached", counters=counters)
+        return _timed_out(limit, counters)
     if isinstance(solution, Solution) and solution.message is None:  # taken as no message
         solution = dataclasses.replace(solution, message="")
     if (isinstance(solution, Solution) and solution.status is Status.OK and solution.y_final is not None
@@ -392,24 +405,16 @@ def _limited(limit: float) -> references.Guard:
     """A guard (:data:`gear_harness.references.Guard`) that stops a reference solve after ``limit`` seconds."""
 
     def guard(solve: Callable[[], Solution]) -> Solution:
-        use_alarm = threading.current_thread() is threading.main_thread()
-        _ALARM.fired = False
         try:
-            if use_alarm:
-                _ALARM.start(limit)
-            solution = solve()
+            with _armed(limit):
+                solution = solve()
         except CellTimeout:
-            return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+            return _timed_out(limit)
         except Exception:
             if _ALARM.fired:  # a foreign solver turned the alarm's exception into one of its own
-                return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
+                return _timed_out(limit)
             raise
-        finally:
-            if use_alarm:
-                _ALARM.stop()
-        if _ALARM.fired:
-            return Solution.failure(Status.TIMEOUT, f"time limit of {limit:g} s reached")
-        return solution
+        return _timed_out(limit) if _ALARM.fired else solution
 
     return guard
 

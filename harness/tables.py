@@ -26,16 +26,16 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .figures import numeric
+from .figures import DEFAULT_COSTS, ERROR_LABELS, numeric  # noqa: F401 (DEFAULT_COSTS: the report and CLI read it here)
+from .figures import QOI_ERROR_SUFFIXES as QOI_ERROR_LABELS
 
 #: the error columns every row may have (besides a quantity of interest's ``<qoi>_abs_err``/``<qoi>_pct_err``)
-BASE_ERROR_COLUMNS = ("err_final", "err_traj")
+BASE_ERROR_COLUMNS = tuple(ERROR_LABELS)
 #: the suffixes of a quantity of interest's error columns
-QOI_ERROR_SUFFIXES = ("_abs_err", "_pct_err")
-#: the cost columns a work-precision diagram and the cost-to-accuracy table may use
+QOI_ERROR_SUFFIXES = tuple(QOI_ERROR_LABELS)
+#: the cost columns a work-precision diagram and the cost-to-accuracy table may use (the figures can draw
+#: more, :data:`gear_harness.figures.COST_LABELS`; the command line offers these)
 COST_COLUMNS = ("wall_median", "nfev", "nsteps", "njev", "nlu")
-#: the default cost axes: time and right-hand side evaluations
-DEFAULT_COSTS = ("wall_median", "nfev")
 #: the default error targets, kept where they lie inside the errors measured
 DEFAULT_TARGETS = (1e-3, 1e-6, 1e-9)
 

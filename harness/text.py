@@ -34,3 +34,14 @@ def clean_value(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return type(value)(clean_value(v) for v in value)
     return value
+
+
+_WHITESPACE = re.compile(r"\s+")
+
+
+def one_line(text: object) -> str:
+    """``text`` as one line of clean text (a table cell, a heading, a figure label): ``""`` for None or NaN,
+    each run of whitespace (newlines, tabs …) one space, then :func:`clean_text`, stripped."""
+    if text is None or (isinstance(text, float) and text != text) or type(text).__name__ == "NAType":
+        return ""
+    return clean_text(_WHITESPACE.sub(" ", str(text))).strip()

@@ -30,11 +30,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate._ivp.common import select_initial_step as select_step
 
 from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
 from gear_harness.interpolate import hermite_dense
 
 from .adapters import trajectory_outputs
+from .nordsieck import error_weights, wrms_norm
 
 #: the step-size controller (HNW I, II.4, eq. 4.13): h_new = h min(FACTOR_MAX, max(FACTOR_MIN, SAFETY ‖err‖^(−1/(q+1))))
 SAFETY = 0.9
@@ -44,29 +46,15 @@ FACTOR_MAX = 10.0
 MIN_STEP_ULPS = 10.0
 
 
-def rms_norm(x: np.ndarray) -> float:
-    """The root mean square of ``x``."""
-    return float(np.sqrt(np.mean(np.square(x))))
-
-
 def select_initial_step(problem: Problem, t0: float, y0: np.ndarray, f0: np.ndarray, error_order: int,
                         rtol: float, atol) -> float:
-    """The first step by Hairer, Nørsett & Wanner I, sec. II.4 ("starting step size"): a step h0 from the
-    sizes of y0 and f0, a trial Euler step to estimate y'', and h1 such that the local error of order
-    ``error_order`` is a hundredth of the tolerance; the smaller of 100 h0 and h1, within the span.
-    Costs one call of ``problem.rhs``."""
+    """The first step by Hairer, Nørsett & Wanner I, sec. II.4 ("starting step size"), as SciPy's solvers
+    choose it (``scipy.integrate._ivp.common.select_initial_step``): a step h0 from the sizes of y0 and f0,
+    a trial Euler step to estimate y'', and h1 such that the local error of order ``error_order`` is a
+    hundredth of the tolerance; the smaller of 100 h0 and h1, within the span. Costs one call of
+    ``problem.rhs``."""
     span = problem.t_end - t0
-    scale = atol + np.abs(y0) * rtol
-    d0, d1 = rms_norm(y0 / scale), rms_norm(f0 / scale)
-    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-    h0 = min(h0, span)
-    f1 = problem.rhs(t0 + h0, y0 + h0 * f0)
-    d2 = rms_norm((f1 - f0) / scale) / h0
-    if d1 <= 1e-15 and d2 <= 1e-15:
-        h1 = max(1e-6, h0 * 1e-3)
-    else:
-        h1 = (0.01 / max(d1, d2)) ** (1.0 / (error_order + 1))
-    h = min(100.0 * h0, h1, span)
+    h = select_step(problem.rhs, t0, y0, problem.t_end, np.inf, f0, 1.0, error_order, rtol, atol)
     # a non-finite f (NaN, overflow) leaves no estimate: start small, the first attempts then fail cleanly
     return h if math.isfinite(h) and h > 0.0 else 1e-6 * span
 
@@ -81,7 +69,7 @@ class Controller:
 
     def error_norm(self, y: np.ndarray, y_new: np.ndarray, err: np.ndarray) -> float:
         """RMS of ``err / (atol + rtol max(|y|, |y_new|))``: at most 1 passes."""
-        return rms_norm(err / (self.atol + self.rtol * np.maximum(np.abs(y), np.abs(y_new))))
+        return wrms_norm(err, error_weights(np.maximum(np.abs(y), np.abs(y_new)), self.rtol, self.atol))
 
     def factor(self, err_norm: float, rejected: bool) -> float:
         """The ratio of the next step to this one: SAFETY ‖err‖^exponent within [FACTOR_MIN, FACTOR_MAX],

@@ -82,7 +82,8 @@ def test_list_problems_fits_100_columns_and_shows_the_suggested_atol():
     assert max(len(line) for line in lines) <= 100
     pendulum = lines.index(next(line for line in lines if line.startswith("pendulum ")))
     assert "suggested atol: atol = 0.01·rtol" in lines[pendulum + 1]  # the pendulum's atol_for: 1e-2 * rtol
-    assert any("suggested atol: atol = rtol" in line for line in lines)  # dahlquist: atol = rtol
+    dahlquist = lines.index(next(line for line in lines if line.startswith("dahlquist ")))
+    assert "suggested atol: atol = rtol" in lines[dahlquist + 1]
 
 
 def test_the_atol_rule_of_a_problem():
@@ -142,11 +143,16 @@ def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch):
     seen = {}
     monkeypatch.setattr(cli, "_run", lambda args, problems, names, *rest: seen.update(run=list(names)) or 0)
     monkeypatch.setattr(cli, "_cmd_report", lambda args: seen.update(report=list(args.method)) or 0)
-    plugin = Euler()
-    plugin.name = "my-plugin-euler"
-    with registered(plugin):
-        assert "my-plugin-euler" in methods()
-        assert cli.main(["reproduce"]) == 0
+    plugin, installed = Euler(), Euler()
+    plugin.name, installed.name = "my-plugin-euler", "installed-euler"
     builtins = sorted(n for n in methods() if (distribution("method", n) or "").startswith("gear-harness "))
+    # an installed plugin: its entry point's distribution is another (whose name begins like ours)
+    real = cli.registry.distribution
+    monkeypatch.setattr(cli.registry, "distribution", lambda kind, name: "gear-harness-example 0.1"
+                        if name == "installed-euler" else real(kind, name))
+    with registered(plugin), registered(installed):
+        assert {"my-plugin-euler", "installed-euler"} <= set(methods())
+        assert cli.main(["reproduce"]) == 0
     assert {"gear", "cvode-bdf", "rk4", "gear-k", "instantaneous-linear"} <= set(builtins)
-    assert seen["run"] == seen["report"] == builtins and "my-plugin-euler" not in seen["run"]
+    assert seen["run"] == seen["report"] == builtins
+    assert not {"my-plugin-euler", "installed-euler"} & set(seen["run"])

@@ -16,6 +16,7 @@ import contextlib
 import io
 import math
 import os
+import re
 import unittest.mock
 
 import numpy as np
@@ -294,7 +295,8 @@ def test_fuzzed_parameters_are_refused_by_name_or_build_a_problem_that_can_start
         problem = factory(**params)
     except ValueError as exc:
         event("refused")
-        assert parameter in str(exc), (params, str(exc))
+        # named as a word: "parameter g=…", or a joint check that names it ("rate/(2 sqrt(g/l))")
+        assert re.search(rf"(?<![\w.]){re.escape(parameter)}(?![\w])", str(exc)), (params, str(exc))
         return
     event("built")
     assert math.isfinite(problem.t0) and math.isfinite(problem.t_end) and problem.t0 < problem.t_end

@@ -41,6 +41,9 @@ def test_the_editable_install_maps_the_three_folders_and_a_users_folders_do_not_
     assert Path(pendulum) == REPO / "problems" / "pendulum.py"
     assert registered.split() == ["gear_harness.methods.gear", "pendulum"]
     assert generic == "['methods', 'problems']"  # only the user's own; the harness installs neither, nor harness
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _probe(empty)[-1] == "[]"  # from a folder of no such names, nothing of those names is importable
 
 
 @pytest.fixture(scope="module")

@@ -207,7 +207,7 @@ def test_every_command_of_the_readme_exists(words):
     assert words[0] in subcommands(), f"the README names `gear-harness {words[0]}`, which does not exist"
     helped = help_text(words[0])
     for option in OPTION.findall(" ".join(words[1:])):
-        assert re.search(rf"(?<![\w-]){option}\b", helped), f"`gear-harness {words[0]}` has no option {option}"
+        assert re.search(rf"(?<![\w-]){option}(?![\w-])", helped), f"`gear-harness {words[0]}` has no option {option}"
     if words[0] == "list" and len(words) > 1:
         assert words[1] in {"methods", "problems"}
 

@@ -14,10 +14,12 @@ from gear_harness.core import Problem, Request, Status
 from gear_harness.instrument import CallCounter, instrument
 from gear_harness.methods.fixed_step import rk4
 from gear_harness.methods.taylor import (
+    MATH_FUNCTIONS,
     Jet,
     TaylorMethod,
     UnsupportedOperation,
     horner,
+    jet_aware_math,
     series_div,
     series_exp,
     series_log,
@@ -175,9 +177,13 @@ def test_observed_order_on_the_pendulum(order):
 
 
 def test_math_module_is_restored_and_unchanged_for_floats():
-    original = math.sin
+    originals = {name: getattr(math, name) for name in MATH_FUNCTIONS}
     taylor.solve(get_problem("pendulum"), Request(h=0.5))
-    assert math.sin is original
+    assert {name: getattr(math, name) for name in MATH_FUNCTIONS} == originals  # each one, by identity
+    assert all(getattr(math, name) is f for name, f in originals.items())
+    with jet_aware_math():
+        assert math.sin(0.5) == originals["sin"](0.5) and math.sqrt(2.0) == originals["sqrt"](2.0)
+        assert math.log(3.0) == originals["log"](3.0) and math.fabs(-1.5) == 1.5
 
 
 # ---------------------------------------------------------------------------------------------
