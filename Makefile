@@ -10,9 +10,9 @@ $(VENV)/.bootstrapped: pyproject.toml scripts/bootstrap.sh
 ## build .venv only (gear-harness installed editable, with its dev tools); then `source .venv/bin/activate`
 venv: $(VENV)/.bootstrapped
 
-## run the paper's pendulum comparison with every built-in method and write results/pendulum/report.md
+## reproduce Wang & Wen (2006) whole -> results/wang-wen-2006/report.md (Table 1, Figure 3, a verdict per claim)
 reproduce: $(VENV)/.bootstrapped
-	$(VENV)/bin/gear-harness reproduce
+	$(VENV)/bin/gear-harness reproduce wang-wen-2006
 
 ## run the test suite
 test: $(VENV)/.bootstrapped

@@ -925,8 +925,10 @@ def bad_inputs(db: str, store: str) -> list[tuple[str, str, list[str]]]:
         add("report name", f"report --name {name!r}", ["report", "--name", name, "--db", store])
     for flag, value in (("-p", "pendulm"), ("-m", "rk5"), ("-p", "dahlquist:lam=abc")):
         add("report filter", f"report {flag} {value!r}", ["report", "--name", "ok", "--db", store, flag, value])
-    for flag, value in (("--time-limit", "nan"), ("--jobs", "0"), ("--repeats", "0"), ("--time-limit", "1e300")):
+    for flag, value in (("--jobs", "0"), ("--jobs", "1000"), ("--memory-limit", "0.5"), ("--memory-limit", "nan")):
         add("reproduce", f"reproduce {flag} {value!r}", ["reproduce", flag, value, "--db", db])
+    for study in ("wang-wen-2007", "", "../x"):
+        add("reproduce", f"reproduce {study!r}", ["reproduce", study, "--db", db])
     return out
 
 

@@ -5,6 +5,7 @@ The Python API::
     import gear_harness
     frame = gear_harness.run(problems=["pendulum"], methods=["cvode-bdf", "rk4"], rtol=[1e-6, 1e-8], h=[1e-3])
     gear_harness.write_report(name="pendulum")        # results/pendulum/report.md
+    gear_harness.reproduce_study("wang-wen-2006")     # what `make reproduce` does: results/wang-wen-2006/report.md
     rows = gear_harness.load(problems=["pendulum"])   # the stored rows, read-only
 
 Methods and problems are plugins (see :mod:`gear_harness.registry`); their contracts are in :mod:`gear_harness.core`.
@@ -43,7 +44,7 @@ __all__ = [
     "Capabilities", "Counters", "Event", "ExactReference", "Method", "Parameter", "Problem", "ProblemFactory",
     "PublishedReference", "QuantityOfInterest", "Request", "SecondOrderForm", "Setting", "Solution", "Status",
     "get_method", "get_problem", "list_methods", "list_problems", "load", "register_method", "register_problem",
-    "run", "write_report", "FixedStepMethod", "AdaptiveMethod", "OdeSolverMethod",
+    "run", "write_report", "reproduce_study", "FixedStepMethod", "AdaptiveMethod", "OdeSolverMethod",
 ]
 
 #: the plugin bases, imported on first use (``gear_harness.OdeSolverMethod``): importing the package stays light
@@ -144,3 +145,15 @@ def write_report(
 
     return write(name, db=db, problems=problems, methods=methods, title=title, replace=replace, error=error,
                  cost=cost, targets=targets, results_dir=results_dir)
+
+
+def reproduce_study(study: str = "wang-wen-2006", *, db: str | None = None, jobs: int = 1, force: bool = False,
+                    results_dir: str | os.PathLike = "results"):
+    """Run a study's stages (finished cells are kept unless ``force``) and write
+    ``<results_dir>/<study>/report.md``, as ``gear-harness reproduce STUDY`` does; returns its path.
+    ``ValueError`` for an unknown study (naming the known ones). See :mod:`gear_harness.reproduce`."""
+    from . import reproduce
+
+    chosen = reproduce.get_study(study)
+    reproduce.run_study(chosen, db=db, jobs=jobs, force=force)
+    return reproduce.write_study_report(chosen, db=db, results_dir=results_dir)

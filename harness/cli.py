@@ -36,8 +36,8 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 #: the paper's comparison (Wang & Wen 2006, Table 1): the pendulum, every built-in method, tolerances and steps
-REPRODUCE_RTOLS = (1e-4, 1e-6, 1e-8, 1e-10)
-REPRODUCE_STEPS = (1e-2, 1e-3, 1e-4)
+#: the study `reproduce` runs when none is named
+DEFAULT_STUDY = "wang-wen-2006"
 #: the steps of fixed-step methods when ``--h`` is not given
 DEFAULT_STEPS = (1e-2, 1e-3)
 #: the most cells run at once, per CPU: more only makes them compete for the CPUs (and memory)
@@ -413,16 +413,6 @@ def _all_methods() -> list[str]:
     return sorted(registry.methods())
 
 
-#: the distribution whose methods are the built-in ones
-BUILTIN_DISTRIBUTION = "gear-harness"
-
-
-def _builtin_methods() -> list[str]:
-    """The methods gear-harness itself registers (installed plugins and run-time registrations left out)."""
-    return [name for name in _all_methods()
-            if (registry.distribution("method", name) or "").split(" ")[0] == BUILTIN_DISTRIBUTION]
-
-
 def _cmd_run(args: argparse.Namespace) -> int:
     problems = args.problem or ["pendulum"]
     methods = args.method or _all_methods()
@@ -482,27 +472,38 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    """The paper's comparison in one command: run the pendulum with every built-in method, then the report
-    (of those methods only: an installed plugin neither runs here nor enters results/pendulum). The report
-    options are checked before the run (``--error`` against the pendulum's error columns)."""
-    from . import report
+    """A study in one command (default: the paper's, wang-wen-2006): run its stages with the built-in methods
+    (an installed plugin neither runs here nor enters the report), then write results/<study>/report.md.
+    Finished cells are kept, so a second run only writes the report again (``--force`` reruns them)."""
+    from . import reproduce
 
     try:
-        report.check_options(args.error, args.cost, args.targets)
+        study = reproduce.get_study(args.study)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    qoi = [f"{q.name}{suffix}" for q in registry.get_problem("pendulum").qoi for suffix in ("_abs_err", "_pct_err")]
-    if args.error is not None and args.error not in ("err_final", "err_traj", *qoi):
-        raise BadInput(f"error={args.error!r} is not an error column of the pendulum; allowed: "
-                       f"{', '.join(('err_final', 'err_traj', *qoi))}")
-    methods = _builtin_methods()
-    code = _run(args, ["pendulum"], methods, REPRODUCE_RTOLS, REPRODUCE_STEPS)
-    if code:
-        return code
-    args.name, args.problem, args.method = "pendulum", ["pendulum"], methods
-    args.title = "Wang & Wen (2006), Table 1 revisited: the nonlinear pendulum"
-    args.replace = True  # results/pendulum is this command's own report: it is regenerated, whatever made it
-    return _cmd_report(args)
+    _check_jobs(args.jobs)
+    _check_db(args.db)
+    memory_limit = _memory_limit(args.memory_limit)
+    tty = sys.stderr.isatty()
+
+    def announce(stage, cells: int) -> None:
+        print(f"{PROG}: {study.name}: stage {stage.name}: {cells} cell{'s' if cells != 1 else ''}", file=sys.stderr,
+              flush=True)
+
+    started = time.monotonic()
+    frames = reproduce.run_study(study, db=args.db, jobs=args.jobs, force=args.force, memory_limit=memory_limit,
+                                 progress=tty, on_stage=announce, on_progress=None if tty else _progress_lines())
+    for name, frame in frames.items():
+        print(f"{name}: {_summary(frame, args.db)}")
+    ran = [frame for frame in frames.values() if not frame.empty]
+    if ran and all(_all_unavailable(frame) for frame in ran):
+        return _error("no cell could run: every method is unavailable here", EXIT_FAILED)
+    try:
+        path = reproduce.write_study_report(study, db=args.db)
+    except ValueError as exc:
+        return _error(str(exc), EXIT_FAILED)
+    print(f"wrote {path} ({time.monotonic() - started:.0f} s in all)")
+    return 0
 
 
 def _common_run_options(p: argparse.ArgumentParser) -> None:
@@ -597,9 +598,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--db", default=None, help="results database, read only (default results/harness.sqlite)")
     p.set_defaults(func=_cmd_export)
 
-    p = sub.add_parser("reproduce", help="the paper's pendulum comparison, run and reported (results/pendulum)")
-    _common_run_options(p)
-    _report_options(p)
+    p = sub.add_parser("reproduce", help="a paper's study, run and reported: results/<study>/report.md",
+                       description="Run a study's stages (its problems, methods, tolerances and steps are fixed) "
+                                   "with the built-in methods, then write results/<study>/report.md. Finished cells "
+                                   "are kept: a second run only writes the report again.")
+    p.add_argument("study", nargs="?", default=DEFAULT_STUDY,
+                   help=f"the study (default {DEFAULT_STUDY}: Wang & Wen 2006, Table 1, Figure 3 and its claims)")
+    p.add_argument("--memory-limit", type=_number("memory-limit", _any_float), default=None, metavar="GIB",
+                   help="GiB of address space each cell may take, ≥ 1; 0: no limit (default: 75%% of the machine's "
+                        "memory shared by the jobs)")
+    p.add_argument("--jobs", type=_number("jobs", parse_int), default=1,
+                   help=f"cells run at once, 1 to {JOBS_PER_CPU} × the CPUs (default 1, best for timing)")
+    p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
+    p.add_argument("--force", action="store_true",
+                   help="rerun cells that are already in the database (default: finished cells are kept)")
     p.set_defaults(func=_cmd_reproduce)
 
     for command in sub.choices.values():  # `gear-harness run --debug …` as well as `gear-harness --debug run …`

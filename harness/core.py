@@ -20,7 +20,7 @@ import cmath
 import enum
 import math
 import numbers
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
@@ -178,6 +178,17 @@ class Problem:
     7. ``second_order`` gives the second-order form for methods that need one.
     8. ``switches`` are the surfaces g(t, y) = 0 where ``rhs`` is not smooth (a kink or a jump); a
        computed reference restarts its integration at each crossing (see :mod:`gear_harness.references`).
+    9. ``symbolic``, when given, is the right-hand side once more, written for any library of symbolic or
+       numeric operations: ``symbolic(ops, t, y)`` returns a sequence of ``n`` items, the components of
+       ``rhs(t, y)``, built from ``t``, the items of ``y`` (a sequence of ``n``), numbers, the operators
+       ``+ - * /``, ``**`` with a number as exponent, and ``ops.sin``, ``ops.cos``, ``ops.exp``, and nothing
+       else (no comparisons, no branches on values, no NumPy or ``math`` calls of its own). With the
+       ``numpy`` module as ``ops`` and floats as ``t`` and ``y`` it computes ``rhs(t, y)`` (to rounding);
+       with a symbolic library as ``ops`` (heyoka, for instance) and its variables as ``t`` and ``y`` it
+       builds the expressions a method such as ``heyoka`` compiles. It is a pure function of its arguments
+       (its constants are fixed when the problem is built), so a method may cache what it builds from it.
+       ``None``: the problem gives none (for instance where ``rhs`` is not smooth). It is not part of the
+       fingerprint: a change to it must come with the same change to ``rhs``.
     """
 
     name: str
@@ -197,6 +208,7 @@ class Problem:
     params: Mapping[str, Any] = field(default_factory=dict)
     component_names: tuple[str, ...] | None = None
     switches: tuple[Event, ...] = ()
+    symbolic: Callable[[Any, Any, Sequence[Any]], Sequence[Any]] | None = None
 
     def __post_init__(self) -> None:
         y0 = np.array(self.y0, dtype=float)
@@ -394,6 +406,9 @@ class Capabilities:
     ``sparse_jacobian``: can work with a ``scipy.sparse`` Jacobian.
     ``needs_second_order``: works only on problems that give a :class:`SecondOrderForm`.
     ``events``: locates the zeros of :class:`Event` functions itself.
+    ``compiled_rhs``: evaluates the problem through a form it compiles itself (``Problem.symbolic``), not
+    through ``rhs``: the calls of ``rhs`` the harness counts are not its work, so its rows store no nfev.
+    (Left out of the repr, and so of the fingerprint of every method that does not set it.)
     """
 
     adaptive: bool = False
@@ -405,6 +420,7 @@ class Capabilities:
     sparse_jacobian: bool = False
     needs_second_order: bool = False
     events: bool = False
+    compiled_rhs: bool = field(default=False, repr=False)
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -486,6 +502,11 @@ class Solution:
     grid was asked for; on failure, the rows past ``t_final`` may be NaN.
     ``t_events``/``y_events``: one array per requested event, the zeros found in order.
     ``dense``: optional callable ``dense(t) -> y`` valid on ``[t0, t_final]``.
+    ``setup_seconds``: seconds the set-up of the solver used in this solve took (compiling it, for
+    instance), which are not integration; ``None`` when the method has no such phase. A method that caches
+    its set-up pays it in the solve that builds it and reports the same figure from the solves that reuse
+    it, so the value does not depend on what ran before; the runner stores it as ``setup_s``, and its timed
+    runs, which come after the accuracy run, reuse the set-up, so their wall times exclude it.
     """
 
     status: Status
@@ -497,6 +518,7 @@ class Solution:
     y_events: tuple[np.ndarray, ...] = ()
     counters: Counters = Counters()
     dense: Callable[[float], np.ndarray] | None = None
+    setup_seconds: float | None = None
 
     @classmethod
     def failure(cls, status: Status, message: str, counters: Counters = Counters(), **kw: Any) -> Solution:

@@ -307,7 +307,9 @@ def _guarded_solve(method: Method, problem: Problem, counter: CallCounter, reque
         return _timed_out(limit)
     except Exception as exc:  # noqa: BLE001 - a failing method is a row, never a crash
         cause = counter.error or exc
-        if isinstance(cause, CellTimeout):
+        # the alarm may ring inside a C extension's callback, which turns it into another exception (Cython:
+        # "SystemError: … returned a result with an exception set"): the cell timed out all the same
+        if isinstance(cause, CellTimeout) or _ALARM.fired:
             return _timed_out(limit)
         where = traceback.extract_tb(cause.__traceback__)[-1] if cause.__traceback__ else None
         at = f" (at {os.path.basename(where.filename)}:{where.lineno})" if where else ""
@@ -561,7 +563,9 @@ def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailur
         texts = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
         row["warnings"] = _short("; ".join(texts[:MAX_WARNINGS]) + (f" (+{len(texts) - MAX_WARNINGS} more)"
                                                                       if len(texts) > MAX_WARNINGS else ""))
-    row.update(_counters(solution, counter))
+    row.update(_counters(solution, counter, method))
+    if solution.setup_seconds is not None:  # the method's set-up (compiling, say), not part of wall_median
+        row["setup_s"] = _number(solution.setup_seconds)
     row.update(status=str(solution.status), message=_short(solution.message), t_final=_number(solution.t_final))
     try:  # a failure from here on is the harness's or the reference's, not the method's: keep the row
         if isinstance(reference, ReferenceFailure):
@@ -596,10 +600,12 @@ def _accuracy(problem: Problem, reference: Reference | None, method: Method, sol
     return out
 
 
-def _counters(solution: Solution, counter: CallCounter) -> dict[str, Any]:
-    """Our counters: nfev from the harness's wrapper; njev from it when the analytic Jacobian was used."""
+def _counters(solution: Solution, counter: CallCounter, method: Method | None = None) -> dict[str, Any]:
+    """Our counters: nfev from the harness's wrapper (none for a method that evaluates the problem through
+    its own compiled form: the ``compiled_rhs`` trait); njev from it when the analytic Jacobian was used."""
     c = solution.counters.as_dict()
-    c["nfev"] = counter.nfev
+    compiled = bool(getattr(getattr(method, "capabilities", None), "compiled_rhs", False))
+    c["nfev"] = None if compiled else counter.nfev
     if counter.njev > 0:
         c["njev"] = counter.njev
     return c

@@ -48,7 +48,7 @@ from scipy.sparse.linalg import expm_multiply
 
 from gear_harness.core import Capabilities, Problem
 from gear_harness.methods.fixed_step import FixedStepMethod, StepHistory
-from gear_harness.methods.gear import fd_jacobian_dense
+from gear_harness.methods.nordsieck import fd_jacobian_dense
 
 EPS = np.finfo(float).eps
 

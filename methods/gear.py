@@ -101,6 +101,7 @@ from .nordsieck import (
     correct,
     error_weights,
     evaluate,
+    fd_jacobian_dense,
     predict,
     rescale,
     step_ratio,
@@ -237,17 +238,6 @@ def fd_increments(y: np.ndarray, f: np.ndarray, ewt: np.ndarray, h: float) -> np
     fnorm = wrms_norm(f, ewt)
     min_inc = MIN_INC_MULT * abs(h) * EPS * y.size * fnorm if fnorm > 0 else 1.0
     return np.maximum(math.sqrt(EPS) * np.abs(y), min_inc / ewt)
-
-
-def fd_jacobian_dense(fun, t: float, y: np.ndarray, f: np.ndarray, inc: np.ndarray) -> np.ndarray:
-    """Forward differences, one call of ``fun`` per column."""
-    J = np.empty((y.size, y.size), dtype=np.result_type(y, f))
-    yp = y.copy()
-    for j in range(y.size):
-        yp[j] = y[j] + inc[j]
-        J[:, j] = (fun(t, yp) - f) / (yp[j] - y[j])
-        yp[j] = y[j]
-    return J
 
 
 def fd_jacobian_sparse(

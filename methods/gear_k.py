@@ -294,3 +294,6 @@ class GearK(FixedStepMethod):
 
 
 gear_k = GearK(DEFAULT_K, name="gear-k")
+#: the other members of the family, registered as ``gear-k1`` … ``gear-k6`` (``gear-k`` is k = 4), so that the
+#: reproduction can show every k the paper's eq. 18 allows beside the one Table 1 uses
+gear_k1, gear_k2, gear_k3, gear_k5, gear_k6 = (GearK(k) for k in (1, 2, 3, 5, 6))

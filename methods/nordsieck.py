@@ -293,3 +293,15 @@ def step_ratio(error_norm: float, order: int, bias: float, addon: float) -> floa
     of the tolerance: ``1 / ((bias · error_norm)^(1/order) + addon)`` (CVODE's eta rule; the addon
     keeps it finite when the error is zero)."""
     return 1.0 / ((bias * error_norm) ** (1.0 / order) + addon)
+
+
+def fd_jacobian_dense(fun, t: float, y: np.ndarray, f: np.ndarray, inc: np.ndarray) -> np.ndarray:
+    """Forward differences, one call of ``fun`` per column (the dense finite-difference Jacobian of the Gear
+    family and of the exponential methods)."""
+    J = np.empty((y.size, y.size), dtype=np.result_type(y, f))
+    yp = y.copy()
+    for j in range(y.size):
+        yp[j] = y[j] + inc[j]
+        J[:, j] = (fun(t, yp) - f) / (yp[j] - y[j])
+        yp[j] = y[j]
+    return J

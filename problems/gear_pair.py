@@ -463,6 +463,15 @@ def build(
     def accel(t, x, v):
         return np.array([acceleration(t, x[0], v[0])])
 
+    def symbolic(ops, t, y):
+        # the rhs of the poly7 model term by term (the exact dead zone has none: its kinks need events)
+        x, v = y[0], y[1]
+        s = x * x
+        backlash = x * (fit.a1 + s * (fit.a3 + s * (fit.a5 + s * fit.a7)))
+        stiffness = 1.0 + sum(b_j * ops.cos(w_j * t + p_j) for w_j, b_j, p_j in stiffness_terms)
+        load = Fm + FaT * ops.cos(OmegaT * t + phiT) + te_force * ops.cos(Omega * t + phih)
+        return [v, load - two_zeta * v - stiffness * backlash]
+
     period = 2.0 * math.pi / Omega
     settle_time = settle_periods * period
     if fit is None:
@@ -522,6 +531,7 @@ def build(
         params=params,
         component_names=("x", "x_dot"),
         switches=switching_events() if fit is None and locate_switches else (),
+        symbolic=symbolic if fit is not None else None,
         poly7=fit,
         stiffness_B=B,
         stiffness_phi=phi,

@@ -217,6 +217,11 @@ def build_dahlquist(lam, t_end: float) -> Problem:
         return matrix.copy()
 
     real_rates = np.array([matrix[j, j] for j in real_index])
+    # each row of the block-diagonal matrix as (column, entry) pairs of its nonzero entries
+    rows = [[(int(j), float(matrix[i, j])) for j in np.flatnonzero(matrix[i])] for i in range(size)]
+
+    def symbolic(ops, t, y):
+        return [sum(entry * y[j] for j, entry in row) for row in rows]
 
     def exact(t):
         t = np.asarray(t, dtype=float)
@@ -247,6 +252,7 @@ def build_dahlquist(lam, t_end: float) -> Problem:
         atol_for=lambda rtol: rtol,  # the components start at magnitude 1
         params={"lam": text, "t_end": t_end},
         component_names=tuple(names),
+        symbolic=symbolic,
     )
 
 

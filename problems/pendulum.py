@@ -67,6 +67,9 @@ def build(g: float, length: float, rate: float, t_end: float) -> Problem:
     def accel(t, x, v):
         return -w0_sq * np.sin(x)
 
+    def symbolic(ops, t, y):
+        return [y[1], -w0_sq * ops.sin(y[0])]
+
     def exact(t):
         sn, cn, _dn, _ph = ellipj(w0 * np.asarray(t, dtype=float), m)
         return np.column_stack([2.0 * np.arcsin(k * sn), 2.0 * k * w0 * cn])
@@ -105,6 +108,7 @@ def build(g: float, length: float, rate: float, t_end: float) -> Problem:
         atol_for=lambda rtol: 1e-2 * rtol,
         params={"g": g, "length": length, "rate": rate, "t_end": t_end},
         component_names=("theta", "theta_dot"),
+        symbolic=symbolic,
     )
 
 

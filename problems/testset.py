@@ -52,6 +52,7 @@ def _testset_problem(
     description: str,
     original: str,
     published_error: float = 0.0,
+    symbolic=None,
 ) -> Problem:
     """A test-set problem on ``[0, t_end]`` whose ``solut`` gives ``y_end``; ``fortran`` names the file."""
     floor = np.array(atol_floor, dtype=float) if np.ndim(atol_floor) else float(atol_floor)
@@ -71,6 +72,7 @@ def _testset_problem(
         description=description,
         citation=f"{original}; definition, Jacobian and reference values: {TESTSET_CITATION}, problem file {fortran}",
         atol_for=lambda rtol: rtol * floor,
+        symbolic=symbolic,
     )
 
 
@@ -101,6 +103,15 @@ def _rober_rhs(t, y):
     )
 
 
+def _rober_symbolic(ops, t, y):
+    y1, y2, y3 = y
+    return [
+        -ROBER_K1 * y1 + ROBER_K3 * y2 * y3,
+        ROBER_K1 * y1 - ROBER_K3 * y2 * y3 - ROBER_K2 * y2**2,
+        ROBER_K2 * y2**2,
+    ]
+
+
 def _rober_jac(t, y):
     _y1, y2, y3 = y
     return np.array(
@@ -117,6 +128,7 @@ rober = _testset_problem(
     fortran="rober.f (rober.F,v 1.2 2006/10/02)",
     rhs=_rober_rhs,
     jac=_rober_jac,
+    symbolic=_rober_symbolic,
     y0=[1.0, 0.0, 0.0],
     t_end=1.0e11,
     y_end=(0.2083340149701255e-07, 0.8333360770334713e-13, 0.9999999791665050e00),
@@ -219,6 +231,11 @@ def _vdpol_rhs(t, y):
     return np.array([y2, ((1.0 - y1**2) * y2 - y1) / VDPOL_EPS])
 
 
+def _vdpol_symbolic(ops, t, y):
+    y1, y2 = y
+    return [y2, ((1.0 - y1**2) * y2 - y1) / VDPOL_EPS]
+
+
 def _vdpol_jac(t, y):
     y1, y2 = y
     return np.array([[0.0, 1.0], [(-2.0 * y1 * y2 - 1.0) / VDPOL_EPS, (1.0 - y1**2) / VDPOL_EPS]])
@@ -244,6 +261,7 @@ vdpol = _testset_problem(
     fortran="vdpol.f (vdpol.F,v 1.2 2006/10/02)",
     rhs=_vdpol_rhs,
     jac=_vdpol_jac,
+    symbolic=_vdpol_symbolic,
     y0=[2.0, 0.0],
     t_end=2.0,
     y_end=(0.1706167732170483e01, -0.8928097010247975e00),

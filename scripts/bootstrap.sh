@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Builds .venv for gear-harness on a Debian/Ubuntu machine: SUNDIALS from Debian when we are root,
-# then the project (editable, with its dev tools) and the CVODE binding, scikits.odes 2.7.0, when SUNDIALS
-# is there. Without SUNDIALS (not root, apt step skipped) everything but the CVODE methods works; they are
-# listed as unavailable with the install hint. In CI (CI=true) a missing SUNDIALS is an error.
+# then the project (editable, with its dev tools, and the extra heyoka when a wheel of it installs) and the
+# CVODE binding, scikits.odes 2.7.0, when SUNDIALS is there. Without SUNDIALS (not root, apt step skipped)
+# everything but the CVODE methods works; they are listed as unavailable with the install hint. In CI
+# (CI=true) a missing SUNDIALS is an error.
 #
 # Why scikits.odes is built here from its sdist, patched: scikits.odes 2.7.0 declares
 # `ctypedef float sunrealtype` in scikits/odes/sundials/c_sundials.pxd, while Debian's SUNDIALS 6.4 is built
@@ -97,6 +98,14 @@ if [[ -e gear_harness.egg-info ]]; then
   rm -rf gear_harness.egg-info
 fi
 "$VENV/bin/python" -m pip install --quiet -e '.[dev]'
+# The heyoka method's library, the extra gear-harness[heyoka], from a wheel only: heyoka's newest releases are
+# sdists that would need LLVM to build. Without it the method is listed as unavailable (its tests fail in CI).
+if "$VENV/bin/python" -m pip install --quiet --only-binary heyoka -e '.[heyoka]'; then
+  echo "bootstrap: heyoka $(installed_version heyoka) installed (the heyoka method)"
+else
+  echo "bootstrap: heyoka could not be installed from a wheel, skipped (the heyoka method is listed as unavailable);"
+  echo "    to try again: $VENV/bin/python -m pip install --only-binary heyoka -e '.[heyoka]'"
+fi
 if [[ -z ${CVODE_BINDING:-} ]]; then
   major=$(sundials_major)
   CVODE_BINDING=$([[ -n $major && $major -ge 7 ]] && echo newer || echo patched)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates every committed report under results/ (`make reports`): the paper's pendulum comparison, the
+# Regenerates every committed report under results/ (`make reports`): the paper reproduced (`make reproduce`), the
 # stiff test set, the gear pair, the three benchmarks and the fault campaign. Cells are stored in results/harness.sqlite as
 # they finish, so an interrupted run resumes where it stopped (`make clean` empties the store first).
 # About 30 minutes on 2 cores; commit from a clean work tree, so that the reports' provenance names the commit.
@@ -11,10 +11,8 @@ RTOLS=1e-4,1e-6,1e-8,1e-10
 STIFF=(-p rober -p hires -p vdpol -p vdpolm -p orego -p e5 -p pollu)
 STIFF_METHODS=(-m scipy-radau -m scipy-bdf -m scipy-lsoda -m cvode-bdf -m gear)
 
-echo "reports: the paper's pendulum comparison (results/pendulum)"
-# `reproduce` always writes its own results/pendulum (the other reports below pass --replace: a report refuses
-# to replace one made by another query, or by one made before reports recorded their query in report.json)
-$GH reproduce
+echo "reports: the paper reproduced (results/wang-wen-2006)"
+$GH reproduce wang-wen-2006
 
 echo "reports: the stiff test set (results/stiff)"
 $GH run "${STIFF[@]}" "${STIFF_METHODS[@]}" --rtol "$RTOLS" --repeats 3

@@ -133,16 +133,25 @@ def test_a_reader_that_stops_early_is_not_an_error():
     assert "Error" not in stderr and "Traceback" not in stderr, stderr
 
 
-def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch):
-    """An installed or registered plugin method neither runs in `reproduce` nor enters results/pendulum."""
+def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch, tmp_path):
+    """An installed or registered plugin method neither runs in `reproduce` nor enters its report."""
+    import pandas as pd
+
     import gear_harness.cli as cli
+    import gear_harness.reproduce as reproduce
     from gear_harness.methods.fixed_step import Euler
     from gear_harness.registry import distribution, methods
     from gear_harness.testing import registered
 
-    seen = {}
-    monkeypatch.setattr(cli, "_run", lambda args, problems, names, *rest: seen.update(run=list(names)) or 0)
-    monkeypatch.setattr(cli, "_cmd_report", lambda args: seen.update(report=list(args.method)) or 0)
+    runs, reports = [], []
+
+    def run_matrix(matrix, **kw):
+        runs.append(list(matrix.methods))
+        return pd.DataFrame({"status": pd.Series([], dtype=str)})
+
+    monkeypatch.setattr("gear_harness.runner.run_matrix", run_matrix)
+    monkeypatch.setattr(reproduce, "write_study_report", lambda study, db=None: reports.append(study.name) or
+                        tmp_path / "report.md")
     plugin, installed = Euler(), Euler()
     plugin.name, installed.name = "my-plugin-euler", "installed-euler"
     builtins = sorted(n for n in methods() if (distribution("method", n) or "").startswith("gear-harness "))
@@ -152,7 +161,9 @@ def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch):
                         if name == "installed-euler" else real(kind, name))
     with registered(plugin), registered(installed):
         assert {"my-plugin-euler", "installed-euler"} <= set(methods())
-        assert cli.main(["reproduce"]) == 0
-    assert {"gear", "cvode-bdf", "rk4", "gear-k", "instantaneous-linear"} <= set(builtins)
-    assert seen["run"] == seen["report"] == builtins
-    assert not {"my-plugin-euler", "installed-euler"} & set(seen["run"])
+        assert cli.main(["reproduce", "--db", str(tmp_path / "r.sqlite")]) == 0
+    assert {"gear", "cvode-bdf", "rk4", "gear-k", "instantaneous-linear", "gear-k6"} <= set(builtins)
+    assert runs[0] == builtins  # the pendulum stage: every built-in method
+    assert all(set(r) <= set(builtins) for r in runs)
+    assert len(runs) == len(reproduce.get_study("wang-wen-2006").stages)
+    assert reports == ["wang-wen-2006"]

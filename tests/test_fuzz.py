@@ -24,7 +24,7 @@ import pandas as pd
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from gear_harness import cli, metrics, registry, report, runner
+from gear_harness import cli, metrics, registry, report, reproduce, runner
 from gear_harness.report import check_name
 from gear_harness.validate import MIN_RTOL
 
@@ -136,6 +136,22 @@ class Grammar:
                 argv.append(option)
         return argv
 
+    def reproduce_options(self) -> list[str]:
+        """Options of ``reproduce``: the run options a study does not fix."""
+        argv: list[str] = []
+        for _ in range(self.draw(st.integers(0, 3))):
+            option = self.pick(st.sampled_from(["--jobs", "--memory-limit", "--force", "--db"]),
+                               st.sampled_from(["--time-limit", "--rtol", "--bogus", "-x"]))
+            if option == "--force":
+                argv.append(option)
+            elif option == "--db":
+                argv += ["--db", self.pick(st.just("{tmp}/fuzz.sqlite"), st.sampled_from(["", "{tmp}", " "]))]
+            elif option in OPTION_VALUES:
+                argv.append(f"{option}={self.pick(OPTION_VALUES[option])}")
+            else:
+                argv.append(option)
+        return argv
+
     def command_line(self) -> list[str]:
         command = self.pick(st.sampled_from(["run"] * 6 + ["reproduce", "report", "report", "list"]),
                             st.one_of(st.sampled_from(["run", "report"]), bad_text))
@@ -153,7 +169,10 @@ class Grammar:
                 argv.append("--h=" + self.numbers(["1e-2", "1e-3", "0.1", "1e-5", "2"]))
             argv += self.run_options()
         elif command == "reproduce":
-            argv += self.run_options()
+            if self.draw(st.booleans()):
+                argv.append(self.pick(st.just("wang-wen-2006"), st.one_of(st.sampled_from(["wang-wen", "-"]),
+                                                                          bad_text)))
+            argv += self.reproduce_options()
         elif command == "report":
             if self.draw(st.booleans()):
                 argv.append("--name=" + self.pick(st.sampled_from(["latest", "fuzz-1", "a.b_c"]),
@@ -189,6 +208,10 @@ class Recorder:
         self.reports.append(name)
         return f"results/{name}/report.md"
 
+    def write_study_report(self, study, db=None, **kw):
+        self.reports.append(study.name)
+        return f"results/{study.name}/report.md"
+
 
 def _check_accepted_run(matrix, options, jobs, steps_given):
     assert isinstance(options, runner.RunOptions)  # built (and so validated) by the command line
@@ -217,6 +240,7 @@ def test_fuzzed_command_lines_exit_0_or_2_with_one_line(tmp_path_factory, argv):
     out, err = io.StringIO(), io.StringIO()
     with unittest.mock.patch.object(runner, "run_matrix", recorder.run_matrix), \
             unittest.mock.patch.object(report, "write_report", recorder.write_report), \
+            unittest.mock.patch.object(reproduce, "write_study_report", recorder.write_study_report), \
             contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = cli.main(argv)  # no exception escapes
     err = err.getvalue()

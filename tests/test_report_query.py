@@ -112,18 +112,3 @@ def test_a_report_json_listing_paths_outside_the_folder_removes_nothing_there(db
     (folder / "report.json").write_text(json.dumps(record))
     write_report("q", db=db, results_dir=tmp_path)
     assert outside.read_bytes() == b"keep"
-
-
-def test_reproduce_regenerates_its_own_report_made_before_reports_recorded_their_query(tmp_path, monkeypatch):
-    """`make reproduce` on a fresh clone: the committed results/pendulum/report.md has no report.json."""
-    import gear_harness.cli as cli
-
-    monkeypatch.chdir(tmp_path)
-    (tmp_path / "results" / "pendulum").mkdir(parents=True)
-    (tmp_path / "results" / "pendulum" / "report.md").write_text("# an older report\n")
-    monkeypatch.setattr(cli, "_run", lambda *args, **kwargs: 0)  # the run itself is tested elsewhere
-    seen = {}
-    monkeypatch.setattr("gear_harness.report.write_report", lambda name, **kw: seen.update(name=name, **kw) or
-                        tmp_path / "results" / name / "report.md")
-    assert cli.main(["reproduce"]) == 0
-    assert seen["name"] == "pendulum" and seen["replace"] is True

@@ -235,14 +235,6 @@ def test_the_api_refuses_a_column_the_rows_do_not_hold(stores, tmp_path):
         write_report("t", db=stores[0], methods=["rk4"], results_dir=tmp_path, cost=["nlu"])
 
 
-def test_reproduce_checks_the_report_options_before_running(monkeypatch, capsys):
-    import gear_harness.cli as cli
-
-    monkeypatch.setattr(cli, "_run", lambda *a, **k: pytest.fail("ran before checking --error"))
-    assert main(["reproduce", "--error", "scd_pct_err"]) == 2
-    assert "peak_angle_pct_err" in capsys.readouterr().err
-
-
 def test_the_package_write_report_passes_every_option_on(monkeypatch, tmp_path):
     import inspect
 

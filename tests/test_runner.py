@@ -284,3 +284,36 @@ def test_a_reference_solve_whose_alarm_a_solver_turned_into_its_own_error_is_a_t
             raise SystemError("returned a result with an exception set") from None
 
     assert runner._limited(0.05)(solve).status is Status.TIMEOUT
+
+
+class _AlarmInCallback(Method):
+    """Works outside the counted rhs (as a C extension computing a Jacobian would) and turns any exception
+    raised meanwhile into a SystemError, as Cython does when a signal handler raises inside its callback."""
+
+    name = "alarm-in-callback"
+    capabilities = Capabilities(adaptive=True)
+    description = "test double"
+    citation = "none"
+
+    def solve(self, problem, request):
+        problem.rhs(problem.t0, problem.y0)
+        try:
+            while True:
+                sum(range(1000))
+        except BaseException:
+            raise SystemError("<method-wrapper> returned a result with an exception set") from None
+
+
+def test_a_time_out_that_a_c_callback_turns_into_another_error_is_still_a_time_out():
+    """Found on the Brusselator with dense CVODE: the alarm rang inside the binding's Jacobian callback and
+    the row said "failed: SystemError" instead of "timeout"."""
+    from gear_harness.core import Request
+    from gear_harness.instrument import CallCounter, instrument
+    from gear_harness.registry import get_problem
+    from gear_harness.runner import _guarded_solve
+
+    counter = CallCounter()
+    problem = instrument(get_problem("pendulum"), counter)
+    solution = _guarded_solve(_AlarmInCallback(), problem, counter, Request(rtol=1e-6, atol=1e-8), limit=0.2)
+    assert solution.status is Status.TIMEOUT, solution.message
+    assert "time limit" in solution.message

@@ -1,0 +1,217 @@
+"""The study machinery (harness/reproduce.py) and the paper's verdict rules (harness/paper.py).
+
+The whole study takes minutes (`make reproduce`); here a small study of the same shape runs end to end on
+a short pendulum span, and each verdict rule is checked on rows made to hold, fail or half-hold it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import pandas as pd
+import pytest
+
+from gear_harness import paper, reproduce
+from gear_harness.cli import main
+from gear_harness.methods.fixed_step import Euler
+from gear_harness.testing import registered
+
+# ---------------------------------------------------------------------------------------------
+# the paper's own numbers
+# ---------------------------------------------------------------------------------------------
+
+
+def test_the_printed_gear_angle_implies_ten_times_the_printed_error():
+    """Table 1's GEAR row: its angle, the exact one cut to 10 decimals, is 1.03e-7 % off, not 1e-8 %."""
+    assert paper.angle_error_pct(0.0958681928) == pytest.approx(1.034e-7, rel=2e-3)
+    assert paper.PAPER_TABLE_1[-1][4] == 1e-8
+    # the first three rows agree with their printed angles
+    for _, _, _, angle, pct in paper.PAPER_TABLE_1[:3]:
+        assert paper.angle_error_pct(angle) == pytest.approx(pct, rel=0.05)
+
+
+def test_every_k_of_eq_18_is_registered_with_its_order():
+    from gear_harness.registry import get_method
+
+    for k, name in paper.GEAR_K.items():
+        method = get_method(name)
+        assert method.capabilities.order == k and method.k == k
+
+
+def test_every_stage_runs_only_built_in_methods():
+    plugin = Euler()
+    plugin.name = "my-plugin-euler"
+    with registered(plugin):
+        for stage in paper.STAGES:
+            names = stage.method_names()
+            assert "my-plugin-euler" not in names
+            assert names == sorted(names) or stage.methods is not None
+    pendulum = paper.WANG_WEN_2006.stage("pendulum").method_names()
+    assert {*paper.TABLE_1_METHODS.values(), *paper.GEAR_K.values(), "gear", "cvode-bdf"} <= set(pendulum)
+    gear_pair = paper.WANG_WEN_2006.stage("gear-pair").method_names()
+    assert "gear-k" in gear_pair and "gear-k2" not in gear_pair
+
+
+def test_unknown_study_is_bad_input(capsys):
+    assert main(["reproduce", "wang-wen-2007"]) == 2
+    err = capsys.readouterr().err
+    assert "wang-wen-2007" in err and "wang-wen-2006" in err
+
+
+# ---------------------------------------------------------------------------------------------
+# a small study, end to end
+# ---------------------------------------------------------------------------------------------
+
+SHORT = "pendulum:t_end=2.0"
+
+
+def _small_study():
+    stages = (
+        reproduce.Stage("pendulum", (SHORT,), rtols=(1e-5, 1e-8), steps=(0.01, 0.005),
+                        methods=("gear-k", "gear-k1", "gear-k2", "rk4", "instantaneous-linear", "state-space",
+                                 "taylor", "euler", "gear", "scipy-rk45"),
+                        why="a short pendulum", repeats=1, time_budget=0.05),
+        reproduce.Stage("rober", ("rober",), rtols=(1e-4,), steps=(1e9,), methods=("gear", "euler", "scipy-radau"),
+                        why="stiff", repeats=1, time_budget=0.05, max_steps=2000, time_limit=5.0),
+    )
+    return dataclasses.replace(paper.WANG_WEN_2006, name="small-study", stages=stages)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """The small study run once through the command line into a fresh store and results folder."""
+    import gear_harness.reproduce as module
+
+    tmp = tmp_path_factory.mktemp("study")
+    study = _small_study()
+    db = tmp / "study.sqlite"
+    mp = pytest.MonkeyPatch()
+    mp.chdir(tmp)
+    mp.setattr(module, "studies", lambda: {study.name: study})
+    mp.setattr(paper, "_figure3_part", lambda staged: paper._Part(["## Figure 3", ""]))
+    mp.setattr(paper, "_trace_part", lambda staged: paper._Part(["## traces", ""]))
+    try:
+        assert main(["reproduce", study.name, "--db", str(db)]) == 0
+        text = (tmp / "results" / study.name / "report.md").read_text()
+        record = json.loads((tmp / "results" / study.name / "report.json").read_text())
+        again = main(["reproduce", study.name, "--db", str(db)])
+        yield {"tmp": tmp, "db": db, "text": text, "record": record, "again": again, "study": study}
+    finally:
+        mp.undo()
+
+
+def test_the_report_has_table_1_every_k_and_the_verdicts(small):
+    text = small["text"]
+    for paper_name in paper.TABLE_1_METHODS:
+        assert f"| {paper_name} |" in text
+    assert "### Every k of eq. 18" in text and "| 1 | `gear-k1` |" in text
+    assert "## Verdict on each claim" in text
+    assert "0.0958681928" in text and "1.03e-07" in text
+    claims = [v["claim"] for v in small["record"]["verdicts"]]
+    assert any("more precise" in c for c in claims) and any("stiff" in c for c in claims)
+    for v in small["record"]["verdicts"]:
+        assert v["verdict"] in (paper.HOLDS, paper.FAILS, paper.PARTLY, paper.UNTESTABLE)
+    assert "wp-pendulum-peak.png" in small["record"]["files"]
+    assert (small["tmp"] / "results" / "small-study" / "wp-pendulum-peak.png").stat().st_size > 1000
+
+
+def test_failed_stiff_rows_are_shown_with_their_status(small):
+    """euler on rober at h = 1e9 cannot solve it: its row is in the report with its status, not dropped."""
+    text = small["text"]
+    stiff = text[text.index("## Stiff problems"):]
+    assert "`euler`" in stiff
+    line = next(line for line in stiff.splitlines() if line.startswith("| `euler` |"))
+    assert "| ok |" not in line
+
+
+def test_a_second_reproduce_runs_nothing_and_writes_the_same_verdicts(small, capsys):
+    assert small["again"] == 0
+    record = json.loads((small["tmp"] / "results" / "small-study" / "report.json").read_text())
+    assert record["verdicts"] == small["record"]["verdicts"]
+
+
+def test_the_report_needs_the_rows(tmp_path):
+    from gear_harness.store import Store, StoreError
+
+    study = _small_study()
+    with pytest.raises(StoreError, match="no results database"):
+        reproduce.write_study_report(study, db=tmp_path / "missing.sqlite", results_dir=tmp_path)
+    with Store(tmp_path / "empty.sqlite"):
+        pass
+    with pytest.raises(ValueError, match="no current rows"):
+        reproduce.write_study_report(study, db=tmp_path / "empty.sqlite", results_dir=tmp_path)
+
+
+# ---------------------------------------------------------------------------------------------
+# the verdict rules, on rows made for them
+# ---------------------------------------------------------------------------------------------
+
+
+def _rows(*rows):
+    base = {"status": "ok", "problem": "pendulum", "params": "{}", "rtol": math.nan, "h": math.nan}
+    frame = pd.DataFrame([{**base, **r} for r in rows])
+    frame["setting"] = [f"h={h:g}" if math.isfinite(h) else f"rtol={r:g}" for h, r in zip(frame["h"], frame["rtol"])]
+    return frame
+
+
+def _table(errors: dict[str, float], walls: dict[str, float] | None = None):
+    walls = walls or {}
+    return _rows(*({"method": m, "h": 0.001, "peak_angle_pct_err": e, "wall_median": walls.get(m, 1.0)}
+                   for m, e in errors.items()))
+
+
+def test_precision_holds_only_when_gear_k_beats_every_fixed_step_method():
+    four = {"gear-k": 1e-9, "taylor": 1e-7, "state-space": 1e-7, "instantaneous-linear": 1e-6}
+    assert paper.verdict_precision(_table({**four, "rk4": 1e-8})).verdict == paper.HOLDS
+    assert paper.verdict_precision(_table({**four, "rk4": 1e-10})).verdict == paper.PARTLY
+    worse = {**four, "taylor": 1e-12}
+    verdict = paper.verdict_precision(_table(worse))
+    assert verdict.verdict == paper.FAILS and "`taylor`" in verdict.evidence
+
+
+def test_efficiency_needs_the_fastest_paper_row_and_the_cheapest_precision():
+    errors = {"gear-k": 1e-9, "taylor": 1e-7, "state-space": 1e-7, "instantaneous-linear": 1e-6}
+    fast = _table(errors, {"gear-k": 0.1, "taylor": 1.0, "state-space": 0.5, "instantaneous-linear": 2.0})
+    slow = _table(errors, {"gear-k": 3.0, "taylor": 1.0, "state-space": 0.5, "instantaneous-linear": 2.0})
+    gear_wins = pd.DataFrame({"target": [1e-4], "rank": [1], "method": ["gear"]})
+    rk4_wins = pd.DataFrame({"target": [1e-4], "rank": [1], "method": ["rk4"]})
+    assert paper.verdict_efficiency(fast, gear_wins).verdict == paper.HOLDS
+    assert paper.verdict_efficiency(fast, rk4_wins).verdict == paper.PARTLY
+    assert paper.verdict_efficiency(slow, rk4_wins).verdict == paper.FAILS
+
+
+def test_stiff_claim_fails_when_an_other_method_solves_it_cheaply():
+    def stiff(rk4_status, rk4_nfev):
+        return _rows({"method": "gear", "rtol": 1e-4, "err_final": 1e-5, "nfev": 1000, "problem": "rober"},
+                     {"method": "rk4", "h": 1e7, "err_final": 1e-3, "nfev": rk4_nfev, "status": rk4_status,
+                      "problem": "rober"})
+    assert paper.verdict_stiff({"rober": stiff("diverged", 10)}).verdict == paper.HOLDS
+    assert paper.verdict_stiff({"rober": stiff("ok", 1e6)}).verdict == paper.HOLDS  # hopelessly expensive
+    assert paper.verdict_stiff({"rober": stiff("ok", 2000)}).verdict == paper.PARTLY
+    no_gear = _rows({"method": "gear", "rtol": 1e-4, "err_final": 1.0, "nfev": 10, "problem": "rober"})
+    assert paper.verdict_stiff({"rober": no_gear}).verdict == paper.FAILS
+
+
+def test_order_holds_within_the_slack_of_k():
+    assert paper.verdict_order({1: 1.02, 2: 2.1, 4: 3.85}).verdict == paper.HOLDS
+    half = paper.verdict_order({1: 1.02, 2: 2.6})
+    assert half.verdict == paper.PARTLY and "k = 2" in half.evidence
+    assert paper.verdict_order({}).verdict == paper.UNTESTABLE
+
+
+def test_poly7_verdict_follows_the_distance():
+    assert paper.verdict_poly7(0.01, "x").verdict == paper.HOLDS
+    assert paper.verdict_poly7(0.1, "x").verdict == paper.PARTLY
+    assert paper.verdict_poly7(0.5, "x").verdict == paper.FAILS
+    assert paper.verdict_poly7(None, "").verdict == paper.UNTESTABLE
+
+
+def test_comparable_row_is_the_loosest_tolerance_that_reaches_the_target():
+    rows = _rows(*({"method": "cvode-bdf", "rtol": r, "peak_angle_pct_err": e}
+                   for r, e in ((1e-4, 1e-3), (1e-8, 5e-9), (1e-10, 1e-10))))
+    row, reached = paper.comparable_row(rows)
+    assert reached and row["rtol"] == 1e-8
+    row, reached = paper.comparable_row(rows, target=1e-12)
+    assert not reached and row["rtol"] == 1e-10
