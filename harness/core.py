@@ -408,7 +408,8 @@ class Capabilities:
     ``events``: locates the zeros of :class:`Event` functions itself.
     ``compiled_rhs``: evaluates the problem through a form it compiles itself (``Problem.symbolic``), not
     through ``rhs``: the calls of ``rhs`` the harness counts are not its work, so its rows store no nfev.
-    (Left out of the repr, and so of the fingerprint of every method that does not set it.)
+    (Left out of the repr, and so of every method's fingerprint, so that adding the trait left stored rows
+    current; a method that sets it has it in its own source, which its fingerprint hashes.)
     """
 
     adaptive: bool = False
@@ -537,7 +538,9 @@ class Method(abc.ABC):
        catches anything that escapes anyway, but a method that reports its own failures gives better
        messages and keeps its counters.)
     3. It calls only ``problem.rhs``/``problem.jac``/``problem.second_order.accel`` to evaluate the
-       problem (the harness wraps those to count ``nfev``/``njev``), and keeps no state between calls.
+       problem (the harness wraps those to count ``nfev``/``njev``), or, with the ``compiled_rhs`` trait,
+       its own compilation of ``problem.symbolic``; it keeps no state between calls that changes a result
+       (a cache of what it compiled, reset before each solve, is allowed).
     4. With ``request.t_eval`` it fills ``y_eval``; with ``request.events`` (only sent to methods with
        the ``events`` trait) it fills ``t_events``/``y_events``.
     5. It reports the counters its backend knows; those it does not know stay ``None``.

@@ -1,9 +1,10 @@
 """The peak memory of one solve, measured in a fresh interpreter.
 
 :func:`peak_memory` starts ``python -m gear_harness.memory`` with a cell (problem spec, method, rtol or h):
-the child builds the problem, reads its resident-memory high-water mark (Linux's ``VmHWM``: the
-*baseline*, the interpreter with NumPy, SciPy, the registry and the problem), solves once without an
-output grid, as the timing runs do, and reads the mark again (the *peak*). ``added_mb`` = peak − baseline
+the child builds the problem, solves it over a sliver of its span (to load what the method imports on
+first use), reads its resident-memory high-water mark (Linux's ``VmHWM``: the *baseline*, the interpreter
+with NumPy, SciPy, the registry, the problem and the method's libraries), solves once without an output
+grid, as the timing runs do, and reads the mark again (the *peak*). ``added_mb`` = peak − baseline
 is what the solve itself needed at its worst (Jacobian, factorizations, the method's history).
 
 ``VmHWM`` and not ``ru_maxrss``: Linux carries ``ru_maxrss`` over from the parent through fork and exec,
@@ -13,6 +14,7 @@ reading is ``ru_maxrss`` and the report says so through ``source``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import resource
 import subprocess
@@ -21,7 +23,9 @@ import time
 from typing import Any
 
 #: seconds a measurement may take before it is given up
-DEFAULT_TIMEOUT = 300.0
+DEFAULT_TIMEOUT = 120.0
+#: the share of the span the warm-up solve covers
+WARM_UP_SHARE = 1e-6
 
 
 def high_water_mb() -> tuple[float, str]:
@@ -45,6 +49,15 @@ def _measure(cell: dict[str, Any]) -> dict[str, Any]:
     method = get_method(cell["method"])
     rtol, h = cell.get("rtol"), cell.get("h")
     request = Request(rtol=rtol, atol=problem.atol_for(rtol) if rtol is not None else None, h=h)
+    # a warm-up over a sliver of the span loads what the method imports on first use (a sparse LU, a C
+    # library), so that the baseline holds it and "added" is the solve's own memory
+    t0, t1 = problem.t_span
+    sliver = dataclasses.replace(problem, t_span=(t0, t0 + WARM_UP_SHARE * (t1 - t0)))
+    if h is not None:
+        request_warm = dataclasses.replace(request, h=min(h, WARM_UP_SHARE * (t1 - t0)))
+    else:
+        request_warm = request
+    method.solve(sliver, request_warm)
     baseline, source = high_water_mb()
     started = time.perf_counter()
     solution = method.solve(problem, request)
@@ -68,7 +81,13 @@ def peak_memory(problem: str, method: str, *, rtol: float | None = None, h: floa
     if done.returncode != 0:
         lines = done.stderr.strip().splitlines()
         return {"error": lines[-1] if lines else f"exit code {done.returncode}"}
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    lines = done.stdout.strip().splitlines()
+    if not lines:
+        return {"error": "the measuring process printed nothing"}
+    try:
+        return json.loads(lines[-1])
+    except ValueError:
+        return {"error": f"unreadable reading: {lines[-1][:200]}"}
 
 
 if __name__ == "__main__":  # pragma: no cover - the child of peak_memory

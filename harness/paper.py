@@ -201,6 +201,11 @@ def table_1(pendulum: pd.DataFrame, unit: tuple[str, float]) -> list[str]:
     return lines
 
 
+#: errors (relative) below which a fixed-step error is left out of the order fit: the Newton corrector of eq. 18
+#: stops at 1e-12 relative corrections, and round-off sits not far below, so the slope flattens there
+ORDER_FLOOR = 1e-10
+
+
 def gear_k_table(pendulum: pd.DataFrame, unit: tuple[str, float]) -> tuple[list[str], dict[int, float]]:
     """Every k of eq. 18 at Table 1's step, with its observed global order over the stage's steps (on
     err_traj and on the peak angle); returns the lines and the observed orders (err_traj) by k."""
@@ -214,7 +219,8 @@ def gear_k_table(pendulum: pd.DataFrame, unit: tuple[str, float]) -> tuple[list[
         if rows.empty:
             continue
         row = _row_of(rows, method, h=TABLE_STEP)
-        traj, peak = observed_order(rows, "err_traj"), observed_order(rows, "peak_angle_pct_err")
+        traj = observed_order(rows[numeric(rows, "err_traj") >= ORDER_FLOOR], "err_traj")
+        peak = observed_order(rows[numeric(rows, "peak_angle_pct_err") >= 100 * ORDER_FLOOR], "peak_angle_pct_err")
         orders[k] = traj.order
         lines.append(f"| {k} | `{method}` | {_fmt(_num(row, 'peak_angle_pct_err'), '.3g')} | "
                      f"{_fmt(_num(row, 'err_traj'), '.3g')} | {_fmt(_num(row, 'wall_median') / seconds)} | "
@@ -223,16 +229,51 @@ def gear_k_table(pendulum: pd.DataFrame, unit: tuple[str, float]) -> tuple[list[
     return lines, orders
 
 
+def pendulum_constants(frame: pd.DataFrame) -> dict[str, float]:
+    """g, l, θ'(0), t_end of the rows' pendulum, its ω0, k = θ'(0) / (2 ω0), period 4 K(k²) / ω0 (s) and
+    exact peak angle 2 arcsin k (rad), from the rows' parameters."""
+    from scipy.special import ellipk
+
+    g, length, rate, t_end = (_param(frame, n) for n in ("g", "length", "rate", "t_end"))
+    w0 = math.sqrt(g / length)
+    k = rate / (2.0 * w0)
+    return {"g": g, "length": length, "rate": rate, "t_end": t_end, "w0": w0, "k": k,
+            "period": 4.0 * float(ellipk(k * k)) / w0, "exact": 2.0 * math.asin(k)}
+
+
+def _pendulum_text(pendulum: pd.DataFrame) -> list[str]:
+    c = pendulum_constants(pendulum)
+    return [f"The pendulum θ'' + (g/l) sin θ = 0, θ(0) = 0, θ'(0) = {c['rate']:g} rad/s, g = {c['g']:g}, "
+            f"l = {c['length']:g} (sec. 4.1), over t ∈ [0, {c['t_end']:g}] s: the paper gives no span; ours holds "
+            f"{c['t_end'] / c['period']:.2f} periods of 4 K(k²)/ω0 = {c['period']:.7g} s. θmax is located from the "
+            "solution, at the zeros of θ' (the peak-angle quantity of `problems/pendulum.py`), and its error is "
+            f"against the exact 2 arcsin(θ'(0)/(2ω0)) = {c['exact']:.14f} rad (the paper prints "
+            f"{PAPER_EXACT_ANGLE!r}). `gear-k` is eq. 18 with k = 4 (BDF4)."]
+
+
+def _paper_table_note() -> str:
+    """What the paper's Table 1 shows when its Error(%) column is recomputed from its printed angles."""
+    recomputed = [angle_error_pct(angle) for _, _, _, angle, _ in PAPER_TABLE_1]
+    printed = [pct for *_, pct in PAPER_TABLE_1]
+    agree = [i for i, (r, p) in enumerate(zip(recomputed, printed)) if abs(r - p) <= 0.05 * p]
+    differ = [i for i in range(len(PAPER_TABLE_1)) if i not in agree]
+    text = ("What the paper's table itself shows, its Error(%) column recomputed from its printed angles: "
+            + "; ".join(f"{PAPER_TABLE_1[i][0]}: {recomputed[i]:.2g} % (printed {printed[i]:.2g} %)"
+                        for i in range(len(PAPER_TABLE_1))) + ".")
+    if differ:
+        text += (" The rows that do not agree: " + ", ".join(
+            f"{PAPER_TABLE_1[i][0]} ({recomputed[i] / printed[i]:.3g} times its printed error)" for i in differ)
+            + ". The GEAR row's angle is the exact value cut to 10 decimals, so its printed error is below what "
+              "its printed angle can show.")
+    return text
+
+
 def _param(frame: pd.DataFrame, name: str) -> float:
     """A numeric problem parameter of the first row of ``frame`` (NaN when absent)."""
     try:
         return float(json.loads(frame.iloc[0]["params"])[name])
     except (KeyError, ValueError, TypeError, IndexError):
         return math.nan
-
-
-#: the pendulum's period with the paper's data (s): 4 K(k²) / ω0
-PENDULUM_PERIOD = 2.008243
 
 
 def _fmt(value: float, spec: str = ".3g") -> str:
@@ -269,6 +310,10 @@ ORDER_SLACK = 0.3
 POLY7_ADEQUATE = 0.05
 #: Gear "handles" the large problem when it solves it within this factor of the fastest method's time
 LARGE_FACTOR = 3.0
+#: two errors or costs within this factor of each other are a tie (measurement and round-off noise)
+TIE_FACTOR = 2.0
+#: statuses of rows that never ran (the method is not installed here, or does not take the problem)
+NOT_RUN = ("unavailable", "unsupported")
 
 
 def _best_solve(rows: pd.DataFrame) -> pd.Series | None:
@@ -280,27 +325,26 @@ def _best_solve(rows: pd.DataFrame) -> pd.Series | None:
 
 def verdict_precision(pendulum: pd.DataFrame) -> Verdict:
     rows = _ok(_at_step(pendulum, TABLE_STEP)).assign(_e=lambda f: numeric(f, "peak_angle_pct_err"))
-    rows = rows[np.isfinite(rows["_e"])].sort_values("_e")
+    rivals = set(GEAR_K.values()) - {"gear-k"}  # eq. 18 with another k is Gear's method too, not a rival
+    rows = rows[np.isfinite(rows["_e"]) & ~rows["method"].isin(rivals)].sort_values("_e")
     paper_rows = rows[rows["method"].isin(TABLE_1_METHODS.values())]
     gear = _row_of(rows, "gear-k")
-    if gear is None or paper_rows.empty:
-        return Verdict(*_PRECISION, "gear-k has no ok row at h = 0.001", UNTESTABLE, "no measurement")
-    rank_paper = list(paper_rows["method"]).index("gear-k") + 1
-    rank_all = list(rows["method"]).index("gear-k") + 1
-    better = ", ".join(f"`{m}` {e:.2g} %" for m, e in zip(rows["method"], rows["_e"]) if e < gear["_e"])
-    evidence = (f"Table 1 reproduced, h = {TABLE_STEP:g}: gear-k's peak-angle error {gear['_e']:.2g} % is "
-                f"#{rank_paper} "
-                f"of the paper's {len(paper_rows)} rows and #{rank_all} of {len(rows)} fixed-step methods"
-                + (f"; more precise: {better}" if better else ""))
-    if rank_all == 1:
-        verdict = HOLDS
-    elif rank_paper == 1:
-        verdict = PARTLY
-    else:
-        verdict = FAILS
-    why = ("holds if gear-k has the smallest error of every fixed-step method at the paper's step, partly if only "
-           "among the paper's four rows; the paper's own rows are not defined in it: ours are the classic methods "
-           "the names stand for (see \"The methods\"), and the higher-order ones among them beat BDF4")
+    if gear is None or len(paper_rows) < 2:
+        return Verdict(*_PRECISION, "gear-k or the paper's other rows have no ok row at h = 0.001", UNTESTABLE,
+                       "no measurement")
+    better_all = [(m, e) for m, e in zip(rows["method"], rows["_e"]) if e * TIE_FACTOR < gear["_e"]]
+    better_paper = [(m, e) for m, e in better_all if m in TABLE_1_METHODS.values()]
+    better = ", ".join(f"`{m}` {e:.2g} %" for m, e in better_all)
+    evidence = (f"Table 1 reproduced, h = {TABLE_STEP:g}: gear-k's peak-angle error is {gear['_e']:.2g} %; "
+                f"more precise by more than {TIE_FACTOR:g}×: "
+                + (better if better else f"none of the {len(rows) - 1} other fixed-step methods"))
+    verdict = HOLDS if not better_all else PARTLY if not better_paper else FAILS
+    why = (f"holds if no other fixed-step method at the paper's step is more precise than gear-k by more than "
+           f"{TIE_FACTOR:g}× (closer is a tie), partly if only methods outside the paper's Table 1 are; the other k "
+           "of eq. 18 are Gear's method too and not counted; the paper does not define its other rows: ours are the "
+           "classic methods the names stand for (see \"The methods\")"
+           + (f"; the more precise paper rows and their nominal orders (gear-k: {_order_of('gear-k')}): "
+              + ", ".join(f"`{m}` {_order_of(m)}" for m, _ in better_paper) if better_paper else ""))
     return Verdict(*_PRECISION, evidence, verdict, why)
 
 
@@ -315,7 +359,7 @@ def verdict_efficiency(pendulum: pd.DataFrame, costs: pd.DataFrame) -> Verdict:
     gear = _row_of(paper_rows, "gear-k")
     if gear is None:
         return Verdict(*_EFFICIENCY, "gear-k has no ok row at h = 0.001", UNTESTABLE, "no measurement")
-    fastest_paper = paper_rows.iloc[0]["method"] == "gear-k"
+    fastest_paper = paper_rows.iloc[0]["method"] == "gear-k" and len(paper_rows) > 1
     ratios = ", ".join(f"`{m}` {t / gear['_t']:.2g}×" for m, t in zip(paper_rows["method"], paper_rows["_t"])
                        if m != "gear-k")
     firsts = costs[costs["rank"] == 1]
@@ -323,12 +367,8 @@ def verdict_efficiency(pendulum: pd.DataFrame, costs: pd.DataFrame) -> Verdict:
     winners = ", ".join(f"{t:g} %: `{m}`" for t, m in zip(firsts["target"], firsts["method"]))
     evidence = (f"time at h = {TABLE_STEP:g} relative to gear-k: {ratios}; least time to reach a peak-angle error "
                 f"(cost-to-accuracy table, every method): {winners or 'no method reached a target'}")
-    if fastest_paper and len(gear_first) == len(firsts) and len(firsts):
-        verdict = HOLDS
-    elif fastest_paper or gear_first:
-        verdict = PARTLY
-    else:
-        verdict = FAILS
+    every_target = bool(len(firsts)) and len(gear_first) == len(firsts)
+    verdict = HOLDS if fastest_paper and every_target else PARTLY if fastest_paper or every_target else FAILS
     why = ("holds if gear-k is the fastest of the paper's rows at its step and a Gear method (gear-k or gear) "
            "reaches every error target at the least time; partly if only one of the two; the question the table "
            "is meant to answer is the second: the cost of a given precision, not of a given step")
@@ -340,7 +380,7 @@ def verdict_stiff(stiff: dict[str, pd.DataFrame]) -> Verdict:
              "sec. 1 (\"All these methods are not validated for stiff differential equations\"); abstract; sec. 5")
     if not stiff:
         return Verdict(*claim, "no stiff problem was run", UNTESTABLE, "no measurement")
-    parts, solved_all, beaten = [], True, []
+    parts, solved_all, beaten, tried = [], True, [], 0
     for problem, frame in stiff.items():
         gear = _best_solve(frame[frame["method"].isin(GEAR_METHODS)])
         if gear is None:
@@ -350,9 +390,10 @@ def verdict_stiff(stiff: dict[str, pd.DataFrame]) -> Verdict:
         gear_nfev = _num(gear, "nfev")
         others = []
         for method in PAPER_OTHERS:
-            rows = frame[frame["method"] == method]
+            rows = frame[(frame["method"] == method) & ~frame["status"].isin(NOT_RUN)]
             if rows.empty:
                 continue
+            tried += 1
             best = _best_solve(rows)
             if best is None:
                 statuses = ", ".join(sorted(set(rows["status"])))
@@ -366,13 +407,16 @@ def verdict_stiff(stiff: dict[str, pd.DataFrame]) -> Verdict:
                      f"{_num(gear, 'err_final'):.2g}, {gear_nfev:.0f} rhs calls); the paper's others: "
                      + "; ".join(others))
     implicit = sorted({m for f in stiff.values() for m in f["method"].unique()
-                       if m not in GEAR_METHODS and m not in PAPER_OTHERS
+                       if m not in GEAR_METHODS and m not in PAPER_OTHERS and _is_implicit(m)
                        and _best_solve(f[f["method"] == m]) is not None})
     evidence = "stiff problems section: " + " — ".join(parts)
     if implicit:
         evidence += f". Other implicit codes solve them too: {', '.join(f'`{m}`' for m in implicit)}"
     if not solved_all:
         verdict = FAILS
+    elif not tried:
+        return Verdict(*claim, evidence + "; none of the paper's other methods ran here", UNTESTABLE,
+                       "nothing to compare with")
     elif beaten:
         verdict = PARTLY
         evidence += f". Solved at less than {HOPELESS_FACTOR:g}× Gear's cost: {', '.join(beaten)}"
@@ -380,8 +424,10 @@ def verdict_stiff(stiff: dict[str, pd.DataFrame]) -> Verdict:
         verdict = HOLDS
     why = (f"a method solves a problem when some row reaches err_final ≤ {SOLVED_ERROR:g}; the claim holds if a "
            f"Gear method solves both problems and each of the paper's other methods ({', '.join(PAPER_OTHERS)}) "
-           f"never does, or only at ≥ {HOPELESS_FACTOR:g}× the rhs calls; any BDF, Radau or Rosenbrock code would "
-           "pass the same test: the claim is about BDF, not about Gear's code")
+           f"never does, or only at ≥ {HOPELESS_FACTOR:g}× the rhs calls (rows that never ran, unavailable or "
+           "unsupported, are not counted)"
+           + ("; the other implicit codes that solve them pass the same test: it is a property of implicit methods, "
+              "not of Gear's" if implicit else ""))
     return Verdict(*claim, evidence, verdict, why)
 
 
@@ -390,11 +436,11 @@ def verdict_order(orders: dict[int, float]) -> Verdict:
     if not orders:
         return Verdict(*claim, "no gear-k rows", UNTESTABLE, "no measurement")
     text = ", ".join(f"k={k}: {o:.2f}" for k, o in orders.items())
-    off = [k for k, o in orders.items() if not (math.isfinite(o) and abs(o - k) <= ORDER_SLACK)]
+    off = [k for k in GEAR_K if not (math.isfinite(orders.get(k, math.nan)) and abs(orders[k] - k) <= ORDER_SLACK)]
     verdict = HOLDS if not off else PARTLY if len(off) < len(orders) else FAILS
     evidence = f"every k section: observed global order on the pendulum (err_traj) {text}"
     if off:
-        evidence += f"; off by more than {ORDER_SLACK:g}: k = {', '.join(map(str, off))}"
+        evidence += f"; off by more than {ORDER_SLACK:g} or not measured: k = {', '.join(map(str, off))}"
     why = ("a local error O(h^{k+1}) gives a global error O(h^k): the claim holds when the observed global order "
            f"is within {ORDER_SLACK:g} of k for every k = 1…6 (fit over the steps before round-off, see \"Columns\")")
     return Verdict(*claim, evidence, verdict, why)
@@ -421,6 +467,9 @@ def verdict_large(large: pd.DataFrame, memory: dict[str, dict]) -> Verdict:
         status = _row_of(large, "gear")
         return Verdict(*claim, f"gear did not solve it ({status['status'] if status is not None else 'no row'})",
                        FAILS, "Gear must solve the large problem")
+    if len(ok) < 2 or not math.isfinite(gear["_t"]):
+        return Verdict(*claim, "gear solved it but no other method did, or it was not timed", UNTESTABLE,
+                       "nothing to compare with")
     fastest = ok.sort_values("_t").iloc[0]
     factor = gear["_t"] / fastest["_t"]
     mem = memory.get("gear", {})
@@ -429,9 +478,30 @@ def verdict_large(large: pd.DataFrame, memory: dict[str, dict]) -> Verdict:
                 f"{fastest['_t']:.3g} s)"
                 + (f"; its solve adds {mem['added_mb']:.0f} MB to the process" if "added_mb" in mem else ""))
     verdict = HOLDS if factor <= LARGE_FACTOR else PARTLY
-    why = (f"holds when gear solves it within {LARGE_FACTOR:g}× the fastest method's time; what makes it possible is "
-           "the sparse Jacobian and sparse LU, which the paper does not mention")
+    why = (f"holds when gear solves it within {LARGE_FACTOR:g}× the fastest method's time (gear is given the "
+           "problem's sparse Jacobian and factors it with sparse LU, which the paper does not mention)")
     return Verdict(*claim, evidence, verdict, why)
+
+
+def _order_of(method: str) -> str:
+    """The nominal order the registered ``method`` states, as text ("?" when not known here)."""
+    from .registry import get_method
+
+    try:
+        order = get_method(method).capabilities.order
+    except Exception:  # noqa: BLE001 - not loadable here
+        return "?"
+    return str(order) if order else "?"
+
+
+def _is_implicit(method: str) -> bool:
+    """Whether the registered ``method`` states the implicit trait (False when it is not loadable here)."""
+    from .registry import get_method
+
+    try:
+        return bool(get_method(method).capabilities.implicit)
+    except Exception:  # noqa: BLE001 - unregistered or unavailable: not counted as implicit
+        return False
 
 
 def _n_of(frame: pd.DataFrame) -> str:
@@ -447,13 +517,16 @@ def verdict_adaptivity(summaries: Sequence) -> Verdict:
         return Verdict(*claim, "no trace was computed", UNTESTABLE, "no measurement")
     parts, good = [], True
     for s in summaries:
-        ratio = s.h_max / s.h_min if s.h_min > 0 else math.inf
-        parts.append(f"{s.problem}: h from {s.h_min:.2g} to {s.h_max:.2g} ({ratio:.2g}×), orders "
+        h = np.asarray(s.h[:-1] if len(s.h) > 1 else s.h, dtype=float)  # the last step is cut to end at t_end
+        h_min, h_max = (float(h.min()), float(h.max())) if h.size else (math.nan, math.nan)
+        ratio = h_max / h_min if h_min > 0 else math.nan
+        parts.append(f"{s.problem} ({s.status}): h from {h_min:.2g} to {h_max:.2g} ({ratio:.2g}×), orders "
                      f"{', '.join(map(str, s.orders))}, {s.order_changes} order changes in {s.nsteps} steps")
-        good &= ratio >= 10 and len(s.orders) >= 2
+        good &= s.status == "ok" and ratio >= 10 and len(s.orders) >= 2
     verdict = HOLDS if good else PARTLY
-    why = ("holds when along each traced solution h varies by at least 10× and more than one order is used; true of "
-           "the variable-step, variable-order code (`gear`), not of the paper's eq. 18, whose k and h are fixed")
+    why = ("holds when each traced solution of the variable-step, variable-order code (`gear`) ends ok and its h "
+           "varies by at least 10× (the last step, cut to end at t_end, left out) with more than one order used; "
+           "the paper's eq. 18 (`gear-k`) keeps its k and h fixed by construction")
     return Verdict(*claim, "step and order figure: " + "; ".join(parts), verdict, why)
 
 
@@ -592,19 +665,14 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
 
         # --- Table 1
         parts += ["## Table 1, reproduced", "",
-                  "The pendulum θ'' + (g/l) sin θ = 0, θ(0) = 0, θ'(0) = 0.3 rad/s, g = 9.8, l = 1 (sec. 4.1), over "
-                  f"t ∈ [0, {_param(pendulum, 't_end'):g}] s (the paper gives no span; ours holds "
-                  f"{_param(pendulum, 't_end') / PENDULUM_PERIOD:.1f} periods of {PENDULUM_PERIOD} s). θmax is "
-                  "located from the solution, at the zeros of θ' (the peak-angle "
-                  "quantity of `problems/pendulum.py`), and its error is against the exact 2 arcsin(θ'(0)/(2ω0)) = "
-                  f"{PAPER_EXACT_ANGLE!r} rad. `gear-k` is eq. 18 with k = 4 (BDF4).", "",
-                  *table_1(pendulum, unit), "",
-                  "What the paper's table itself shows: its first three rows' errors agree with their printed "
-                  "angles (9.4e-7, 9.4e-7, 7.3e-7 %), but the GEAR row's angle 0.0958681928 implies "
-                  f"{angle_error_pct(0.0958681928):.3g} %, ten times its printed 1e-8 %: the angle is the exact "
-                  "value cut to 10 decimals, so the printed error is below what the printed angle can show.", ""]
+                  *_pendulum_text(pendulum), "", *table_1(pendulum, unit), "", _paper_table_note(), ""]
         k_lines, orders = gear_k_table(pendulum, unit)
-        parts += ["### Every k of eq. 18", "", *k_lines, ""]
+        parts += ["### Every k of eq. 18", "", *k_lines, "",
+                  f"The order fits leave out errors below {ORDER_FLOOR:g} (relative; {100 * ORDER_FLOOR:g} % for the "
+                  "peak angle): eq. 18's Newton corrector stops at corrections of 1e-12 relative and round-off is "
+                  "near, so the error curve flattens there. A local error O(h^{k+1}) gives a global error O(h^k): the "
+                  "observed global order should be k.", ""]
+        parts += _setup_part(everything, unit)
 
         # --- work-precision on the pendulum
         peak_costs = _cost_table(pendulum, "peak_angle_pct_err", PEAK_TARGETS)
@@ -692,6 +760,26 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
     return out_dir / "report.md"
 
 
+def _setup_part(frame: pd.DataFrame, unit: tuple[str, float]) -> list[str]:
+    """The methods that compile before they integrate (heyoka): set-up time beside integration time."""
+    if "setup_s" not in frame or not numeric(frame, "setup_s").notna().any():
+        return []
+    name, seconds = unit
+    rows = frame[numeric(frame, "setup_s").notna()].sort_values(["method", "problem", "params", "rtol"])
+    lines = ["### Compile time, reported apart", "",
+             "A method that compiles the problem before integrating it (heyoka: its Taylor integrator, JIT-compiled "
+             "by LLVM) pays that once per problem and tolerance, in the accuracy run; its warm-up and timed runs "
+             "reuse what it built, so its wall_median is integration alone. Its rows store no nfev: it never "
+             "calls the right-hand side while it steps.", "",
+             f"| method | problem | setting | status | compile [{name}] | integration, wall_median [{name}] | nsteps |",
+             "|---|---|---|---|---|---|---|"]
+    for _, row in rows.iterrows():
+        lines.append(f"| `{row['method']}` | {escape(row['problem'])} | {escape(row['setting'])} | "
+                     f"{escape(row['status'])} | {_fmt(_num(row, 'setup_s') / seconds)} | "
+                     f"{_fmt(_num(row, 'wall_median') / seconds)} | {_fmt(_num(row, 'nsteps'), '.0f')} |")
+    return lines + [""]
+
+
 def _cost_table(frame: pd.DataFrame, error: str, targets: Sequence[float]) -> pd.DataFrame:
     from .tables import cost_to_accuracy
 
@@ -709,6 +797,9 @@ class _Part:
 #: mesh periods of settling before Figure 3's four: more than the problem's default 40, since the exact dead
 #: zone's transient decays only by about 0.81 a mesh period (the figure states the periodicity reached)
 FIGURE3_SETTLE = 100
+#: Figure 3 shows a steady state when its response repeats from period to period to this fraction of its
+#: peak-to-peak (gear's solution and the reference's both)
+FIGURE3_PERIODIC = 1e-6
 #: Figure 3's method and tolerance (gear's error is then about 1e-7 of the peak-to-peak, far below a line)
 FIGURE3_RTOL = 1e-8
 #: the traces of step size and order: the gear pair and a stiff problem, at this tolerance
@@ -758,6 +849,9 @@ def _figure3_part(staged: _Staged) -> _Part:
     staged.write("figure3.png", lambda target: steady_state_figure(list(responses.values()), target))
     compare = poly7_vs_exact(responses["poly7"], responses["exact"])
     first = responses["poly7"]
+    from gear_harness.problems.gear_pair import PAPER
+
+    expected_force = PAPER.mesh_stiffness * PAPER.half_backlash * float(first.params["Fm"])
     lines = ["## Figure 3, reproduced", "",
              f"The steady response of eq. 9 over {first.periods} mesh periods ({first.mesh_period_ms:.3g} ms each) of "
              f"the paper's example gear, after {first.settle_periods} mesh periods of settling from rest, computed "
@@ -765,27 +859,49 @@ def _figure3_part(staged: _Staged) -> _Part:
              f"{plain(first.reference_solver)}, restarted at the kinks x = ±1 for the exact dead zone). Computed by "
              "this report (`harness/steady_state.py`); the paper's own figure is not in our copy of its text, so "
              "only what its text says is reproduced.", "", "![Figure 3: DTE and mesh force](figure3.png)", "",
-             "| backlash | DTE peak-to-peak [µm] | mean DTE [µm] | x min … max | mesh force min … max [N] | "
-             "mean force [N] | repeats per period (gear / reference) | |gear − reference| [µm] | nfev | nsteps |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"| backlash | status | DTE peak-to-peak [µm] | mean DTE [µm] | x min … max | mesh force min … max [N] | "
+             f"mean force [N] (k_m b F_m = {expected_force:.5g}) | repeats per period: gear / reference (≤ "
+             f"{FIGURE3_PERIODIC:g}?) | |gear − reference| [µm] | nfev | nsteps |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for model, r in responses.items():
         low, high = r.force_range_n
-        lines.append(f"| {model} | {r.ptp_um:.4g} | {r.mean_um:.4g} | {np.nanmin(r.x):.3g} … {np.nanmax(r.x):.3g} | "
-                     f"{low:.4g} … {high:.4g} | {r.force_mean_n:.5g} | {r.periodicity:.2g} / {r.periodicity_ref:.2g} | "
-                     f"{r.max_error_um:.2g} ({r.max_error_rel:.2g} of the peak-to-peak) | {r.nfev} | {r.nsteps} |")
+        steady = "yes" if max(r.periodicity, r.periodicity_ref) <= FIGURE3_PERIODIC else "**no**"
+        lines.append(f"| {model} | {escape(r.status)} | {r.ptp_um:.4g} | {r.mean_um:.4g} | {np.nanmin(r.x):.3g} … "
+                     f"{np.nanmax(r.x):.3g} | {low:.4g} … {high:.4g} | {r.force_mean_n:.5g} "
+                     f"({r.force_mean_n / expected_force - 1:+.1e}) | {r.periodicity:.2g} / {r.periodicity_ref:.2g} "
+                     f"({steady}) | {r.max_error_um:.2g} ({r.max_error_rel:.2g} of the peak-to-peak) | {r.nfev} | "
+                     f"{r.nsteps} |")
     lines += ["", "\"Repeats per period\": the largest |x(τ + T) − x(τ)| over the four periods, relative to the "
-              "peak-to-peak: the transient has died out to that level. The mean force is k_m b F_m = torque / R_p in "
-              "both models, as it must be for a periodic response.", "",
-              f"**poly7 against the exact dead zone.** The largest difference between the two responses is "
-              f"{compare.max_difference_um:.3g} µm, {compare.max_difference_rel:.3g} times the exact response's "
-              f"peak-to-peak. With the exact dead zone the teeth never separate here (x stays in "
-              f"{compare.x_range_exact[0]:.3g} … {compare.x_range_exact[1]:.3g}, above the backlash at x = 1); the "
-              f"polynomial, whose slope at 0 is negative, pulls x into the backlash ({compare.x_range_poly7[0]:.3g} … "
-              f"{compare.x_range_poly7[1]:.3g}), where it gives a mesh force the dead zone cannot (negative).", "",
+              f"peak-to-peak: the transient has died out to that level (the report asks for {FIGURE3_PERIODIC:g}). "
+              "The mean mesh force of a periodic response is k_m b F_m = torque / R_p whatever the backlash model; "
+              "its relative difference is in brackets.", "", _poly7_paragraph(compare, responses), "",
               "### What the paper omits, and what we assumed", "", *assumptions_table(), ""]
     evidence = (f"Figure 3: max |DTE_poly7 − DTE_exact| = {compare.max_difference_um:.3g} µm = "
                 f"{compare.max_difference_rel:.3g} × the exact response's peak-to-peak ({compare.ptp_exact_um:.3g} µm)")
     return _Part(lines, compare.max_difference_rel, evidence)
+
+
+def _poly7_paragraph(compare, responses) -> str:
+    """What separates the poly7 response from the exact dead zone's, each statement decided by the data."""
+    from .registry import get_problem
+
+    a1 = get_problem("gear-pair").poly7.a1
+    exact_low, exact_high = compare.x_range_exact
+    poly_low, poly_high = compare.x_range_poly7
+    force_low = responses["poly7"].force_range_n[0]
+    text = (f"**poly7 against the exact dead zone.** The largest difference between the two responses is "
+            f"{compare.max_difference_um:.3g} µm, {compare.max_difference_rel:.3g} times the exact response's "
+            f"peak-to-peak. With the exact dead zone x stays in {exact_low:.3g} … {exact_high:.3g}: ")
+    text += ("the teeth never separate (x > 1 throughout), so the backlash is never crossed. " if exact_low > 1
+             else "the teeth separate (x ≤ 1 at times). ")
+    text += f"With poly7 x stays in {poly_low:.3g} … {poly_high:.3g}"
+    if poly_low < 1 <= exact_low:
+        text += ", inside the backlash at times, where the dead zone would give no force"
+    text += (f"; the fit's slope at x = 0 is a1 = {a1:.3g}" + (" (negative: the polynomial pushes x away from the "
+             "centre of the backlash)" if a1 < 0 else ""))
+    if force_low < 0:
+        text += f"; its mesh force goes down to {force_low:.3g} N, a pull the teeth cannot exert"
+    return text + "."
 
 
 def _trace_part(staged: _Staged) -> _Part:
@@ -829,7 +945,8 @@ def _large_part(large: pd.DataFrame, memory: dict[str, dict], spec: str) -> list
              "and then solves it once without an output grid (peak), measured by this report (`harness/memory.py`); "
              "the other columns are the stored rows'.", "",
              "| method | setting | status | wall [s] | nfev | njev | nlu | nsteps | err_final | err_traj | baseline "
-             "[MB] | peak [MB] | added by the solve [MB] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "[MB] | peak [MB] | added by the solve [MB] | memory run |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for _, row in large.sort_values("method").iterrows():
         m = memory.get(row["method"], {})
         lines.append(
@@ -838,7 +955,8 @@ def _large_part(large: pd.DataFrame, memory: dict[str, dict], spec: str) -> list
             f"{_fmt(_num(row, 'nlu'), '.0f')} | {_fmt(_num(row, 'nsteps'), '.0f')} | "
             f"{_fmt(_num(row, 'err_final'), '.2e')} | "
             f"{_fmt(_num(row, 'err_traj'), '.2e')} | {_fmt(m.get('baseline_mb', math.nan), '.0f')} | "
-            f"{_fmt(m.get('peak_mb', math.nan), '.0f')} | {_fmt(m.get('added_mb', math.nan), '.0f')} |")
+            f"{_fmt(m.get('peak_mb', math.nan), '.0f')} | {_fmt(m.get('added_mb', math.nan), '.0f')} | "
+            f"{escape(m.get('status', ''))} |")
     errors = {k: v["error"] for k, v in memory.items() if "error" in v}
     if errors:
         lines += ["", "Memory not measured: " + "; ".join(f"`{k}`: {escape(v)}" for k, v in errors.items())]

@@ -162,11 +162,14 @@ def write_study_report(study: Study, db: str | Path | None = None,
 
 def stage_summary(frames: dict[str, pd.DataFrame], stages: Sequence[Stage]) -> list[str]:
     """A markdown table of what each stage ran: problems, methods, settings and the rows' statuses."""
-    lines = ["| stage | problems | methods | settings | cells | statuses |", "|---|---|---|---|---|---|"]
+    lines = ["| stage | problems | methods | settings | rows (of the stage's cells) | statuses |",
+             "|---|---|---|---|---|---|"]
     for stage in stages:
         frame = frames.get(stage.name, pd.DataFrame())
         statuses = ", ".join(f"{n} {s}" for s, n in frame["status"].value_counts().items()) if not frame.empty else ""
         methods = frame["method"].nunique() if not frame.empty else 0
+        cells = len(stage.matrix().cells())
+        count = f"{len(frame)} of {cells}" + ("" if len(frame) == cells else " (**some missing**: run again)")
         lines.append(f"| {stage.name} | {', '.join(f'`{p}`' for p in stage.problems)} | {methods} | "
-                     f"{stage.settings_text()} | {len(frame)} | {statuses} |")
+                     f"{stage.settings_text()} | {count} | {statuses} |")
     return lines

@@ -23,8 +23,10 @@ Tolerance. heyoka has one tolerance ε, and its error control is neither per com
 ``rtol * |y_i| + atol_i``: the Taylor order is fixed by ε (about −ln ε / 2 + 1, e.g. 8 at 1e-6, 19 at 1e-15)
 and each step size is chosen from the norms of the last two Taylor coefficients of the whole state, so
 that the local error is at most about ε ‖y‖∞ when ‖y‖∞ > 1 and ε absolutely when ‖y‖∞ ≤ 1. We pass
-``ε = rtol``; ``atol`` is not used. A component much smaller than the largest one is therefore
-controlled only to ε ‖y‖∞ (rober's y2 ~ 1e-14 is not resolved relatively).
+``ε = min(rtol, min(atol))``: where ‖y‖∞ ≤ 1 the control is absolute, so ε must be the absolute tolerance
+the other methods are held to (a pendulum's atol is 1e-2 rtol; with ε = rtol heyoka would run 100 times
+looser than the methods beside it at the same setting). A component much smaller than the largest one
+is still controlled only to ε ‖y‖∞ (rober's y2 ~ 1e-14 is not resolved relatively).
 
 Counters (ours ← heyoka's):
 
@@ -160,7 +162,7 @@ class HeyokaTaylor(Method):
         self.name = "heyoka"
         self.capabilities = Capabilities(adaptive=True, compiled_rhs=True)
         self.description = ("heyoka: adaptive Taylor method of order ~ -ln(tol)/2 + 1, LLVM-compiled from the "
-                            "problem's symbolic right-hand side (tol = rtol; atol not used)")
+                            "problem's symbolic right-hand side (tol = min(rtol, atol))")
         self.citation = CITATION
         self.version = "1"
         self._cache: OrderedDict[tuple, _Integrator] = OrderedDict()
@@ -234,8 +236,13 @@ class HeyokaTaylor(Method):
 
     def solve(self, problem: Problem, request: Request) -> Solution:
         tol = float(request.rtol)
+        if request.atol is not None and np.size(request.atol):
+            atol = float(np.min(request.atol))
+            if atol > 0.0:
+                tol = min(tol, atol)
         if not (0.0 < tol < 1.0):
-            return Solution.failure(Status.FAILED, f"heyoka needs 0 < rtol < 1 (its tolerance), got {tol!r}")
+            return Solution.failure(Status.FAILED, f"heyoka needs 0 < min(rtol, atol) < 1 (its tolerance), "
+                                                   f"got {tol!r}")
         try:
             built = self._integrator(problem, tol)
         except FormError as exc:

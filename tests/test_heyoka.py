@@ -174,3 +174,17 @@ def _shifted_exact(t, lam):
     particular = lambda s: (lam * (-np.cos(s)) + np.sin(s)) / (1 + lam * lam)  # noqa: E731
     c = 1.0 - particular(2.0)
     return (c * np.exp(lam * (t - 2.0)) + particular(t)).reshape(-1, 1)
+
+
+def test_its_tolerance_is_the_smaller_of_rtol_and_atol(method):
+    """heyoka's control is absolute where |y| ≤ 1: held to atol = 1e-2 rtol as the other methods are, it
+    must integrate exactly as at rtol = atol, and not as at rtol alone."""
+    problem = get_problem("pendulum")
+    grid = trajectory_grid(problem)
+    with_atol = method.solve(problem, Request(rtol=1e-6, atol=1e-8, t_eval=grid))
+    at_atol = method.solve(problem, Request(rtol=1e-8, t_eval=grid))
+    rtol_only = method.solve(problem, Request(rtol=1e-6, t_eval=grid))
+    assert np.array_equal(with_atol.y_eval, at_atol.y_eval)
+    # a higher Taylor order at the tighter tolerance: its steps may be fewer, but its error is smaller
+    assert not np.array_equal(with_atol.y_eval, rtol_only.y_eval)
+    assert trajectory_error(problem, with_atol) < trajectory_error(problem, rtol_only) / 10

@@ -165,6 +165,8 @@ def _table(errors: dict[str, float], walls: dict[str, float] | None = None):
 def test_precision_holds_only_when_gear_k_beats_every_fixed_step_method():
     four = {"gear-k": 1e-9, "taylor": 1e-7, "state-space": 1e-7, "instantaneous-linear": 1e-6}
     assert paper.verdict_precision(_table({**four, "rk4": 1e-8})).verdict == paper.HOLDS
+    assert paper.verdict_precision(_table({**four, "rk4": 0.7e-9})).verdict == paper.HOLDS  # within 2×: a tie
+    assert paper.verdict_precision(_table({**four, "gear-k5": 1e-12})).verdict == paper.HOLDS  # Gear's own
     assert paper.verdict_precision(_table({**four, "rk4": 1e-10})).verdict == paper.PARTLY
     worse = {**four, "taylor": 1e-12}
     verdict = paper.verdict_precision(_table(worse))
@@ -192,12 +194,18 @@ def test_stiff_claim_fails_when_an_other_method_solves_it_cheaply():
     assert paper.verdict_stiff({"rober": stiff("ok", 2000)}).verdict == paper.PARTLY
     no_gear = _rows({"method": "gear", "rtol": 1e-4, "err_final": 1.0, "nfev": 10, "problem": "rober"})
     assert paper.verdict_stiff({"rober": no_gear}).verdict == paper.FAILS
+    # the others never ran (not installed, or the problem not taken): nothing was compared
+    assert paper.verdict_stiff({"rober": stiff("unavailable", 10)}).verdict == paper.UNTESTABLE
+    assert paper.verdict_stiff({}).verdict == paper.UNTESTABLE
 
 
-def test_order_holds_within_the_slack_of_k():
-    assert paper.verdict_order({1: 1.02, 2: 2.1, 4: 3.85}).verdict == paper.HOLDS
-    half = paper.verdict_order({1: 1.02, 2: 2.6})
+def test_order_holds_within_the_slack_of_every_k():
+    measured = {1: 1.02, 2: 2.1, 3: 2.95, 4: 3.85, 5: 5.1, 6: 5.8}
+    assert paper.verdict_order(measured).verdict == paper.HOLDS
+    half = paper.verdict_order({**measured, 2: 2.6})
     assert half.verdict == paper.PARTLY and "k = 2" in half.evidence
+    missing = paper.verdict_order({k: o for k, o in measured.items() if k != 5})
+    assert missing.verdict == paper.PARTLY and "k = 5" in missing.evidence
     assert paper.verdict_order({}).verdict == paper.UNTESTABLE
 
 
@@ -215,3 +223,19 @@ def test_comparable_row_is_the_loosest_tolerance_that_reaches_the_target():
     assert reached and row["rtol"] == 1e-8
     row, reached = paper.comparable_row(rows, target=1e-12)
     assert not reached and row["rtol"] == 1e-10
+
+
+def test_the_pendulum_text_is_computed_from_the_rows_parameters():
+    """Period and exact angle from the rows' g, l, θ'(0), and the paper's note from its printed table."""
+    from gear_harness.registry import get_problem
+
+    frame = pd.DataFrame([{"params": json.dumps({"g": 9.8, "length": 1.0, "rate": 0.3, "t_end": 10.0})}])
+    c = paper.pendulum_constants(frame)
+    assert c["period"] == pytest.approx(2.008243, abs=2e-6)
+    assert c["exact"] == pytest.approx(get_problem("pendulum").qoi[0].exact, rel=1e-15)
+    assert c["exact"] == pytest.approx(paper.PAPER_EXACT_ANGLE, abs=1e-14)
+    longer = paper.pendulum_constants(pd.DataFrame([{"params": json.dumps(
+        {"g": 9.8, "length": 2.0, "rate": 0.3, "t_end": 10.0})}]))
+    assert longer["period"] > c["period"] * 1.4
+    note = paper._paper_table_note()
+    assert "GEAR method (10.3 times its printed error)" in note and note.count("times its printed error") == 1
