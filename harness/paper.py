@@ -37,6 +37,7 @@ from .report import (
     PAPER_TABLE_1,
     ReportOptions,
     _cost_part,
+    _glossary,
     _provenance_footer,
     _Staged,
     escape,
@@ -442,7 +443,7 @@ def verdict_order(orders: dict[int, float]) -> Verdict:
     if off:
         evidence += f"; off by more than {ORDER_SLACK:g} or not measured: k = {', '.join(map(str, off))}"
     why = ("a local error O(h^{k+1}) gives a global error O(h^k): the claim holds when the observed global order "
-           f"is within {ORDER_SLACK:g} of k for every k = 1…6 (fit over the steps before round-off, see \"Columns\")")
+           f"is within {ORDER_SLACK:g} of k for every k = 1…6 (fit above the Newton floor, see \"Every k of eq. 18\")")
     return Verdict(*claim, evidence, verdict, why)
 
 
@@ -579,8 +580,8 @@ def verdict_universal(frames: dict[str, pd.DataFrame]) -> Verdict:
 def verdict_table(verdicts: Sequence[Verdict]) -> list[str]:
     lines = ["| claim | where | evidence (this report) | verdict | rule |", "|---|---|---|---|---|"]
     for v in verdicts:
-        lines.append(f"| {escape(v.claim, None)} | {escape(v.where, None)} | {escape(v.evidence, None)} | "
-                     f"**{v.verdict}** | {escape(v.why, None)} |")
+        cells = [escape(text.replace("`", ""), None) for text in (v.claim, v.where, v.evidence, v.why)]
+        lines.append(f"| {cells[0]} | {cells[1]} | {cells[2]} | **{v.verdict}** | {cells[3]} |")
     return lines
 
 
@@ -657,7 +658,10 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
         parts += ["## What was run", "", *stage_summary(frames, study.stages), "",
                   *[f"- **{s.name}**: {plain(s.why)}" for s in study.stages], "",
                   f"Machine: {plain(platform.processor() or platform.machine())}, Python {platform.python_version()}; "
-                  "the versions of every library are in \"Provenance\".", ""]
+                  "the versions of every library, the commit and the CPU are in \"Provenance\".", ""]
+        # each section names its own error column: the glossary's line on the default one is left out
+        parts += [line for line in _glossary(ReportOptions(None, ("wall_median", "nfev"), None, unit))
+                  if not line.startswith("Error column")]
         parts += ["## The methods", "",
                   "The paper names its Table 1 methods but defines none of them. Each is implemented as the classic "
                   "method its name stands for; the descriptions below are the methods' own (their docstrings say "
@@ -770,7 +774,9 @@ def _setup_part(frame: pd.DataFrame, unit: tuple[str, float]) -> list[str]:
              "A method that compiles the problem before integrating it (heyoka: its Taylor integrator, JIT-compiled "
              "by LLVM) pays that once per problem and tolerance, in the accuracy run; its warm-up and timed runs "
              "reuse what it built, so its wall_median is integration alone. Its rows store no nfev: it never "
-             "calls the right-hand side while it steps.", "",
+             "calls the right-hand side while it steps. heyoka also keeps compiled code on disk (~/.cache/heyoka): "
+             "a compile time of a few ms is a load from there, the first compile of a form takes tens to hundreds "
+             "of ms.", "",
              f"| method | problem | setting | status | compile [{name}] | integration, wall_median [{name}] | nsteps |",
              "|---|---|---|---|---|---|---|"]
     for _, row in rows.iterrows():

@@ -74,7 +74,9 @@ class Stage:
         """The stage's axes and limits in one line, for the report."""
         rtols = ", ".join(f"{r:g}" for r in self.rtols)
         steps = ", ".join(f"{h:g}" for h in self.steps)
-        return (f"rtol ∈ {{{rtols}}} (atol: each problem's suggestion), h ∈ {{{steps}}}; at most "
+        axes = [f"rtol ∈ {{{rtols}}} (atol: each problem's suggestion)" if rtols else "",
+                f"h ∈ {{{steps}}}" if steps else ""]
+        return (", ".join(a for a in axes if a) + "; at most "
                 f"{self.time_limit:g} s and {self.max_steps:g} steps per solve; up to {self.repeats} timing runs "
                 f"in {self.time_budget:g} s after one warm-up")
 
