@@ -2,7 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 
-.PHONY: venv reproduce test bench reports lint install-cvode clean
+.PHONY: venv reproduce dynamics test bench reports lint install-cvode clean
 
 $(VENV)/.bootstrapped: pyproject.toml scripts/bootstrap.sh
 	bash scripts/bootstrap.sh
@@ -13,6 +13,11 @@ venv: $(VENV)/.bootstrapped
 ## reproduce Wang & Wen (2006) whole -> results/wang-wen-2006/report.md (Table 1, Figure 3, a verdict per claim)
 reproduce: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness reproduce wang-wen-2006
+
+## the gear pair's frequency response swept (jumps, regimes, bifurcations, the solver comparison)
+## -> results/gear-dynamics/report.md (about 20 minutes from an empty results/sweeps.sqlite; resumes)
+dynamics: $(VENV)/.bootstrapped
+	$(VENV)/bin/gear-harness dynamics
 
 ## run the test suite
 test: $(VENV)/.bootstrapped

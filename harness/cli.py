@@ -12,6 +12,7 @@ Numbers are read as ASCII literals (:mod:`gear_harness.validate`): ``1_0e-5``, `
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import re
@@ -310,6 +311,35 @@ def _check_jobs(jobs: int) -> None:
                        "CPUs of this machine)")
 
 
+def _check_executor(args: argparse.Namespace) -> None:
+    """``--scheduler`` only with ``--executor dask``, as an address without blanks."""
+    if args.scheduler is None:
+        return
+    if args.executor != "dask":
+        raise BadInput(f"scheduler={args.scheduler!r} needs --executor dask (executor={args.executor!r}); allowed: "
+                       "--scheduler ADDRESS only with --executor dask")
+    if not args.scheduler.strip() or any(char.isspace() for char in args.scheduler):
+        raise BadInput(f"scheduler={args.scheduler!r} is not an address; allowed: a Dask scheduler's address such "
+                       "as tcp://host:8786")
+
+
+@contextlib.contextmanager
+def _executor(args: argparse.Namespace):
+    """The executor of ``--executor``: ``None`` (the runner's own: serial, or ``--jobs`` threads with a child
+    process each) for local; for dask, a Dask executor (its cluster starts at the first cell it runs)."""
+    if args.executor != "dask":
+        yield None
+        return
+    from .executors import ExecutorUnavailable, check_available, dask_executor
+
+    try:
+        check_available()
+    except ExecutorUnavailable as exc:
+        raise BadInput(str(exc)) from None
+    with dask_executor(args.scheduler, args.jobs) as executor:
+        yield executor
+
+
 def _check_db(db: str | None) -> None:
     if db is None:
         return
@@ -344,6 +374,7 @@ def _run(args: argparse.Namespace, problems: Sequence[str], methods: Sequence[st
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     _check_jobs(args.jobs)
+    _check_executor(args)
     _check_db(args.db)
     options = _run_options(args)
     _check_names(problems, methods)
@@ -354,8 +385,9 @@ def _run(args: argparse.Namespace, problems: Sequence[str], methods: Sequence[st
     matrix = runner.Matrix(problems=list(problems), methods=list(methods), rtols=list(rtols), steps=list(steps),
                            atol=args.atol)
     tty = sys.stderr.isatty()
-    frame = runner.run_matrix(matrix, db=args.db, options=options, jobs=args.jobs, force=args.force,
-                              progress=tty, on_progress=None if tty else _progress_lines())
+    with _executor(args) as executor:
+        frame = runner.run_matrix(matrix, db=args.db, options=options, jobs=args.jobs, force=args.force,
+                                  executor=executor, progress=tty, on_progress=None if tty else _progress_lines())
     print(_summary(frame, args.db))
     unavailable = _all_unavailable(frame)
     if unavailable:
@@ -453,6 +485,24 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``gear-harness sweep``: see :func:`gear_harness.dynamics.cmd_sweep` (bad input: exit 2, one line)."""
+    from . import dynamics
+
+    _check_names([], [args.method])  # an unknown name is bad input, with the closest names
+    try:
+        return dynamics.cmd_sweep(args)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _cmd_dynamics(args: argparse.Namespace) -> int:
+    """``gear-harness dynamics``: see :func:`gear_harness.dynamics.cmd_dynamics`."""
+    from . import dynamics
+
+    return dynamics.cmd_dynamics(args)
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     from . import export
 
@@ -482,6 +532,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     _check_jobs(args.jobs)
+    _check_executor(args)
     _check_db(args.db)
     memory_limit = _memory_limit(args.memory_limit)
     tty = sys.stderr.isatty()
@@ -491,8 +542,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
               flush=True)
 
     started = time.monotonic()
-    frames = reproduce.run_study(study, db=args.db, jobs=args.jobs, force=args.force, memory_limit=memory_limit,
-                                 progress=tty, on_stage=announce, on_progress=None if tty else _progress_lines())
+    from .runner import use_executor
+
+    with _executor(args) as executor, use_executor(executor):
+        frames = reproduce.run_study(study, db=args.db, jobs=args.jobs, force=args.force, memory_limit=memory_limit,
+                                     progress=tty, on_stage=announce, on_progress=None if tty else _progress_lines())
     for name, frame in frames.items():
         print(f"{name}: {_summary(frame, args.db)}")
     ran = [frame for frame in frames.values() if not frame.empty]
@@ -524,6 +578,16 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
     p.add_argument("--force", action="store_true",
                    help="rerun cells that are already in the database (default: finished cells are kept)")
+
+
+def _executor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where the cells run: local (this machine: --jobs cells at once, each in a child process) "
+                        "or dask (Dask distributed, needs gear-harness[distributed]: a LocalCluster of --jobs "
+                        "workers on 127.0.0.1, or the cluster of --scheduler) (default local)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="with --executor dask: the address of an existing Dask scheduler, e.g. tcp://host:8786; "
+                        "--jobs cells are in flight at once (default: a LocalCluster of --jobs workers)")
 
 
 def _report_options(p: argparse.ArgumentParser) -> None:
@@ -569,6 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated steps of fixed-step methods, each > 0 and at most the span "
                         "(default 1e-2,1e-3)")
     _common_run_options(p)
+    _executor_options(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("report", help="write results/<name>/report.md from the database",
@@ -612,7 +677,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
     p.add_argument("--force", action="store_true",
                    help="rerun cells that are already in the database (default: finished cells are kept)")
+    _executor_options(p)
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="sweep the gear pair's mesh frequency Ω with continuation (results/sweeps.sqlite)",
+                       description="Sweep gear-pair over Omega, each point from the previous point's end state, and "
+                                   "print the regimes, periods and (with --direction both) the jumps. Each point is "
+                                   "stored as it ends: a rerun resumes.")
+    p.add_argument("--from", dest="start", type=_number("from", _any_float), default=0.4,
+                   help="first Omega of the range (default 0.4)")
+    p.add_argument("--to", dest="stop", type=_number("to", _any_float), default=1.2,
+                   help="last Omega of the range (default 1.2)")
+    p.add_argument("--step", type=_number("step", _any_float), default=0.002, help="Omega step, > 0 (default 0.002)")
+    p.add_argument("--direction", choices=("up", "down", "both"), default="both",
+                   help="up-sweep, down-sweep or both (default both)")
+    p.add_argument("--settle", type=_number("settle", parse_int), default=150,
+                   help="forcing periods of settling per point (default 150)")
+    p.add_argument("--periods", type=_number("periods", parse_int), default=64,
+                   help="forcing periods measured per point (default 64)")
+    p.add_argument("--method", "-m", default="cvode-bdf", help="the method (default cvode-bdf)")
+    p.add_argument("--rtol", type=_number("rtol", _any_float), default=1e-6, help="its rtol (default 1e-6)")
+    p.add_argument("--param", "-P", action="append", metavar="KEY=VALUE",
+                   help="another gear-pair parameter, e.g. backlash=exact (repeatable; default: the preset's)")
+    p.add_argument("--db", default=None, help="sweep database (default results/sweeps.sqlite)")
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("dynamics", help="the frequency-response report: results/gear-dynamics/report.md",
+                       description="Run (or resume) the sweeps of the frequency-response report (both backlash "
+                                   "models, four F_ah with constant stiffness, and the solver comparison), then write "
+                                   "results/gear-dynamics/report.md.")
+    p.add_argument("--db", default=None, help="sweep database (default results/sweeps.sqlite)")
+    p.set_defaults(func=_cmd_dynamics)
 
     for command in sub.choices.values():  # `gear-harness run --debug …` as well as `gear-harness --debug run …`
         _debug_option(command, argparse.SUPPRESS)

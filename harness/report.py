@@ -453,6 +453,11 @@ def _provenance_footer(frame: pd.DataFrame, store: Store) -> str:
     lines += distribution_table(frame)
     lines += ["", "Timings: wall time by `time.perf_counter`, median of the repeats after one warm-up, "
               "garbage collector off while timed; errors from a separate accuracy run."]
+    hosts = frame["host"].dropna().value_counts() if "host" in frame else pd.Series(dtype=int)
+    if len(hosts) > 1:  # rows run on several machines (a Dask cluster): their times are not comparable
+        listed = ", ".join(f"{escape(host)} ({count} row{'s' if count != 1 else ''})"
+                           for host, count in sorted(hosts.items()))
+        lines += ["", f"**Timings from {len(hosts)} hosts**: {listed}; compare times within one host."]
     return "\n".join(lines)
 
 

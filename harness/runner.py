@@ -13,12 +13,14 @@ A *cell* is one (problem with its parameters, method, setting). For each cell th
 Every cell is isolated: by default it runs in a forked child process, so an exception, a NaN, a step
 limit, a time limit or even a crash of a C extension becomes a row with a status and a message, and the
 run goes on. The cells are dispatched through a ``concurrent.futures.Executor`` (serial by default, the
-best for timing; ``jobs > 1`` runs that many cells at once), so another engine can be plugged in.
+best for timing; ``jobs > 1`` runs that many cells at once), so another engine can be plugged in
+(:mod:`gear_harness.executors`: Dask distributed).
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import dataclasses
 import gc
 import json
@@ -26,6 +28,7 @@ import math
 import multiprocessing
 import os
 import signal
+import socket
 import statistics
 import threading
 import time
@@ -236,6 +239,7 @@ def _row_base(cell: Cell) -> dict[str, Any]:
         "h": cell.setting.h,
         "method_distribution": _distribution("method", cell.method),
         "problem_distribution": _distribution("problem", cell.problem),
+        "host": socket.gethostname(),  # the machine of the process that made the row: its timings are that one's
     }
 
 
@@ -793,6 +797,26 @@ def _kill_live_children() -> None:
             _kill_group(process)
 
 
+class CellLost(Exception):
+    """Raised by an executor for a cell it lost without a row (its worker died, the cluster went away): the
+    cell's row is *interrupted*, and a resumed run runs it again."""
+
+
+#: the executor :func:`execute` uses when it is given none (:func:`use_executor`)
+_EXECUTOR: contextvars.ContextVar[Executor | None] = contextvars.ContextVar("gear_harness_executor", default=None)
+
+
+@contextlib.contextmanager
+def use_executor(executor: Executor | None):
+    """Within the block, :func:`execute` (and so :func:`run_matrix`, and a study's stages) dispatches on
+    ``executor`` when it is given none; ``None`` keeps the default."""
+    token = _EXECUTOR.set(executor)
+    try:
+        yield executor
+    finally:
+        _EXECUTOR.reset(token)
+
+
 class SerialExecutor(Executor):
     """Runs each submitted call at once, in the calling thread (the default: best for timing)."""
 
@@ -827,8 +851,9 @@ def execute(
 ) -> None:
     """Run ``cells`` and hand each finished row to ``on_row`` as soon as it is done.
 
-    At most ``jobs`` cells are in flight at once; ``executor`` defaults to :class:`SerialExecutor` for
-    one job and a thread pool (each thread waiting on its cell's child process) for more. ``claim(cell)``,
+    At most ``jobs`` cells are in flight at once; ``executor`` defaults to the one of :func:`use_executor`,
+    else :class:`SerialExecutor` for one job and a thread pool (each thread waiting on its cell's child
+    process) for more. A cell the executor lost (:class:`CellLost`) gets an *interrupted* row. ``claim(cell)``,
     when given, is asked just before a cell starts; a cell it refuses (another run holds it, or has
     finished it) is skipped. ``reference_failures``: :func:`prepare_references`' failures, by
     :func:`problem_key`.
@@ -840,6 +865,7 @@ def execute(
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
     options = with_memory_limit(options, jobs)
     failures = reference_failures or {}
+    executor = executor if executor is not None else _EXECUTOR.get()
     own = executor is None
     executor = executor or (SerialExecutor() if jobs == 1 else ThreadPoolExecutor(max_workers=jobs))
     work = run_cell_isolated if options.isolate else run_cell
@@ -863,6 +889,8 @@ def execute(
                 cell = pending.pop(future)
                 try:
                     row = future.result()
+                except CellLost as exc:
+                    row = _fallback_row(cell, Status.INTERRUPTED, f"interrupted: {exc}; a resumed run runs it again")
                 except Exception as exc:  # noqa: BLE001 - an executor failure is still a row
                     row = _fallback_row(cell, Status.FAILED, f"the executor failed: {type(exc).__name__}: {exc}")
                 on_row(row)

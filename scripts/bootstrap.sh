@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Builds .venv for gear-harness on a Debian/Ubuntu machine: SUNDIALS from Debian when we are root,
-# then the project (editable, with its dev tools, and the extra heyoka when a wheel of it installs) and the
-# CVODE binding, scikits.odes 2.7.0, when SUNDIALS is there. Without SUNDIALS (not root, apt step skipped)
-# everything but the CVODE methods works; they are listed as unavailable with the install hint. In CI
-# (CI=true) a missing SUNDIALS is an error.
+# then the project (editable, with its dev tools, the extra distributed, and the extra heyoka when a wheel of it
+# installs) and the CVODE binding, scikits.odes 2.7.0, when SUNDIALS is there. Without SUNDIALS (not root, apt
+# step skipped) everything but the CVODE methods works; they are listed as unavailable with the install hint. In
+# CI (CI=true) a missing SUNDIALS is an error.
 #
 # Why scikits.odes is built here from its sdist, patched: scikits.odes 2.7.0 declares
 # `ctypedef float sunrealtype` in scikits/odes/sundials/c_sundials.pxd, while Debian's SUNDIALS 6.4 is built
@@ -105,6 +105,14 @@ if "$VENV/bin/python" -m pip install --quiet --only-binary heyoka -e '.[heyoka]'
 else
   echo "bootstrap: heyoka could not be installed from a wheel, skipped (the heyoka method is listed as unavailable);"
   echo "    to try again: $VENV/bin/python -m pip install --only-binary heyoka -e '.[heyoka]'"
+fi
+# Dask distributed, the extra gear-harness[distributed] (`--executor dask`). Without it that executor is refused
+# with the install hint (its tests fail in CI).
+if "$VENV/bin/python" -m pip install --quiet -e '.[distributed]'; then
+  echo "bootstrap: dask.distributed $(installed_version distributed) installed (--executor dask)"
+else
+  echo "bootstrap: dask.distributed could not be installed, skipped (--executor dask is refused with the hint);"
+  echo "    to try again: $VENV/bin/python -m pip install -e '.[distributed]'"
 fi
 if [[ -z ${CVODE_BINDING:-} ]]; then
   major=$(sundials_major)

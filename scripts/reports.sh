@@ -14,6 +14,9 @@ STIFF_METHODS=(-m scipy-radau -m scipy-bdf -m scipy-lsoda -m cvode-bdf -m gear)
 echo "reports: the paper reproduced (results/wang-wen-2006)"
 $GH reproduce wang-wen-2006
 
+echo "reports: the gear pair's frequency response (results/gear-dynamics)"
+$GH dynamics
+
 echo "reports: the stiff test set (results/stiff)"
 $GH run "${STIFF[@]}" "${STIFF_METHODS[@]}" --rtol "$RTOLS" --repeats 3
 $GH report --name stiff "${STIFF[@]}" "${STIFF_METHODS[@]}" --replace \

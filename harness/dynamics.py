@@ -1,0 +1,569 @@
+"""The gear pair's frequency response: the sweeps of ``gear-harness dynamics`` and their report.
+
+Kahraman & Singh (J. Sound Vib. 142 (1990) 49–75; 146 (1991) 135–156) describe what eq. 9's steady state does
+as the mesh frequency ratio Ω changes: a softening resonance whose up- and down-sweep branches part (jumps
+and a hysteresis interval), contact loss and impacts, sub-harmonic responses. :data:`DYNAMICS_SWEEPS` are
+the sweeps (:mod:`gear_harness.sweep`) that show it: both backlash models with the paper's example gear,
+up and down, and the exact dead zone with constant stiffness at four transmission-error amplitudes F_ah.
+:func:`write_dynamics_report` writes ``results/gear-dynamics/report.md`` from the stored points: the
+frequency-response curves with the contact regimes marked, a bifurcation diagram (the Poincaré samples,
+once per forcing period, against Ω), time series and phase portraits on both branches inside a hysteresis
+interval, and the jumps, located to the sweep step (:func:`gear_harness.sweep.detect_jumps`).
+
+Symbols: x the dynamic transmission error over the half backlash b (|x| ≤ 1 is inside the backlash), x' its
+derivative in τ = ω_n t, Ω the mesh frequency over ω_n, T = 2π/Ω the forcing period, F_ah the
+transmission-error amplitude over b, ζ the damping ratio, F_m the mean load.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .sweep import (
+    DEFAULT_SWEEP_DB,
+    SweepPoint,
+    SweepSpec,
+    SweepStore,
+    detect_jumps,
+    output_grid,
+    run_sweep,
+)
+
+#: the sweep range and step of the report (the issue's default step is 0.002: `gear-harness sweep` runs it)
+OMEGA_RANGE = (0.4, 1.2)
+REPORT_STEP = 0.01
+#: the solver of the report's sweeps (the issue's reference for speed) and its tolerance
+METHOD, RTOL = "cvode-bdf", 1e-6
+#: the transmission-error amplitudes of the constant-stiffness study
+FAH_VALUES = (0.02, 0.05, 0.1, 0.2)
+MODELS = ("exact", "poly7")
+
+
+def _pair(fixed: dict, step: float = REPORT_STEP, method: str = METHOD, rtol: float = RTOL) -> tuple[SweepSpec, ...]:
+    low, high = OMEGA_RANGE
+    return (SweepSpec(low, high, step, "up", fixed=fixed, method=method, rtol=rtol),
+            SweepSpec(high, low, step, "down", fixed=fixed, method=method, rtol=rtol))
+
+
+#: (label, up spec, down spec) of every sweep pair of the report
+DYNAMICS_SWEEPS: tuple[tuple[str, SweepSpec, SweepSpec], ...] = (
+    *((f"backlash={m}", *_pair({"backlash": m})) for m in MODELS),
+    *((f"exact, constant stiffness, F_ah={a:g}", *_pair({"backlash": "exact", "harmonics": 0, "Fah": a}))
+      for a in FAH_VALUES),
+)
+
+
+#: the solver comparison: the exact dead zone of the paper's example over the main resonance's hysteresis
+COMPARISON_RANGE = (0.55, 0.85)
+COMPARISON_STEP = 0.01
+COMPARISON_FIXED = {"backlash": "exact"}
+#: the reference sweep: DOP853 at rtol 1e-10, restarted at every crossing of the kinks x = ±1
+REFERENCE_LABEL = "reference: scipy-dop853, rtol 1e-10, restarted at the kinks"
+REFERENCE_OPTIONS = {"method": "scipy-dop853", "rtol": 1e-10, "restart_at_switches": True}
+#: the methods compared (label, SweepSpec options): the adaptive codes at the report's rtol, the same DOP853
+#: restarted, and fixed-step methods (RK4 and two of the paper's rows) at two steps
+COMPARED = (
+    ("gear, rtol 1e-6", {"method": "gear", "rtol": 1e-6}),
+    ("cvode-bdf, rtol 1e-6", {"method": "cvode-bdf", "rtol": 1e-6}),
+    ("scipy-lsoda, rtol 1e-6", {"method": "scipy-lsoda", "rtol": 1e-6}),
+    ("scipy-dop853, rtol 1e-6", {"method": "scipy-dop853", "rtol": 1e-6}),
+    ("scipy-dop853, rtol 1e-6, restarted at the kinks", {"method": "scipy-dop853", "rtol": 1e-6,
+                                                          "restart_at_switches": True}),
+    ("rk4, h 0.05", {"method": "rk4", "h": 0.05}),
+    ("rk4, h 0.02", {"method": "rk4", "h": 0.02}),
+    ("gear-k, h 0.05", {"method": "gear-k", "h": 0.05}),
+    ("state-space, h 0.05", {"method": "state-space", "h": 0.05}),
+)
+#: a method gets a gear engineer's recommendation when it misclassifies no point, finds every jump where the
+#: reference does and stays within this relative amplitude error of it
+RECOMMEND_AMPLITUDE = 0.01
+
+
+def comparison_pairs() -> list[tuple[str, SweepSpec, SweepSpec]]:
+    """(label, up, down) of the reference and of every compared method."""
+    low, high = COMPARISON_RANGE
+    out = []
+    for label, options in ((REFERENCE_LABEL, REFERENCE_OPTIONS), *COMPARED):
+        up = SweepSpec(low, high, COMPARISON_STEP, "up", fixed=COMPARISON_FIXED, **options)
+        out.append((label, up, up.reversed()))
+    return out
+
+
+def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
+                 on_point: Callable[[SweepSpec, SweepPoint], None] | None = None) -> dict[str, tuple[list, list]]:
+    """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` into the sweep store ``db``; the points of each
+    pair by label, ``(up, down)``."""
+    out = {}
+    with SweepStore(db) as store:
+        for label, up, down in (*DYNAMICS_SWEEPS, *comparison_pairs()):
+            branches = []
+            for spec in (up, down):
+                def each(point, spec=spec):
+                    if on_point is not None:
+                        on_point(spec, point)
+                branches.append(run_sweep(spec, db=store, on_point=each))
+            out[label] = tuple(branches)
+    return out
+
+
+def stored_dynamics(db: str | Path = DEFAULT_SWEEP_DB) -> dict[str, tuple[list, list]]:
+    """The stored points of every pair of :data:`DYNAMICS_SWEEPS` (``ValueError`` when one is incomplete)."""
+    out = {}
+    with SweepStore(db) as store:
+        for label, up, down in (*DYNAMICS_SWEEPS, *comparison_pairs()):
+            branches = (store.points(up), store.points(down))
+            for spec, points in zip((up, down), branches):
+                expected = len(np.arange(0, round(abs(spec.stop - spec.start) / spec.step) + 1))
+                if len(points) < expected:
+                    raise ValueError(f"sweep {label} {spec.direction}: {len(points)} of {expected} points stored in "
+                                     f"{db}; run `gear-harness dynamics` to finish it")
+            out[label] = branches
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures
+# ---------------------------------------------------------------------------------------------
+
+#: marker per contact regime
+REGIME_MARKERS = {"no impact": "o", "single-sided impact": "^", "double-sided impact": "s"}
+BRANCH_STYLE = {"up": {"color": "#1f77b4", "linestyle": "-"}, "down": {"color": "#d62728", "linestyle": "--"}}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _ok(points: Sequence[SweepPoint]) -> list[SweepPoint]:
+    return [p for p in points if p.status == "ok" and math.isfinite(p.amplitude)]
+
+
+def frequency_response_axes(ax, up: Sequence[SweepPoint], down: Sequence[SweepPoint], title: str) -> None:
+    """Amplitude (half peak-to-peak of x) against Ω, both branches, the regime of each point as its marker,
+    the hysteresis intervals shaded; failed points as x at the top edge."""
+    for jump in detect_jumps(up, down):
+        ax.axvspan(jump.low, jump.high, color="0.88", zorder=0)
+    top = max([p.amplitude for p in _ok(up) + _ok(down)] or [1.0]) * 1.08
+    for name, points in (("up", up), ("down", down)):
+        ok = _ok(points)
+        style = BRANCH_STYLE[name]
+        ax.plot([p.value for p in ok], [p.amplitude for p in ok], lw=1.2, label=f"{name}-sweep", **style)
+        for regime, marker in REGIME_MARKERS.items():
+            chosen = [p for p in ok if p.regime == regime]
+            ax.plot([p.value for p in chosen], [p.amplitude for p in chosen], marker, ms=3.5, color=style["color"],
+                    mfc="none" if name == "down" else style["color"], linestyle="none")
+        bad = [p for p in points if p not in ok]
+        ax.plot([p.value for p in bad], [top] * len(bad), "x", color=style["color"], linestyle="none")
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("mesh frequency ratio Ω = ω_mesh / ω_n")
+    ax.set_ylabel("amplitude of x (half peak-to-peak) [b]")
+    ax.grid(True, alpha=0.3)
+
+
+def _legend_handles():
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], label=f"{n}-sweep", **s) for n, s in BRANCH_STYLE.items()]
+    handles += [Line2D([], [], marker=m, color="0.3", linestyle="none", label=r) for r, m in REGIME_MARKERS.items()]
+    handles += [Line2D([], [], marker="x", color="0.3", linestyle="none", label="no steady response (failed)")]
+    from matplotlib.patches import Patch
+
+    handles.append(Patch(color="0.88", label="hysteresis: the branches part"))
+    return handles
+
+
+def frequency_response_figure(pairs: dict[str, tuple], labels: Sequence[str], target: Path, title: str) -> Path:
+    """One panel per pair label: see :func:`frequency_response_axes`."""
+    if not labels:
+        raise ValueError("frequency_response_figure: no sweep pair to draw")
+    plt = _plt()
+    columns = min(len(labels), 2)
+    rows = math.ceil(len(labels) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(6.2 * columns, 4.2 * rows), squeeze=False)
+    for ax, label in zip(axes.flat, labels):
+        frequency_response_axes(ax, *pairs[label], label)
+    for ax in list(axes.flat)[len(labels):]:
+        ax.set_visible(False)
+    fig.legend(handles=_legend_handles(), loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.07, 1, 0.96))
+    fig.savefig(target, dpi=110, format="png")
+    plt.close(fig)
+    return target
+
+
+def bifurcation_figure(pairs: dict[str, tuple], labels: Sequence[str], target: Path) -> Path:
+    """The Poincaré samples x(τ0 + jT) of each point against Ω, both branches: one dot per sample, so a
+    period-1 response is one dot per Ω, a period-p one p dots, a non-periodic one a cloud."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(labels), figsize=(6.2 * len(labels), 4.2), squeeze=False)
+    for ax, label in zip(axes.flat, labels):
+        for name, points in zip(("up", "down"), pairs[label]):
+            xs, ys = [], []
+            for p in _ok(points):
+                xs += [p.value] * len(p.poincare_x)
+                ys += list(p.poincare_x)
+            ax.plot(xs, ys, ".", ms=2.0, color=BRANCH_STYLE[name]["color"], label=f"{name}-sweep", alpha=0.7)
+        ax.axhline(1.0, color="0.5", lw=0.8, linestyle=":")
+        ax.axhline(-1.0, color="0.5", lw=0.8, linestyle=":")
+        ax.set_title(f"{label}: Poincaré samples (once per forcing period)", fontsize=9)
+        ax.set_xlabel("mesh frequency ratio Ω")
+        ax.set_ylabel("x at τ0 + jT (dotted: the backlash edges x = ±1)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, markerscale=4)
+    fig.tight_layout()
+    fig.savefig(target, dpi=110, format="png")
+    plt.close(fig)
+    return target
+
+
+def branch_trajectory(spec: SweepSpec, point: SweepPoint, periods: int = 4):
+    """Solve ``point`` again from its stored start state and return (τ − τ0, x, x') over its last ``periods``
+    forcing periods (the steady state the point's numbers describe)."""
+    from .core import Request
+    from .registry import get_method, get_problem
+
+    params = {**spec.fixed_params, spec.parameter: point.value, "settle_periods": spec.settle_periods,
+              "periods": spec.measured_periods, "x0": point.start_state[0], "v0": point.start_state[1]}
+    problem = get_problem(spec.problem, **params)
+    period = 2.0 * math.pi / point.value
+    start = problem.t_end - periods * period
+    grid = output_grid(start, problem.t_end, periods, 100)
+    atol = spec.atol if spec.atol is not None else problem.atol_for(spec.rtol)
+    solution = get_method(spec.method).solve(problem, Request(rtol=spec.rtol, atol=atol, t_eval=grid))
+    return grid - start, solution.y_eval[:, 0], solution.y_eval[:, 1]
+
+
+def branches_figure(spec_up: SweepSpec, spec_down: SweepSpec, up: SweepPoint, down: SweepPoint,
+                    target: Path, label: str) -> Path:
+    """Time series and phase portraits of the two branches at one Ω inside a hysteresis interval."""
+    plt = _plt()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.2))
+    for name, spec, point in (("up", spec_up, up), ("down", spec_down, down)):
+        t, x, v = branch_trajectory(spec, point)
+        style = BRANCH_STYLE[name]
+        left.plot(t, x, lw=1.1, label=f"{name}-sweep branch (amplitude {point.amplitude:.3g}, {point.regime})", **style)
+        right.plot(x, v, lw=1.1, **style)
+    for ax in (left, right):
+        ax.axvline(1.0, color="0.5", lw=0.8, linestyle=":") if ax is right else ax.axhline(1.0, color="0.5", lw=0.8,
+                                                                                           linestyle=":")
+        ax.grid(True, alpha=0.3)
+    left.set_xlabel("τ − τ0 (last four forcing periods)")
+    left.set_ylabel("x (dotted: the backlash edge x = 1)")
+    left.legend(fontsize=8)
+    right.set_xlabel("x")
+    right.set_ylabel("x'")
+    fig.suptitle(f"{label}, Ω = {up.value:g}: the two coexisting steady states", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(target, dpi=110, format="png")
+    plt.close(fig)
+    return target
+
+
+# ---------------------------------------------------------------------------------------------
+# The report
+# ---------------------------------------------------------------------------------------------
+
+
+def _period_text(points: Sequence[SweepPoint]) -> str:
+    counts: dict[int, int] = {}
+    for p in _ok(points):
+        key = 0 if p.period is None else p.period  # 0: not periodic, listed last
+        counts[key] = counts.get(key, 0) + 1
+    return ", ".join(f"{counts[k]} {'not periodic' if k == 0 else f'period {k}'}"
+                     for k in sorted(counts, key=lambda k: (k == 0, k)))
+
+
+def _regime_text(points: Sequence[SweepPoint]) -> str:
+    counts: dict[str, int] = {}
+    for p in _ok(points):
+        counts[p.regime] = counts.get(p.regime, 0) + 1
+    return ", ".join(f"{n} {k}" for k, n in sorted(counts.items()))
+
+
+def jump_table(pairs: dict[str, tuple]) -> list[str]:
+    """Per sweep pair: the hysteresis intervals and the jumps on each branch, the regimes, periods, failures
+    and the solve cost."""
+    lines = ["| sweep pair | hysteresis interval(s) [Ω] | up-sweep jumps between | down-sweep jumps between | regimes "
+             "(up / down) | periods (up / down) | not solved | solve time [s] | nfev |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for label, (up, down) in pairs.items():
+        jumps = detect_jumps(up, down)
+        intervals = "; ".join(f"{j.low:g} … {j.high:g}" for j in jumps) or "none"
+        ups = "; ".join(f"{j.up_change.before:g} → {j.up_change.after:g}" for j in jumps if j.up_change) or "–"
+        downs = "; ".join(f"{j.down_change.before:g} → {j.down_change.after:g}" for j in jumps if j.down_change) or "–"
+        bad = sum(1 for p in (*up, *down) if p.status != "ok")
+        wall = sum(p.wall_s for p in (*up, *down) if math.isfinite(p.wall_s))
+        nfev = sum(p.nfev or 0 for p in (*up, *down))
+        lines.append(f"| {label} | {intervals} | {ups} | {downs} | {_regime_text(up)} / {_regime_text(down)} | "
+                     f"{_period_text(up)} / {_period_text(down)} | {bad} | {wall:.1f} | {nfev} |")
+    return lines
+
+
+def _coexisting(up: Sequence[SweepPoint], down: Sequence[SweepPoint]) -> tuple[SweepPoint, SweepPoint] | None:
+    """The pair of points at the Ω, inside the widest hysteresis interval, where the branches differ most."""
+    jumps = detect_jumps(up, down)
+    if not jumps:
+        return None
+    widest = max(jumps, key=lambda j: j.high - j.low)
+    by_value = {round(p.value, 9): p for p in _ok(down)}
+    best = None
+    for p in _ok(up):
+        q = by_value.get(round(p.value, 9))
+        if q is not None and widest.low <= p.value <= widest.high:
+            if best is None or abs(p.amplitude - q.amplitude) > abs(best[0].amplitude - best[1].amplitude):
+                best = (p, q)
+    return best
+
+
+def _jump_points(up, down) -> list[tuple[str, float]]:
+    """Where each branch jumps: ("up", Ω after the jump) and ("down", …), from the hysteresis intervals."""
+    out = []
+    for j in detect_jumps(up, down):
+        if j.up_change:
+            out.append(("up", j.up_change.after))
+        if j.down_change:
+            out.append(("down", j.down_change.after))
+    return out
+
+
+def compare_with_reference(reference: tuple, candidate: tuple) -> dict:
+    """How a method's sweep pair differs from the reference's: the error of each jump frequency (NaN: a jump
+    of the reference it does not find; ``extra``: jumps it finds that the reference does not), the largest
+    relative amplitude error along each branch, the points whose regime or period differ, the points not
+    solved, and its cost (solve seconds, nfev)."""
+    ref_jumps, jumps = _jump_points(*reference), _jump_points(*candidate)
+    errors = []
+    for branch, where in ref_jumps:
+        mine = [w for b, w in jumps if b == branch]
+        errors.append(min((abs(w - where) for w in mine), default=math.nan))
+    extra = max(0, len(jumps) - sum(1 for e in errors if math.isfinite(e)))
+    amplitude, misclassified, failed = {}, 0, 0
+    for name, ref_branch, branch in zip(("up", "down"), reference, candidate):
+        ref = {round(p.value, 9): p for p in ref_branch}
+        worst = 0.0
+        for p in branch:
+            r = ref.get(round(p.value, 9))
+            if p.status != "ok":
+                failed += 1
+                continue
+            if r is None or r.status != "ok":
+                continue
+            worst = max(worst, abs(p.amplitude - r.amplitude) / max(r.amplitude, 1e-12))
+            misclassified += int(p.regime != r.regime or p.period != r.period)
+        amplitude[name] = worst
+    points = (*candidate[0], *candidate[1])
+    return {"jump_errors": errors, "extra_jumps": extra, "amplitude": amplitude, "misclassified": misclassified,
+            "failed": failed, "wall": sum(p.wall_s for p in points if math.isfinite(p.wall_s)),
+            "nfev": sum(p.nfev or 0 for p in points), "points": len(points)}
+
+
+def comparison_part(pairs: dict[str, tuple]) -> list[str]:
+    """The solver comparison on the frequency response: a table, and the recommendation its rule gives."""
+    reference = pairs[REFERENCE_LABEL]
+    ref_jumps = _jump_points(*reference)
+    low, high = COMPARISON_RANGE
+    lines = ["## Which solver gets the frequency response right, and how fast?", "",
+             f"The exact dead zone of the paper's example over Ω = {low:g} … {high:g} in steps of "
+             f"{COMPARISON_STEP:g}, up and down, each method against the {REFERENCE_LABEL}. The reference's jumps: "
+             + (", ".join(f"{b}-sweep at Ω = {w:g}" for b, w in ref_jumps) or "none") + ". A jump error is the "
+             "distance from the reference's jump (0: the same sweep step; NaN: not found).", "",
+             "| method | jump errors [Ω] | extra jumps | largest amplitude error (up / down) | regimes or periods "
+             "misclassified | not solved | solve time [s] | nfev |", "|---|---|---|---|---|---|---|---|"]
+    results = {}
+    for label, *_ in COMPARED:
+        c = compare_with_reference(reference, pairs[label])
+        results[label] = c
+        errors = ", ".join("not found" if not math.isfinite(e) else f"{e:.2g}" for e in c["jump_errors"]) or "–"
+        lines.append(f"| {label} | {errors} | {c['extra_jumps']} | {c['amplitude']['up']:.2g} / "
+                     f"{c['amplitude']['down']:.2g} | {c['misclassified']} of {c['points']} | {c['failed']} | "
+                     f"{c['wall']:.1f} | {c['nfev']} |")
+    ref_cost = compare_with_reference(reference, reference)
+    lines.append(f"| {REFERENCE_LABEL} | – | – | – | – | {ref_cost['failed']} | {ref_cost['wall']:.1f} | "
+                 f"{ref_cost['nfev']} |")
+    good = [label for label, c in results.items()
+            if c["failed"] == 0 and c["misclassified"] == 0 and c["extra_jumps"] == 0
+            and all(math.isfinite(e) and e <= COMPARISON_STEP / 2 for e in c["jump_errors"])
+            and max(c["amplitude"].values()) <= RECOMMEND_AMPLITUDE]
+    lines.append("")
+    if good:
+        best = min(good, key=lambda label: results[label]["wall"])
+        lines.append(f"**For a gear engineer** (the rule: no point misclassified or unsolved, every jump at the "
+                     f"reference's sweep step, amplitudes within {RECOMMEND_AMPLITUDE:.0%}, then the least solve "
+                     f"time): **{best}**, {results[best]['wall']:.1f} s for the {results[best]['points']} points. "
+                     f"Also passing: {', '.join(g for g in good if g != best) or 'none'}.")
+    else:
+        lines.append(f"No method passes the rule (no point misclassified or unsolved, every jump at the reference's "
+                     f"sweep step, amplitudes within {RECOMMEND_AMPLITUDE:.0%}).")
+    return lines + [""]
+
+
+def write_dynamics_report(db: str | Path = DEFAULT_SWEEP_DB, results_dir: str | Path = "results") -> Path:
+    """Write ``<results_dir>/gear-dynamics/report.md`` and its figures from the stored sweeps."""
+    from gear_harness.problems.gear_pair import PAPER
+
+    from .provenance import provenance
+    from .report import write_atomic
+    from .text import clean_text
+
+    pairs = stored_dynamics(db)
+    out = Path(results_dir) / "gear-dynamics"
+    out.mkdir(parents=True, exist_ok=True)
+    main = [f"backlash={m}" for m in MODELS]
+    fah = [label for label, *_ in DYNAMICS_SWEEPS if label not in main]
+    write_atomic(out / "frequency-response.png", lambda t: frequency_response_figure(
+        pairs, main, t, "The paper's example gear (ζ = 0.05, F_m = 0.1, F_ah = "
+        f"{PAPER.Fah:.3g}, five stiffness harmonics): steady amplitude against Ω"))
+    write_atomic(out / "bifurcation.png", lambda t: bifurcation_figure(pairs, main, t))
+    write_atomic(out / "fah.png", lambda t: frequency_response_figure(
+        pairs, fah, t, "The exact dead zone with constant mesh stiffness: four transmission-error amplitudes"))
+    write_atomic(out / "bifurcation-fah.png", lambda t: bifurcation_figure(pairs, fah[-1:], t))
+    spec_of = {label: (up, down) for label, up, down in DYNAMICS_SWEEPS}
+    branch_parts = []
+    for label in main:
+        chosen = _coexisting(*pairs[label])
+        if chosen is None:
+            branch_parts += [f"{label}: the branches do not part, so there are no coexisting steady states to show.",
+                             ""]
+            continue
+        name = f"branches-{label.split('=')[1]}.png"
+        write_atomic(out / name, lambda t, label=label, chosen=chosen: branches_figure(
+            *spec_of[label], *chosen, t, label))
+        branch_parts += [f"![{label}: both branches at Ω = {chosen[0].value:g}]({name})", ""]
+    first = DYNAMICS_SWEEPS[0][1]
+    prov = provenance()
+    parts = [
+        "# The gear pair's frequency response (eq. 9), swept",
+        "",
+        "Made by: `gear-harness dynamics` (`make dynamics`), from the points stored in the sweep database "
+        f"(`{db}`); nothing in it is written by hand.",
+        "",
+        f"Each point: the gear pair at one Ω from the previous point's end state (continuation), "
+        f"{first.settle_periods} forcing periods of settling, then {first.measured_periods} measured, solved by "
+        f"`{first.method}` at rtol {first.rtol:g} (atol: the problem's suggestion); Ω from {OMEGA_RANGE[0]:g} to "
+        f"{OMEGA_RANGE[1]:g} in steps of {REPORT_STEP:g}, up and then down (each sweep from rest at its first Ω). "
+        "Amplitude: half the peak-to-peak of x over the measured periods. Regime: no impact (x > 1 throughout), "
+        "single-sided (x ≤ 1 at times, never below −1), double-sided (x < −1 at times). Period: the smallest p "
+        "for which the Poincaré samples repeat every p forcing periods to 1e-3 of the peak-to-peak. Jumps: where "
+        "the two branches' amplitudes differ by more than 5 % (the hysteresis interval, to the sweep step) and the "
+        "amplitude changes by more than 30 % between neighbouring Ω on a branch (`gear_harness.sweep`).",
+        "",
+        "## The paper's example gear, both backlash models",
+        "",
+        "![frequency response](frequency-response.png)",
+        "",
+        "![bifurcation diagram](bifurcation.png)",
+        "",
+        *branch_parts,
+        "## The exact dead zone with constant stiffness",
+        "",
+        "![frequency response at four F_ah](fah.png)",
+        "",
+        f"The largest amplitude's bifurcation diagram ({fah[-1]}): where the samples split into 2, 4, … dots the "
+        "response has doubled its period; a cloud is a response that is not periodic up to 16 forcing periods.",
+        "",
+        "![bifurcation diagram at the largest F_ah](bifurcation-fah.png)",
+        "",
+        "## Jumps, regimes and periods",
+        "",
+        *jump_table({label: pairs[label] for label, *_ in DYNAMICS_SWEEPS}),
+        "",
+        *comparison_part(pairs),
+        "## Provenance",
+        "",
+        f"gear-harness {prov.get('harness_version')}, commit {prov.get('git_commit')}, Python {prov.get('python')}, "
+        f"NumPy {prov.get('numpy')}, SciPy {prov.get('scipy')}, scikits.odes {prov.get('scikits_odes')}, SUNDIALS "
+        f"{prov.get('sundials')}; CPU {prov.get('cpu')}. Written {time.strftime('%Y-%m-%d %H:%M')}.",
+    ]
+    text = clean_text("\n".join(parts) + "\n")
+    write_atomic(out / "report.md", lambda t: t.write_text(text, encoding="utf-8"))
+    summary = {label: [{"low": jump.low, "high": jump.high} for jump in detect_jumps(*pair)]
+               for label, pair in pairs.items()}
+    write_atomic(out / "report.json", lambda t: t.write_text(json.dumps({"jumps": summary}, indent=2) + "\n"))
+    return out / "report.md"
+
+
+# ---------------------------------------------------------------------------------------------
+# The command line: `gear-harness sweep` and `gear-harness dynamics`
+# ---------------------------------------------------------------------------------------------
+
+
+def _fixed(items: Sequence[str] | None) -> dict[str, str]:
+    """``KEY=VALUE`` items as a mapping; ``ValueError`` naming a malformed or repeated one."""
+    fixed: dict[str, str] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--param {item!r} is not KEY=VALUE (e.g. --param backlash=exact)")
+        if key in fixed:
+            raise ValueError(f"--param {key} is given twice; allowed: each parameter once")
+        fixed[key.strip()] = value.strip()
+    return fixed
+
+
+def sweep_specs(args) -> list[SweepSpec]:
+    """The sweeps ``gear-harness sweep`` asks for: up, down or both, over [from, to] (``ValueError`` on bad input;
+    the problem's own parameter checks run when the sweep starts)."""
+    from gear_harness.problems.gear_pair import gear_pair
+
+    fixed = _fixed(args.param)
+    known = {p.name: p for p in gear_pair.parameters}
+    for key, value in list(fixed.items()):
+        if key not in known:
+            raise ValueError(f"--param {key}=…: gear-pair has no parameter {key!r}; allowed: "
+                             + ", ".join(sorted(set(known) - {"Omega", "x0", "v0", "settle_periods", "periods"})))
+        fixed[key] = known[key].coerce(value, "gear-pair")
+    low, high = min(args.start, args.stop), max(args.start, args.stop)
+    common = dict(fixed=fixed, settle_periods=args.settle, measured_periods=args.periods, method=args.method,
+                  rtol=args.rtol)
+    specs = []
+    if args.direction in ("up", "both"):
+        specs.append(SweepSpec(low, high, args.step, "up", **common))
+    if args.direction in ("down", "both"):
+        specs.append(SweepSpec(high, low, args.step, "down", **common))
+    return specs
+
+
+def cmd_sweep(args) -> int:
+    """Run the sweeps, each point stored as it ends (a rerun resumes), and print what they found."""
+    specs = sweep_specs(args)
+    results = []
+    with SweepStore(args.db or DEFAULT_SWEEP_DB) as store:
+        for spec in specs:
+            points = run_sweep(spec, db=store)
+            results.append(points)
+            ok = _ok(points)
+            print(f"{spec.direction}-sweep {spec.parameter} {spec.start:g} → {spec.stop:g} step {spec.step:g}: "
+                  f"{len(points)} points, {len(ok)} ok; regimes: {_regime_text(points) or 'none'}; periods: "
+                  f"{_period_text(points) or 'none'}")
+    if len(results) == 2:
+        jumps = detect_jumps(*results)
+        for j in jumps:
+            print(f"branches part on Ω ∈ [{j.low:g}, {j.high:g}]"
+                  + (f"; up-sweep jumps between {j.up_change.before:g} and {j.up_change.after:g}" if j.up_change
+                     else "")
+                  + (f"; down-sweep jumps between {j.down_change.before:g} and {j.down_change.after:g}"
+                     if j.down_change else ""))
+        if not jumps:
+            print("the up- and down-sweep branches do not part (no hysteresis at this step)")
+    return 0
+
+
+def cmd_dynamics(args) -> int:
+    """Run (or resume) the report's sweeps and write results/gear-dynamics/report.md."""
+    started = time.monotonic()
+    run_dynamics(args.db or DEFAULT_SWEEP_DB)
+    path = write_dynamics_report(args.db or DEFAULT_SWEEP_DB)
+    print(f"wrote {path} ({time.monotonic() - started:.0f} s in all)")
+    return 0

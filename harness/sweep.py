@@ -1,0 +1,669 @@
+"""Frequency-response sweeps of the gear pair (eq. 9): up- and down-sweeps of Ω with continuation.
+
+Kahraman & Singh (J. Sound Vib. 142 (1990) 49–75; 146 (1991) 135–156) describe the steady response of
+eq. 9 over the mesh frequency ratio Ω = ω_mesh / ω_n: a softening resonance whose up- and down-sweep
+branches part (hysteresis, with a jump on each branch), contact loss (single-sided impacts, x < 1 at
+times) and back-side impacts (double-sided, x < −1), period doubling and chaos. This module computes
+such a sweep point by point, as a Python API:
+
+1. :class:`SweepSpec` says what to sweep: the problem (``"gear-pair"``) and its fixed parameters, the
+   swept parameter (Ω by default), its start, stop and step, the direction, the settling and measured
+   forcing periods, the method and its tolerances.
+2. :func:`run_sweep` solves one problem per parameter value, each from the end state of the previous one
+   (continuation), and classifies its measured window (:func:`classify_response`) into a
+   :class:`SweepPoint`: amplitude, RMS, mean, min and max of x, the contact regime, the period of the
+   response in forcing periods from its Poincaré samples, the samples themselves, the end state.
+3. :func:`detect_jumps` compares an up- and a down-sweep: the hysteresis intervals where the branches
+   part, and the abrupt changes of amplitude (the jumps) on each branch.
+4. :class:`SweepStore` keeps the points, one row each as it is finished, so that a rerun of the same
+   spec resumes after the last stored point. It is a separate SQLite file (``results/sweeps.sqlite``,
+   :func:`sweep_db_beside` the results database) with its own schema version: the results store's
+   schema is left as it is, so every harness that reads ``results/harness.sqlite`` still opens it.
+
+Symbols (those of :mod:`gear_harness.problems.gear_pair`): τ dimensionless time, x the dynamic
+transmission error over the half backlash b, x' = dx/dτ, Ω the mesh frequency ratio; the forcing period
+is T = 2π/Ω (the mesh stiffness k(τ) and the transmission error both vary at Ω).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sqlite3
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .core import Request, Status
+from .instrument import CallCounter, instrument
+from .registry import Unavailable, available_problem_factory, get_method, get_problem
+
+#: the problem family the sweep was written for, and the parameters a sweep sets on each of its points
+DEFAULT_PROBLEM = "gear-pair"
+DEFAULT_PARAMETER = "Omega"
+SWEEP_OWNED = ("x0", "v0", "settle_periods", "periods")
+#: forcing periods of settling and measured per point: the issue's defaults. Their sum, 214, fits the
+#: factory's MAX_CYCLES (2000 cycles of the fastest term) for Ω ≥ 0.107 with the five stiffness harmonics
+DEFAULT_SETTLE_PERIODS = 150
+DEFAULT_MEASURED_PERIODS = 64
+DEFAULT_METHOD = "cvode-bdf"
+DEFAULT_RTOL = 1e-6
+#: output points per forcing period over the measured window; the Poincaré instants are every such point
+POINTS_PER_PERIOD = 64
+#: two Poincaré samples agree when they differ by at most this fraction of the peak-to-peak of x (for x)
+#: and of x' (for x'): well above a solve's error at rtol 1e-6, well below a period-doubled orbit's split
+PERIOD_TOL = 1e-3
+#: the longest period looked for, in forcing periods
+MAX_PERIOD = 16
+#: a peak-to-peak below this (an equilibrium) counts as this, so that a constant response has period 1
+SCALE_FLOOR = 1e-12
+#: the contact regimes of Kahraman & Singh (1990)
+NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = "no impact", "single-sided impact", "double-sided impact"
+NOT_PERIODIC = "not periodic"
+#: the status of a point whose problem could not be built (a parameter or the continued state out of range)
+INVALID = "invalid"
+#: detect_jumps: branches part where their amplitudes differ by more than REL_TOL of the larger; an
+#: amplitude change between neighbouring values is abrupt when larger than ABRUPT_FRACTION of the larger
+#: of the two amplitudes. On the exact model's coarse sweep (step 0.02) the jumps change the amplitude by
+#: 38–79 %, the steepest smooth stretches by at most 16 % (and less at a finer step)
+REL_TOL = 0.05
+ABRUPT_FRACTION = 0.3
+#: rounding of swept values, so that an up- and a down-sweep of the same range hold the same numbers
+VALUE_DIGITS = 12
+DEFAULT_SWEEP_DB = Path("results") / "sweeps.sqlite"
+#: the registered SciPy methods and their solve_ivp names (``restart_at_switches`` drives solve_ivp itself)
+SCIPY_SOLVERS = {"scipy-dop853": "DOP853", "scipy-rk45": "RK45", "scipy-radau": "Radau", "scipy-bdf": "BDF",
+                 "scipy-lsoda": "LSODA"}
+SWEEP_SCHEMA_VERSION = 1
+
+
+# ---------------------------------------------------------------------------------------------
+# The spec and the point
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What to sweep. Frozen; ``fixed`` may be given as a mapping and is kept as sorted ``(name, value)`` pairs.
+
+    ``problem``: the problem family (``"gear-pair"``), whose factory must take ``Omega``, ``x0``, ``v0``,
+    ``settle_periods`` and ``periods``. ``fixed``: its other parameters (``backlash``, ``zeta``, ``Fm``,
+    ``Fah``, ``harmonics``, …), defaults for the rest. ``parameter``: the swept one (Ω by default); values
+    ``start, start ± step, …`` up to ``stop`` (``+`` for ``direction="up"``, which needs start ≤ stop, ``−``
+    for ``"down"``, which needs start ≥ stop). ``settle_periods``/``measured_periods``: forcing periods
+    T = 2π/Ω before and in the measured window; the Poincaré samples are at its start and after each of
+    its periods. ``method``/``rtol``/``atol``: the registered method and its tolerances (``atol`` None:
+    the problem's ``atol_for(rtol)``). ``points_per_period``: output points per forcing period in the
+    window; ``period_tol``/``max_period``: see :func:`response_period`. ``restart_at_switches``: stop the
+    integration at every crossing of the problem's ``switches`` (the exact dead zone's kinks x = ±1) and
+    restart there, so that no step carries a kink (a SciPy method only, through its terminal events, as the
+    computed references do); off, the method steps across the kinks. Left out of :attr:`key` when off.
+    ``h``: the step of a fixed-step method (then ``rtol`` is not used); left out of :attr:`key` when None.
+
+    Structural errors (a step ≤ 0, a start beyond the stop for the direction, …) raise ``ValueError``
+    here; names the registry must judge (the problem, the parameter, the fixed values) are checked by
+    :func:`sweep_values`, which :func:`run_sweep` calls first.
+    """
+
+    start: float
+    stop: float
+    step: float
+    direction: str = "up"
+    problem: str = DEFAULT_PROBLEM
+    fixed: tuple[tuple[str, Any], ...] = ()
+    parameter: str = DEFAULT_PARAMETER
+    settle_periods: int = DEFAULT_SETTLE_PERIODS
+    measured_periods: int = DEFAULT_MEASURED_PERIODS
+    method: str = DEFAULT_METHOD
+    rtol: float = DEFAULT_RTOL
+    atol: float | None = None
+    points_per_period: int = POINTS_PER_PERIOD
+    period_tol: float = PERIOD_TOL
+    max_period: int = MAX_PERIOD
+    restart_at_switches: bool = False
+    h: float | None = None
+
+    def __post_init__(self) -> None:
+        fixed = dict(self.fixed) if not isinstance(self.fixed, Mapping) else dict(self.fixed.items())
+        object.__setattr__(self, "fixed", tuple(sorted(fixed.items())))
+        for name in ("start", "stop", "step", "rtol", "period_tol"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                raise ValueError(f"SweepSpec: {name}={value!r} must be a finite number")
+        if self.step <= 0:
+            raise ValueError(f"SweepSpec: step={self.step!r} must be > 0 (the direction gives the sign)")
+        if self.direction not in ("up", "down"):
+            raise ValueError(f"SweepSpec: direction={self.direction!r} must be 'up' or 'down'")
+        if self.direction == "up" and self.start > self.stop:
+            raise ValueError(f"SweepSpec: an up-sweep needs start ≤ stop; got start={self.start!r} > "
+                             f"stop={self.stop!r} (use direction='down', or swap them)")
+        if self.direction == "down" and self.start < self.stop:
+            raise ValueError(f"SweepSpec: a down-sweep needs start ≥ stop; got start={self.start!r} < "
+                             f"stop={self.stop!r} (use direction='up', or swap them)")
+        if not self.rtol > 0 or (self.atol is not None and not self.atol > 0):
+            raise ValueError(f"SweepSpec: rtol={self.rtol!r} and atol={self.atol!r} must be > 0 (atol may be None)")
+        for name, least in (("settle_periods", 0), ("measured_periods", 2), ("points_per_period", 4),
+                            ("max_period", 1)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                raise ValueError(f"SweepSpec: {name}={value!r} must be an integer ≥ {least}")
+        if self.h is not None and not (isinstance(self.h, (int, float)) and math.isfinite(self.h) and self.h > 0):
+            raise ValueError(f"SweepSpec: h={self.h!r} must be a step > 0 (or None for an adaptive method)")
+        if not self.period_tol > 0:
+            raise ValueError(f"SweepSpec: period_tol={self.period_tol!r} must be > 0")
+        owned = sorted({self.parameter, *SWEEP_OWNED} & set(fixed))
+        if owned:
+            raise ValueError(f"SweepSpec: fixed parameters {', '.join(owned)} are set by the sweep itself "
+                             f"(the swept {self.parameter!r}, the continued state x0, v0, and the periods)")
+
+    @property
+    def fixed_params(self) -> dict[str, Any]:
+        return dict(self.fixed)
+
+    @property
+    def key(self) -> str:
+        """The canonical JSON of the spec: the sweep's key in a :class:`SweepStore`."""
+        fields = dataclasses.asdict(self)
+        for name in ("restart_at_switches", "h"):  # keys of the sweeps stored before these options are unchanged
+            if not fields[name]:
+                del fields[name]
+        return json.dumps(fields, sort_keys=True, separators=(",", ":"), default=str)
+
+    def reversed(self) -> SweepSpec:
+        """The same sweep in the other direction, over the same values."""
+        values = self.values()
+        return dataclasses.replace(self, start=values[-1], stop=self.start,
+                                   direction="down" if self.direction == "up" else "up")
+
+    def values(self) -> tuple[float, ...]:
+        """The swept values in sweep order: ``start + k·step`` (up) or ``start − k·step`` (down), k = 0, 1, …
+        while within ``stop`` (to a relative 1e-9 of the step), rounded to 12 digits."""
+        count = math.floor(abs(self.stop - self.start) / self.step + 1e-9) + 1
+        sign = 1.0 if self.direction == "up" else -1.0
+        return tuple(round(self.start + sign * k * self.step, VALUE_DIGITS) for k in range(count))
+
+
+@dataclass(frozen=True)
+class ResponseSummary:
+    """What :func:`classify_response` finds in a measured window (see :class:`SweepPoint` for the fields)."""
+
+    amplitude: float
+    rms: float
+    mean: float
+    min: float
+    max: float
+    regime: str
+    period: int | None
+    poincare_x: tuple[float, ...]
+    poincare_v: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One value of a sweep: the steady response there, or why there is none.
+
+    ``index``: its place in the sweep; ``value``: the swept parameter's value (Ω). Of x over the measured
+    window (on its grid of ``points_per_period`` per forcing period): ``amplitude`` = half the
+    peak-to-peak, ``rms`` about the mean (over whole periods), ``mean``, ``min``, ``max``. ``regime``: the
+    contact regime (:func:`contact_regime`); ``period``: the period of the response in forcing periods,
+    None when not periodic up to the spec's ``max_period`` (:func:`response_period`);
+    ``poincare_x``/``poincare_v``: the stroboscopic samples x(τ0 + jT), x'(τ0 + jT), j = 0 … measured
+    periods, τ0 the start of the window, for a bifurcation diagram. ``start_state``: (x0, x'0) it was
+    solved from; ``continued``: whether that was the previous point's end state; ``end_state``: (x, x') at
+    the end of its span, where the next point starts (None when the solve failed). ``status``: a
+    :class:`~gear_harness.core.Status` value, or ``"invalid"`` when the problem could not be built;
+    ``message`` says why. ``nfev`` (counted by the harness), ``nsteps`` (the method's), ``wall_s``: the
+    solve. A failed point has NaN numbers, no regime and no samples.
+    """
+
+    index: int
+    value: float
+    status: str
+    message: str = ""
+    amplitude: float = math.nan
+    rms: float = math.nan
+    mean: float = math.nan
+    min: float = math.nan
+    max: float = math.nan
+    regime: str | None = None
+    period: int | None = None
+    poincare_x: tuple[float, ...] = ()
+    poincare_v: tuple[float, ...] = ()
+    start_state: tuple[float, float] = (math.nan, math.nan)
+    continued: bool = False
+    end_state: tuple[float, float] | None = None
+    nfev: int | None = None
+    nsteps: int | None = None
+    wall_s: float = math.nan
+
+    @property
+    def ok(self) -> bool:
+        return self.status == Status.OK.value
+
+    @property
+    def period_label(self) -> str:
+        """``"1"``, ``"2"``, … or ``"not periodic"`` (``""`` for a failed point)."""
+        if not self.ok:
+            return ""
+        return NOT_PERIODIC if self.period is None else str(self.period)
+
+    def to_json(self) -> str:
+        """The point as JSON (NaN as null), read back by :meth:`from_json`."""
+        def clean(value: Any) -> Any:
+            if isinstance(value, float) and not math.isfinite(value):
+                return None
+            if isinstance(value, (list, tuple)):
+                return [clean(v) for v in value]
+            return value
+        return json.dumps({k: clean(v) for k, v in dataclasses.asdict(self).items()}, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> SweepPoint:
+        data = json.loads(text)
+        for name in ("amplitude", "rms", "mean", "min", "max", "wall_s"):
+            data[name] = math.nan if data.get(name) is None else float(data[name])
+        for name in ("poincare_x", "poincare_v"):
+            data[name] = tuple(float(v) for v in data.get(name) or ())
+        data["start_state"] = tuple(math.nan if v is None else float(v) for v in data["start_state"])
+        if data.get("end_state") is not None:
+            data["end_state"] = tuple(float(v) for v in data["end_state"])
+        known = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in known})
+
+
+# ---------------------------------------------------------------------------------------------
+# Classifying one response (pure kernels)
+# ---------------------------------------------------------------------------------------------
+
+
+def contact_regime(x: np.ndarray) -> str:
+    """Kahraman & Singh's regimes from samples of x: ``"no impact"`` if x > 1 throughout (the teeth stay in
+    drive-side contact), ``"single-sided impact"`` if x ≤ 1 at times but never < −1 (contact is lost and
+    regained on the drive side), ``"double-sided impact"`` if x < −1 at times (back-side contact). Judged
+    on the samples: a dip shorter than their spacing can be missed."""
+    x = np.asarray(x, dtype=float)
+    if np.min(x) > 1.0:
+        return NO_IMPACT
+    return DOUBLE_SIDED if np.min(x) < -1.0 else SINGLE_SIDED
+
+
+def response_period(poincare_x: Sequence[float], poincare_v: Sequence[float], *, tol: float = PERIOD_TOL,
+                    max_period: int = MAX_PERIOD, x_scale: float | None = None,
+                    v_scale: float | None = None) -> int | None:
+    """The period of a response in forcing periods from its Poincaré samples (x_j, x'_j) = (x, x') at
+    τ0 + jT, j = 0 … n−1: the smallest p ≤ ``max_period`` (and ≤ n/2, so that each sample of the first p
+    is compared at least once) with |x_{j+p} − x_j| ≤ tol · x_scale and |x'_{j+p} − x'_j| ≤ tol · v_scale
+    for every j; None (not periodic) when there is none. Every p is tried, so a period 3 is found as 3;
+    a period-doubling cascade gives 1, 2, 4, …. ``x_scale``/``v_scale``: the peak-to-peak of x and x' over
+    the window (default: of the samples), at least :data:`SCALE_FLOOR`."""
+    px, pv = np.asarray(poincare_x, dtype=float), np.asarray(poincare_v, dtype=float)
+    if px.shape != pv.shape or px.ndim != 1:
+        raise ValueError(f"response_period: poincare_x and poincare_v must be 1-D of one length; got {px.shape} "
+                         f"and {pv.shape}")
+    sx = max(float(np.ptp(px)) if x_scale is None else x_scale, SCALE_FLOOR)
+    sv = max(float(np.ptp(pv)) if v_scale is None else v_scale, SCALE_FLOOR)
+    for p in range(1, min(max_period, px.size // 2) + 1):
+        if (np.max(np.abs(px[p:] - px[:-p])) <= tol * sx) and (np.max(np.abs(pv[p:] - pv[:-p])) <= tol * sv):
+            return p
+    return None
+
+
+def classify_response(x: np.ndarray, v: np.ndarray, points_per_period: int, *, tol: float = PERIOD_TOL,
+                      max_period: int = MAX_PERIOD) -> ResponseSummary:
+    """The summary of a measured window: ``x``, ``v`` (x') on a grid of ``points_per_period`` equal
+    intervals per forcing period, starting at a Poincaré instant τ0 and ending after whole periods (so
+    ``len(x) = periods · points_per_period + 1``). Poincaré samples: every ``points_per_period``-th point.
+    The RMS and mean are over whole periods (the last point, which repeats the first's phase, left out)."""
+    x, v = np.asarray(x, dtype=float), np.asarray(v, dtype=float)
+    if x.shape != v.shape or x.ndim != 1 or (x.size - 1) % points_per_period or x.size < 2 * points_per_period + 1:
+        raise ValueError(f"classify_response: x and v must be 1-D with periods · {points_per_period} + 1 points "
+                         f"and at least 2 periods; got {x.shape} and {v.shape}")
+    whole = x[:-1]
+    mean = float(np.mean(whole))
+    px, pv = x[::points_per_period], v[::points_per_period]
+    return ResponseSummary(
+        amplitude=0.5 * float(np.ptp(x)),
+        rms=float(np.sqrt(np.mean((whole - mean) ** 2))),
+        mean=mean, min=float(np.min(x)), max=float(np.max(x)),
+        regime=contact_regime(x),
+        period=response_period(px, pv, tol=tol, max_period=max_period, x_scale=float(np.ptp(x)),
+                               v_scale=float(np.ptp(v))),
+        poincare_x=tuple(float(a) for a in px),
+        poincare_v=tuple(float(a) for a in pv),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Running a sweep
+# ---------------------------------------------------------------------------------------------
+
+
+def sweep_values(spec: SweepSpec) -> tuple[float, ...]:
+    """The spec's values after the registry's checks: ``ValueError`` naming an unknown problem parameter
+    (the swept one or a fixed one) with the allowed ones, a swept parameter that is not a number, or a
+    fixed value the factory refuses; ``RuntimeError`` when the problem or the method is unavailable."""
+    factory = available_problem_factory(spec.problem)
+    declared = {p.name: p for p in factory.parameters}
+    missing = sorted({DEFAULT_PARAMETER, *SWEEP_OWNED} - set(declared))
+    if missing:
+        raise ValueError(f"problem {spec.problem!r} cannot be swept: it has no parameter {', '.join(missing)}")
+    if spec.parameter not in declared:
+        raise ValueError(f"SweepSpec: parameter={spec.parameter!r} is not a parameter of {spec.problem!r}; "
+                         f"allowed: {', '.join(n for n in declared if n not in SWEEP_OWNED)}")
+    if declared[spec.parameter].kind is not float:
+        raise ValueError(f"SweepSpec: parameter={spec.parameter!r} of {spec.problem!r} is not a float; only "
+                         "real parameters can be swept")
+    factory.values(**spec.fixed_params)  # a bad fixed value is the user's error: raise before any solve
+    method = get_method(spec.method)
+    if isinstance(method, Unavailable):
+        raise RuntimeError(f"method {spec.method!r} is unavailable: {method.reason}")
+    return spec.values()
+
+
+def output_grid(settle_time: float, t_end: float, periods: int, points_per_period: int) -> np.ndarray:
+    """``periods · points_per_period + 1`` equal steps from ``settle_time`` to ``t_end`` (exactly)."""
+    count = periods * points_per_period
+    grid = settle_time + (t_end - settle_time) * np.arange(count + 1) / count
+    grid[-1] = t_end
+    return grid
+
+
+def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> SweepPoint:
+    """One point: the problem at ``value`` from ``start`` = (x0, x'0) (None: the problem's own x0, v0),
+    solved and classified. A problem the factory refuses (a value or the continued state out of its
+    range, a span above its MAX_CYCLES) is an ``"invalid"`` point with the factory's message; a failed
+    solve is a point with the solve's status and message. Never raises for either."""
+    params = {**spec.fixed_params, spec.parameter: value, "settle_periods": spec.settle_periods,
+              "periods": spec.measured_periods}
+    if start is not None:
+        params.update(x0=start[0], v0=start[1])
+    try:
+        problem = get_problem(spec.problem, **params)
+    except ValueError as exc:
+        origin = (f"from the previous point's end state x={start[0]!r}, x'={start[1]!r}: " if start is not None
+                  else "")
+        return SweepPoint(index=index, value=value, status=INVALID, message=f"{origin}{exc}",
+                          start_state=tuple(start) if start is not None else (math.nan, math.nan),
+                          continued=start is not None)
+    x0, v0 = (float(a) for a in problem.y0)
+    period = 2.0 * math.pi / float(problem.params[DEFAULT_PARAMETER])
+    # gear-pair says where its window starts; another family's is its last measured periods
+    settle_time = float(getattr(problem, "settle_time", problem.t_end - spec.measured_periods * period))
+    grid = output_grid(settle_time, problem.t_end, spec.measured_periods, spec.points_per_period)
+    atol = spec.atol if spec.atol is not None else problem.atol_for(spec.rtol)
+    counter = CallCounter()
+    began = time.perf_counter()
+    if spec.restart_at_switches and spec.method not in SCIPY_SOLVERS:
+        return SweepPoint(index=index, value=value, status=INVALID, start_state=(x0, v0), continued=start is not None,
+                          message=f"restart_at_switches needs a SciPy method, one of {', '.join(SCIPY_SOLVERS)}; "
+                                  f"got {spec.method!r}")
+    try:
+        if spec.restart_at_switches and problem.switches:
+            from .references import _restarted_solve
+
+            solution = _restarted_solve(instrument(problem, counter), SCIPY_SOLVERS[spec.method], spec.rtol, atol,
+                                        grid)
+        else:
+            request = (Request(h=spec.h, t_eval=grid) if spec.h is not None
+                       else Request(rtol=spec.rtol, atol=atol, t_eval=grid))
+            solution = get_method(spec.method).solve(instrument(problem, counter), request)
+    except Exception as exc:  # a method that raises is a failed point, as the runner makes it a failed cell
+        return SweepPoint(index=index, value=value, status=Status.FAILED.value,
+                          message=f"{type(exc).__name__}: {exc}", start_state=(x0, v0), continued=start is not None,
+                          nfev=counter.nfev, wall_s=time.perf_counter() - began)
+    wall = time.perf_counter() - began
+    common = {"index": index, "value": value, "start_state": (x0, v0), "continued": start is not None,
+              "nfev": counter.nfev, "nsteps": solution.counters.nsteps, "wall_s": wall}
+    y = solution.y_eval
+    if solution.status is not Status.OK or y is None or not np.all(np.isfinite(y)):
+        status = solution.status if solution.status is not Status.OK else Status.DIVERGED
+        return SweepPoint(status=str(status), message=solution.message or "the solution is not finite", **common)
+    summary = classify_response(y[:, 0], y[:, 1], spec.points_per_period, tol=spec.period_tol,
+                                max_period=spec.max_period)
+    return SweepPoint(status=Status.OK.value, message=solution.message, end_state=(float(y[-1, 0]), float(y[-1, 1])),
+                      **dataclasses.asdict(summary), **common)
+
+
+def run_sweep(spec: SweepSpec, *, db: SweepStore | str | os.PathLike | None = None,
+              on_point: Callable[[SweepPoint], None] | None = None) -> list[SweepPoint]:
+    """The points of ``spec``, in sweep order, with continuation.
+
+    1. :func:`sweep_values` checks the spec against the registry (``ValueError``/``RuntimeError`` before
+       any solve).
+    2. The first point starts from the problem's x0, x'0; each next one from the previous point's end
+       state (x, x') at τ_end. Every point's time starts at τ = 0 with the forcing's phase 0, and its span
+       is settle + measured whole forcing periods, so the state at τ_end of one point has the forcing
+       phase 0 of the next: the continuation is consistent. (Only the mesh terms are in phase: an external
+       load F_aT at Ω_T ≠ Ω restarts its phase at each point.)
+    3. Each point's problem is ``get_problem(spec.problem, <parameter>=value, x0=…, v0=…,
+       settle_periods=…, periods=…, **fixed)``, solved by ``get_method(spec.method).solve(problem,
+       Request(rtol, atol or problem.atol_for(rtol), t_eval=grid))``, grid as in :func:`output_grid`.
+    4. A point that fails (the factory refuses it, e.g. an end state beyond the problem's STATE_LIMIT, or
+       the solve fails) is kept, with its status and message; the next point starts again from the
+       problem's x0, x'0, and the sweep goes on.
+    5. ``db`` (a :class:`SweepStore` or the path of one): each point is stored as it is finished; a rerun of
+       the same spec reads the stored points and resumes after the last of them, from its end state.
+       ``on_point`` is called with each new point after it is stored (an exception there stops the sweep,
+       with the points so far stored).
+    """
+    values = sweep_values(spec)
+    store = SweepStore(db) if isinstance(db, (str, os.PathLike)) else db
+    try:
+        points = store.points(spec) if store is not None else []
+        points = [p for i, p in enumerate(points) if p.index == i and i < len(values)]
+        start = _next_start(points[-1]) if points else None
+        for index in range(len(points), len(values)):
+            point = solve_point(spec, index, values[index], start)
+            if store is not None:
+                store.put(spec, point)
+            points.append(point)
+            start = _next_start(point)
+            if on_point is not None:
+                on_point(point)
+        return points
+    finally:
+        if store is not None and store is not db:
+            store.close()
+
+
+def _next_start(point: SweepPoint) -> tuple[float, float] | None:
+    """Where the point after ``point`` starts: its end state, or the problem's own (None) after a failure."""
+    return point.end_state if point.ok else None
+
+
+# ---------------------------------------------------------------------------------------------
+# Jumps and hysteresis
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AbruptChange:
+    """An abrupt change of amplitude between neighbouring values on one branch (``"up"`` or ``"down"``
+    sweep): from ``before`` (its amplitude ``amplitude_before``) to the next value of the sweep, ``after``.
+    The jump lies between them: it is located to the sweep step."""
+
+    branch: str
+    before: float
+    after: float
+    amplitude_before: float
+    amplitude_after: float
+
+    @property
+    def rises(self) -> bool:
+        return self.amplitude_after > self.amplitude_before
+
+
+@dataclass(frozen=True)
+class Jump:
+    """A hysteresis interval: the values ``low`` … ``high`` (consecutive common values of both sweeps)
+    where the up- and down-sweep amplitudes differ by more than the tolerance, and the abrupt changes of
+    each branch that touch it (None when that branch changes smoothly there). The branches agree at the
+    neighbouring values outside it, so its true ends lie within one step outside [low, high]."""
+
+    low: float
+    high: float
+    up_change: AbruptChange | None
+    down_change: AbruptChange | None
+
+
+def abrupt_changes(points: Sequence[SweepPoint], branch: str,
+                   fraction: float = ABRUPT_FRACTION) -> list[AbruptChange]:
+    """The abrupt changes of amplitude on one branch: between neighbouring OK points of ``points`` (in sweep
+    order; a failed point breaks the neighbourhood), |A_after − A_before| > ``fraction`` ·
+    max(A_before, A_after). A jump stays that large as the step shrinks; a smooth curve's change between
+    neighbours shrinks with the step."""
+    changes = []
+    for a, b in zip(points, points[1:], strict=False):
+        if a.ok and b.ok and abs(b.amplitude - a.amplitude) > fraction * max(abs(a.amplitude), abs(b.amplitude)):
+            changes.append(AbruptChange(branch, a.value, b.value, a.amplitude, b.amplitude))
+    return changes
+
+
+def detect_jumps(up: Sequence[SweepPoint], down: Sequence[SweepPoint], rel_tol: float = REL_TOL,
+                 abrupt_fraction: float = ABRUPT_FRACTION) -> list[Jump]:
+    """The hysteresis intervals of an up- and a down-sweep, in increasing order of the value.
+
+    The branches part at a value both hold (rounded to 9 digits) where both points are OK and
+    |A_up − A_down| > ``rel_tol`` · max(A_up, A_down) (A the amplitude); each maximal run of such values,
+    consecutive among the common OK ones, is one :class:`Jump` [low, high]. An amplitude change between
+    neighbouring values of a branch is abrupt when it exceeds ``abrupt_fraction`` of the larger of the
+    two amplitudes (:func:`abrupt_changes`); each jump carries the abrupt change of each branch whose
+    span [before, after] meets [low, high] (the largest when there are several). On Kahraman & Singh's
+    softening resonance (contact loss bends the backbone to lower Ω) the up-sweep stays on the
+    no-impact branch and jumps up at the interval's upper end (the jump-up frequency), the down-sweep
+    stays on the impacting branch and jumps down at its lower end (the jump-down frequency); which is
+    which is read from the changes (:attr:`AbruptChange.rises`), not assumed.
+    """
+    if not rel_tol > 0 or not abrupt_fraction > 0:
+        raise ValueError(f"detect_jumps: rel_tol={rel_tol!r} and abrupt_fraction={abrupt_fraction!r} must be > 0")
+
+    def by_value(points: Iterable[SweepPoint]) -> dict[float, SweepPoint]:
+        return {round(p.value, 9): p for p in points if p.ok}
+
+    ups, downs = by_value(up), by_value(down)
+    common = sorted(set(ups) & set(downs))
+    changes = {"up": abrupt_changes(up, "up", abrupt_fraction), "down": abrupt_changes(down, "down", abrupt_fraction)}
+    runs: list[list[float]] = []
+    previous_parted = False
+    for value in common:
+        a, b = ups[value].amplitude, downs[value].amplitude
+        parted = abs(a - b) > rel_tol * max(abs(a), abs(b))
+        if parted:
+            if previous_parted:
+                runs[-1].append(value)
+            else:
+                runs.append([value])
+        previous_parted = parted
+
+    def touching(branch: str, low: float, high: float) -> AbruptChange | None:
+        found = [c for c in changes[branch] if min(c.before, c.after) <= high and max(c.before, c.after) >= low]
+        return max(found, key=lambda c: abs(c.amplitude_after - c.amplitude_before), default=None)
+
+    return [Jump(run[0], run[-1], touching("up", run[0], run[-1]), touching("down", run[0], run[-1]))
+            for run in runs]
+
+
+# ---------------------------------------------------------------------------------------------
+# Storage
+# ---------------------------------------------------------------------------------------------
+
+
+def sweep_db_beside(results_db: str | os.PathLike) -> Path:
+    """The sweep store that goes with a results database: ``sweeps.sqlite`` in its folder."""
+    return Path(results_db).parent / DEFAULT_SWEEP_DB.name
+
+
+class SweepStore:
+    """Sweep points in an SQLite file of their own, one row per (sweep key, index), committed as each point
+    is finished. Tables: ``meta`` (``schema_version`` = :data:`SWEEP_SCHEMA_VERSION`), ``sweeps`` (the
+    key, which is the spec's canonical JSON, with the time it was first stored) and ``sweep_points``
+    (sweep key, index, the swept value, status, the point as JSON, when it was stored). Storing a point
+    again replaces it. ``ValueError`` for a file of another schema version or that is not a sweep store.
+    """
+
+    def __init__(self, path: str | os.PathLike = DEFAULT_SWEEP_DB, timeout: float = 30.0):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
+        try:
+            self._create()
+        except BaseException:
+            self.conn.close()
+            raise
+
+    def _create(self) -> None:
+        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            tables = {name for (name,) in self.conn.execute(
+                "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE 'sqlite_%'")}
+            if tables and not {"meta", "sweep_points"} <= tables:
+                raise ValueError(f"{self.path} is an SQLite database but not a sweep store (tables: "
+                                 f"{', '.join(sorted(tables))}); give another path")
+            self.conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
+            row = self.conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
+            if row is None:
+                self.conn.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SWEEP_SCHEMA_VERSION),))
+            elif row[0] != str(SWEEP_SCHEMA_VERSION):
+                raise ValueError(f"{self.path} has sweep schema version {row[0]!r}, this harness writes "
+                                 f"{SWEEP_SCHEMA_VERSION}; give another path or delete the file")
+            self.conn.execute("CREATE TABLE IF NOT EXISTS sweeps (sweep_key TEXT PRIMARY KEY, created TEXT)")
+            self.conn.execute(
+                """CREATE TABLE IF NOT EXISTS sweep_points (
+                    sweep_key TEXT, idx INTEGER, value REAL, status TEXT, point TEXT, finished TEXT,
+                    PRIMARY KEY (sweep_key, idx))""")
+            self.conn.execute("COMMIT")
+        except BaseException:
+            if self.conn.in_transaction:
+                self.conn.execute("ROLLBACK")
+            raise
+
+    def put(self, spec: SweepSpec, point: SweepPoint) -> None:
+        """Store ``point`` of ``spec`` (replacing a stored point of the same index), committed at once."""
+        now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            self.conn.execute("INSERT OR IGNORE INTO sweeps VALUES (?, ?)", (spec.key, now))
+            self.conn.execute("INSERT OR REPLACE INTO sweep_points VALUES (?, ?, ?, ?, ?, ?)",
+                              (spec.key, point.index, point.value, point.status, point.to_json(), now))
+            self.conn.execute("COMMIT")
+        except BaseException:
+            if self.conn.in_transaction:
+                self.conn.execute("ROLLBACK")
+            raise
+
+    def points(self, spec: SweepSpec) -> list[SweepPoint]:
+        """The stored points of ``spec``, by index."""
+        rows = self.conn.execute("SELECT point FROM sweep_points WHERE sweep_key = ? ORDER BY idx", (spec.key,))
+        return [SweepPoint.from_json(text) for (text,) in rows]
+
+    def specs(self) -> list[SweepSpec]:
+        """The specs of the stored sweeps."""
+        out = []
+        for (key,) in self.conn.execute("SELECT sweep_key FROM sweeps ORDER BY created, sweep_key"):
+            data = json.loads(key)
+            data["fixed"] = tuple(tuple(item) for item in data["fixed"])
+            out.append(SweepSpec(**data))
+        return out
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def __enter__(self) -> SweepStore:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+__all__ = [
+    "ABRUPT_FRACTION", "DEFAULT_SWEEP_DB", "DOUBLE_SIDED", "INVALID", "MAX_PERIOD", "NOT_PERIODIC", "NO_IMPACT",
+    "PERIOD_TOL", "REL_TOL", "SINGLE_SIDED", "AbruptChange", "Jump", "ResponseSummary", "SweepPoint", "SweepSpec",
+    "SweepStore", "abrupt_changes", "classify_response", "contact_regime", "detect_jumps", "output_grid",
+    "response_period", "run_sweep", "solve_point", "sweep_db_beside", "sweep_values",
+]
