@@ -59,8 +59,9 @@ DYNAMICS_SWEEPS: tuple[tuple[str, SweepSpec, SweepSpec], ...] = (
 )
 
 
-#: the solver comparison: the exact dead zone of the paper's example over the main resonance's hysteresis
-COMPARISON_RANGE = (0.55, 0.85)
+#: the solver comparison: the exact dead zone of the paper's example over the main resonance's hysteresis, both
+#: of its jumps inside (the up-sweep's near 0.79, the down-sweep's near 0.53)
+COMPARISON_RANGE = (0.5, 0.85)
 COMPARISON_STEP = 0.01
 COMPARISON_FIXED = {"backlash": "exact"}
 #: the reference sweep: DOP853 at rtol 1e-10, restarted at every crossing of the kinks x = ±1
