@@ -27,7 +27,7 @@ test: $(VENV)/.bootstrapped
 bench: $(VENV)/.bootstrapped
 	$(PY) benchmarks/gear_bench.py
 
-## regenerate every committed report under results/ (about 25 minutes; resumes where it stopped)
+## regenerate every committed report under results/ (about an hour on 2 cores; resumes where it stopped)
 reports: $(VENV)/.bootstrapped
 	bash scripts/reports.sh
 
