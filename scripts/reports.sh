@@ -30,6 +30,7 @@ echo "reports: benchmarks (results/benchmarks)"
 $PY benchmarks/gear_bench.py
 $PY benchmarks/tolerance_bench.py
 $PY benchmarks/brusselator_bench.py
+$PY benchmarks/sweep_bench.py
 
 echo "reports: the fault campaign (results/benchmarks/faults.md)"
 $PY benchmarks/fault_campaign.py --seed 8
