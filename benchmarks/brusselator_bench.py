@@ -30,7 +30,6 @@ import json
 import math
 import os
 import platform
-import resource
 import subprocess
 import sys
 import time
@@ -111,17 +110,10 @@ def memory_child(method_name: str, N: int, rtol: float) -> dict:
 
 
 def peak_rss_mb() -> float:
-    """This process's peak resident memory: Linux's VmHWM, which belongs to the address space an exec made.
-    (``ru_maxrss`` is not used where VmHWM exists: Linux carries it over from the parent through fork and exec,
-    so a child of a large parent would report the parent's peak.)"""
-    try:
-        with open("/proc/self/status") as status:
-            for line in status:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """This process's peak resident memory (Linux's VmHWM): :func:`gear_harness.memory.high_water_mb`."""
+    from gear_harness.memory import high_water_mb
+
+    return high_water_mb()[0]
 
 
 def measure_memory(frame: pd.DataFrame, grids) -> tuple[pd.DataFrame, dict[int, float]]:

@@ -570,6 +570,11 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=_number("time-limit", _any_float), default=120.0,
                    help=f"seconds one solve may take before it times out, ≥ {number_text(MIN_TIME_LIMIT)} "
                         "(default 120)")
+    _dispatch_options(p)
+
+
+def _dispatch_options(p: argparse.ArgumentParser) -> None:
+    """The options of where cells run and are stored: ``run`` and ``reproduce`` (whose stages fix the rest)."""
     p.add_argument("--memory-limit", type=_number("memory-limit", _any_float), default=None, metavar="GIB",
                    help="GiB of address space each cell may take, ≥ 1; 0: no limit (default: 75%% of the machine's "
                         "memory shared by the jobs)")
@@ -669,14 +674,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "are kept: a second run only writes the report again.")
     p.add_argument("study", nargs="?", default=DEFAULT_STUDY,
                    help=f"the study (default {DEFAULT_STUDY}: Wang & Wen 2006, Table 1, Figure 3 and its claims)")
-    p.add_argument("--memory-limit", type=_number("memory-limit", _any_float), default=None, metavar="GIB",
-                   help="GiB of address space each cell may take, ≥ 1; 0: no limit (default: 75%% of the machine's "
-                        "memory shared by the jobs)")
-    p.add_argument("--jobs", type=_number("jobs", parse_int), default=1,
-                   help=f"cells run at once, 1 to {JOBS_PER_CPU} × the CPUs (default 1, best for timing)")
-    p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
-    p.add_argument("--force", action="store_true",
-                   help="rerun cells that are already in the database (default: finished cells are kept)")
+    _dispatch_options(p)
     _executor_options(p)
     p.set_defaults(func=_cmd_reproduce)
 

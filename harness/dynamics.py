@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .figures import save_png
 from .sweep import (
     DEFAULT_SWEEP_DB,
     SweepPoint,
@@ -199,7 +200,7 @@ def frequency_response_figure(pairs: dict[str, tuple], labels: Sequence[str], ta
     fig.legend(handles=_legend_handles(), loc="lower center", ncol=4, fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.07, 1, 0.96))
-    fig.savefig(target, dpi=110, format="png")
+    save_png(fig, target)
     plt.close(fig)
     return target
 
@@ -224,7 +225,7 @@ def bifurcation_figure(pairs: dict[str, tuple], labels: Sequence[str], target: P
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, markerscale=4)
     fig.tight_layout()
-    fig.savefig(target, dpi=110, format="png")
+    save_png(fig, target)
     plt.close(fig)
     return target
 
@@ -267,7 +268,7 @@ def branches_figure(spec_up: SweepSpec, spec_down: SweepSpec, up: SweepPoint, do
     right.set_ylabel("x'")
     fig.suptitle(f"{label}, Ω = {up.value:g}: the two coexisting steady states", fontsize=10)
     fig.tight_layout()
-    fig.savefig(target, dpi=110, format="png")
+    save_png(fig, target)
     plt.close(fig)
     return target
 
@@ -518,13 +519,9 @@ def sweep_specs(args) -> list[SweepSpec]:
     the problem's own parameter checks run when the sweep starts)."""
     from gear_harness.problems.gear_pair import gear_pair
 
-    fixed = _fixed(args.param)
-    known = {p.name: p for p in gear_pair.parameters}
-    for key, value in list(fixed.items()):
-        if key not in known:
-            raise ValueError(f"--param {key}=…: gear-pair has no parameter {key!r}; allowed: "
-                             + ", ".join(sorted(set(known) - {"Omega", "x0", "v0", "settle_periods", "periods"})))
-        fixed[key] = known[key].coerce(value, "gear-pair")
+    given = _fixed(args.param)
+    values = gear_pair.values(**given)  # unknown names and bad values named, with what is allowed
+    fixed = {key: values[key] for key in given}
     low, high = min(args.start, args.stop), max(args.start, args.stop)
     common = dict(fixed=fixed, settle_periods=args.settle, measured_periods=args.periods, method=args.method,
                   rtol=args.rtol)

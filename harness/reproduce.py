@@ -120,10 +120,13 @@ def stage_rows(stage: Stage, db: str | Path | None = None) -> tuple[pd.DataFrame
     keys = [cell.key for cell in stage.matrix().cells()]
     with Store(db or DEFAULT_DB, readonly=True) as store:
         frame = store.frame(keys=keys)
-    if frame.empty:
-        return frame, frame
-    stale = stale_reasons(frame) != ""
-    return frame[~stale], frame[stale]
+    if not frame.empty:
+        stale = stale_reasons(frame) != ""
+        frame, old = frame[~stale], frame[stale]
+    else:
+        old = frame
+    frame.attrs["cells"] = len(keys)  # the stage's cell count, for the report (building the cells builds problems)
+    return frame, old
 
 
 def run_study(study: Study, db: str | Path | None = None, *, jobs: int = 1, force: bool = False,
@@ -170,7 +173,7 @@ def stage_summary(frames: dict[str, pd.DataFrame], stages: Sequence[Stage]) -> l
         frame = frames.get(stage.name, pd.DataFrame())
         statuses = ", ".join(f"{n} {s}" for s, n in frame["status"].value_counts().items()) if not frame.empty else ""
         methods = frame["method"].nunique() if not frame.empty else 0
-        cells = len(stage.matrix().cells())
+        cells = frame.attrs.get("cells") if "cells" in frame.attrs else len(stage.matrix().cells())
         count = f"{len(frame)} of {cells}" + ("" if len(frame) == cells else " (**some missing**: run again)")
         lines.append(f"| {stage.name} | {', '.join(f'`{p}`' for p in stage.problems)} | {methods} | "
                      f"{stage.settings_text()} | {count} | {statuses} |")

@@ -51,8 +51,6 @@ the start of the window is 3.2e-5 (exact) and 1.1e-8 (poly7) from the state 40 p
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import textwrap
 import time
 from collections.abc import Mapping, Sequence
@@ -68,6 +66,7 @@ from .core import Request, Solution, Status
 from .figures import TITLE_CHARS_PER_INCH, closing, method_style, save_png
 from .instrument import CallCounter, instrument
 from .registry import get_method, get_problem, get_problem_factory
+from .report import write_atomic
 from .text import one_line
 
 #: the method of the paper's Figure 3
@@ -454,7 +453,7 @@ def steady_state_figure(responses: Sequence[SteadyResponse], target: Path | str)
                    ncols=len(labels), fontsize=8, frameon=False)
         width = int(TITLE_CHARS_PER_INCH * COLUMN_WIDTH * len(responses))
         fig.suptitle("\n".join(textwrap.wrap(one_line(figure_title(first.params)), width)), fontsize=9)
-        return write_png(fig, Path(target))
+        return write_atomic(target, lambda temporary: save_png(fig, temporary))
 
 
 def _unique_legend(axes) -> tuple[list, list[str]]:
@@ -468,24 +467,8 @@ def _unique_legend(axes) -> tuple[list, list[str]]:
     return handles, labels
 
 
-def write_png(fig, target: Path) -> Path:
-    """Save ``fig`` at ``target`` atomically (a reader never sees half a file)."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=target.parent, prefix=target.stem, suffix=".tmp", delete=False) as handle:
-        name = handle.name
-    try:
-        save_png(fig, Path(name))
-        os.chmod(name, references.CACHE_FILE_MODE)
-        os.replace(name, target)
-    except BaseException:
-        if os.path.exists(name):
-            os.unlink(name)
-        raise
-    return target
-
-
 __all__ = [
     "BACKLASH_MODELS", "DEFAULT_METHOD", "DEFAULT_RTOL", "POINTS_PER_PERIOD", "BacklashComparison", "SteadyResponse",
     "backlash_function", "mesh_force", "period_drift", "poly7_vs_exact", "reference_trajectory", "stiffness_factor",
-    "steady_response", "steady_responses", "steady_state_figure", "write_png",
+    "steady_response", "steady_responses", "steady_state_figure",
 ]

@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from .core import Problem, Request
-from .figures import closing, method_style
+from .figures import closing, method_style, save_png
 from .registry import get_method, get_problem
-from .steady_state import write_png
+from .report import write_atomic
 from .text import one_line
 
 #: the rtol of the traces: the middle of the range the harness's runs cover
@@ -236,7 +236,7 @@ def step_trace_figure(traces: Sequence[StepTrace], target: Path | str) -> Path:
         methods = sorted({f"{trace.method} at rtol {trace.rtol:g}" for trace in traces})
         fig.suptitle(one_line(f"Step size and order chosen automatically by {', '.join(methods)}: "
                               "one point per accepted step"), fontsize=9)
-        return write_png(fig, Path(target))
+        return write_atomic(target, lambda temporary: save_png(fig, temporary))
 
 
 __all__ = ["DEFAULT_PROBLEMS", "DEFAULT_RTOL", "StepTrace", "step_trace", "step_trace_figure", "step_traces",

@@ -28,7 +28,7 @@ def test_the_jump_table_names_the_hysteresis_interval_and_the_jumps():
     row = lines[2]
     assert row.startswith("| synthetic | 0.7 … 0.8 |")
     assert "0.8 → 0.9" in row  # the up-sweep falls off the resonance after 0.8
-    assert "10 no impact / 5 no impact" not in row and "5 no impact / 5 no impact" in row
+    assert "5 no impact / 5 no impact" in row
 
 
 def test_coexisting_states_are_taken_where_the_branches_differ_most():

@@ -121,27 +121,19 @@ class Grammar:
         return ",".join(self.pick(st.sampled_from(plausible)) for _ in range(self.draw(st.integers(1, 4))))
 
     def run_options(self) -> list[str]:
-        """Options of ``run`` (and, without -p/-m/--rtol/--h, of ``reproduce``)."""
-        argv: list[str] = []
-        for _ in range(self.draw(st.integers(0, 4))):
-            option = self.pick(st.sampled_from([*OPTION_VALUES, "--force", "--db"]),
-                               st.sampled_from(["--bogus", "--time", "-x", "--db"]))
-            if option == "--force":
-                argv.append(option)
-            elif option == "--db":
-                argv += ["--db", self.pick(st.just("{tmp}/fuzz.sqlite"), st.sampled_from(["", "{tmp}", " "]))]
-            elif option in OPTION_VALUES:
-                argv.append(f"{option}={self.pick(OPTION_VALUES[option])}")
-            else:
-                argv.append(option)
-        return argv
+        """Options of ``run``."""
+        return self.options(4, [*OPTION_VALUES, "--force", "--db"], ["--bogus", "--time", "-x", "--db"])
 
     def reproduce_options(self) -> list[str]:
         """Options of ``reproduce``: the run options a study does not fix."""
+        return self.options(3, ["--jobs", "--memory-limit", "--force", "--db"],
+                            ["--time-limit", "--rtol", "--bogus", "-x"])
+
+    def options(self, most: int, names: list[str], wrong: list[str]) -> list[str]:
+        """Up to ``most`` options drawn from ``names`` (values from :data:`OPTION_VALUES`), or from ``wrong``."""
         argv: list[str] = []
-        for _ in range(self.draw(st.integers(0, 3))):
-            option = self.pick(st.sampled_from(["--jobs", "--memory-limit", "--force", "--db"]),
-                               st.sampled_from(["--time-limit", "--rtol", "--bogus", "-x"]))
+        for _ in range(self.draw(st.integers(0, most))):
+            option = self.pick(st.sampled_from(names), st.sampled_from(wrong))
             if option == "--force":
                 argv.append(option)
             elif option == "--db":
