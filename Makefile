@@ -17,7 +17,7 @@ reproduce: $(VENV)/.bootstrapped
 ## the gear pair's frequency response swept (jumps, regimes, bifurcations, the solver comparison)
 ## -> results/gear-dynamics/report.md (about 25 minutes on 2 cores from an empty results/sweeps.sqlite; resumes)
 dynamics: $(VENV)/.bootstrapped
-	$(VENV)/bin/gear-harness dynamics
+	$(VENV)/bin/gear-harness dynamics --jobs 2
 
 ## run the test suite
 test: $(VENV)/.bootstrapped

@@ -11,7 +11,8 @@ The Python API::
 Methods and problems are plugins (see :mod:`gear_harness.registry`); their contracts are in :mod:`gear_harness.core`.
 The bases a plugin method builds on are here too (imported on first use): :class:`FixedStepMethod` (the author
 writes one step), :class:`AdaptiveMethod` (one step and its error estimate) and :class:`OdeSolverMethod` (any
-``scipy.integrate.OdeSolver`` subclass, in one line).
+``scipy.integrate.OdeSolver`` subclass, in one line), and :func:`restarted_solve` / :class:`RestartedMethod`
+(:mod:`gear_harness.switching`: a method with the ``terminal_events`` trait restarted at a problem's switches).
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ __all__ = [
     "PublishedReference", "QuantityOfInterest", "Request", "SecondOrderForm", "Setting", "Solution", "Status",
     "get_method", "get_problem", "list_methods", "list_problems", "load", "register_method", "register_problem",
     "run", "write_report", "reproduce_study", "FixedStepMethod", "AdaptiveMethod", "OdeSolverMethod",
+    "restarted_solve", "RestartedMethod",
 ]
 
 #: the plugin bases, imported on first use (``gear_harness.OdeSolverMethod``): importing the package stays light
@@ -52,6 +54,8 @@ _LAZY = {
     "FixedStepMethod": "gear_harness.methods.fixed_step",
     "AdaptiveMethod": "gear_harness.methods.adaptive",
     "OdeSolverMethod": "gear_harness.methods.adapters",
+    "restarted_solve": "gear_harness.switching",
+    "RestartedMethod": "gear_harness.switching",
 }
 
 

@@ -451,7 +451,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # the default steps may not suit every problem: those cells become rows that say why; steps the user
     # gives must suit every problem of the run
     steps, given = (args.h, True) if args.h is not None else (list(DEFAULT_STEPS), False)
+    if args.restart_at_switches:
+        methods = _with_restarted(methods)
     return _run(args, problems, methods, args.rtol, steps, check_count=given)
+
+
+def _with_restarted(methods: Sequence[str]) -> list[str]:
+    """``methods`` and, beside each that can stop at an event (the ``terminal_events`` trait), its restarted
+    form ``<name>+restart`` (:mod:`gear_harness.switching`); bad input when none of them can."""
+    from .switching import RESTART_SUFFIX
+
+    _check_names([], methods)
+    out = []
+    for name in methods:
+        out.append(name)
+        method = registry.get_method(name)
+        caps = getattr(method, "capabilities", None)
+        if caps is not None and caps.terminal_events and not name.endswith(RESTART_SUFFIX):
+            out.append(name + RESTART_SUFFIX)
+    if len(out) == len(methods):
+        allowed = ", ".join(registry.terminal_event_methods())
+        raise BadInput(f"--restart-at-switches: none of the methods {', '.join(methods)} can stop at the switches; "
+                       f"allowed: methods with the terminal_events trait ({allowed})")
+    return list(dict.fromkeys(out))
 
 
 def _check_selection(args: argparse.Namespace) -> None:
@@ -490,8 +512,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from . import dynamics
 
     _check_names([], [args.method])  # an unknown name is bad input, with the closest names
+    _check_jobs(args.jobs)
+    _check_executor(args)
     try:
-        return dynamics.cmd_sweep(args)
+        with _executor(args) as executor:
+            return dynamics.cmd_sweep(args, executor)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
 
@@ -500,7 +525,10 @@ def _cmd_dynamics(args: argparse.Namespace) -> int:
     """``gear-harness dynamics``: see :func:`gear_harness.dynamics.cmd_dynamics`."""
     from . import dynamics
 
-    return dynamics.cmd_dynamics(args)
+    _check_jobs(args.jobs)
+    _check_executor(args)
+    with _executor(args) as executor:
+        return dynamics.cmd_dynamics(args, executor)
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
@@ -585,6 +613,15 @@ def _dispatch_options(p: argparse.ArgumentParser) -> None:
                    help="rerun cells that are already in the database (default: finished cells are kept)")
 
 
+def _sweep_dispatch_options(p: argparse.ArgumentParser) -> None:
+    """Where sweep points run and are stored: ``sweep`` and ``dynamics``."""
+    p.add_argument("--jobs", type=_number("jobs", parse_int), default=1,
+                   help=f"points run at once, 1 to {JOBS_PER_CPU} × the CPUs: the sweeps side by side, and the points "
+                        "of a sweep without continuation (default 1)")
+    p.add_argument("--db", default=None, help="sweep database (default results/sweeps.sqlite)")
+    _executor_options(p)
+
+
 def _executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="where the cells run: local (this machine: --jobs cells at once, each in a child process) "
@@ -637,6 +674,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h", "--step", dest="h", type=_numbers("h"), default=None,
                    help="comma-separated steps of fixed-step methods, each > 0 and at most the span "
                         "(default 1e-2,1e-3)")
+    p.add_argument("--restart-at-switches", action="store_true",
+                   help="also run, beside each method that can stop at an event, its form <method>+restart, "
+                        "restarted at every crossing of a problem's switches (the kinks of the exact backlash), "
+                        "to compare the two (default: off)")
     _common_run_options(p)
     _executor_options(p)
     p.set_defaults(func=_cmd_run)
@@ -697,14 +738,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rtol", type=_number("rtol", _any_float), default=1e-6, help="its rtol (default 1e-6)")
     p.add_argument("--param", "-P", action="append", metavar="KEY=VALUE",
                    help="another gear-pair parameter, e.g. backlash=exact (repeatable; default: the preset's)")
-    p.add_argument("--db", default=None, help="sweep database (default results/sweeps.sqlite)")
+    p.add_argument("--no-continuation", action="store_true",
+                   help="start every point from the problem's own initial state instead of the previous point's end "
+                        "state: the points are independent and run side by side with --jobs (default: off)")
+    _sweep_dispatch_options(p)
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("dynamics", help="the frequency-response report: results/gear-dynamics/report.md",
                        description="Run (or resume) the sweeps of the frequency-response report (both backlash "
                                    "models, four F_ah with constant stiffness, and the solver comparison), then write "
                                    "results/gear-dynamics/report.md.")
-    p.add_argument("--db", default=None, help="sweep database (default results/sweeps.sqlite)")
+    _sweep_dispatch_options(p)
     p.set_defaults(func=_cmd_dynamics)
 
     for command in sub.choices.values():  # `gear-harness run --debug …` as well as `gear-harness --debug run …`

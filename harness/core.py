@@ -60,11 +60,15 @@ class Event:
     """A scalar function ``g(t, y)`` whose zeros are located during a solve.
 
     ``direction`` > 0 keeps only zeros where g rises, < 0 where it falls, 0 keeps both.
+    ``terminal``: the solve stops at the first zero kept (see :class:`Method`, item 4); only sent to methods
+    with the ``terminal_events`` trait. :func:`gear_harness.switching.restarted_solve` uses it to restart at
+    ``Problem.switches``.
     """
 
     name: str
     fun: Callable[[float, np.ndarray], float]
     direction: float = 0.0
+    terminal: bool = False
 
 
 @dataclass(frozen=True)
@@ -410,6 +414,9 @@ class Capabilities:
     through ``rhs``: the calls of ``rhs`` the harness counts are not its work, so its rows store no nfev.
     (Left out of the repr, and so of every method's fingerprint, so that adding the trait left stored rows
     current; a method that sets it has it in its own source, which its fingerprint hashes.)
+    ``terminal_events``: with ``events``, also stops at the first zero of a terminal :class:`Event` (see
+    :class:`Method`, item 4), so that :func:`gear_harness.switching.restarted_solve` can restart it at the
+    switches of a problem. (Left out of the repr for the same reason as ``compiled_rhs``.)
     """
 
     adaptive: bool = False
@@ -422,6 +429,7 @@ class Capabilities:
     needs_second_order: bool = False
     events: bool = False
     compiled_rhs: bool = field(default=False, repr=False)
+    terminal_events: bool = field(default=False, repr=False)
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -542,7 +550,14 @@ class Method(abc.ABC):
        its own compilation of ``problem.symbolic``; it keeps no state between calls that changes a result
        (a cache of what it compiled, reset before each solve, is allowed).
     4. With ``request.t_eval`` it fills ``y_eval``; with ``request.events`` (only sent to methods with
-       the ``events`` trait) it fills ``t_events``/``y_events``.
+       the ``events`` trait) it fills ``t_events``/``y_events``. With a terminal event among them (only sent
+       to methods with the ``terminal_events`` trait) it stops at the first zero of any terminal event
+       (one its ``direction`` keeps) with status ``ok``: ``t_final`` is that zero, ``y_final`` the state
+       there, the rows of ``y_eval`` past ``t_final`` are NaN, and the zero is the last entry of its event's
+       ``t_events``/``y_events`` (the zeros of the other events up to ``t_final`` are there too). Whether a
+       g that is exactly 0 at t0 counts is the backend's (SciPy's solve_ivp counts it, CVODE and the
+       harness's own step search do not); :mod:`gear_harness.switching` relies on neither. With no terminal
+       event a result does not depend on the trait.
     5. It reports the counters its backend knows; those it does not know stay ``None``.
     6. ``availability()`` returns ``None`` when the method can run here, or a message with the install
        hint when it cannot (a missing library). ``unsupported_reason(problem)`` returns ``None`` or why

@@ -21,9 +21,8 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 from pathlib import Path
-
-import numpy as np
 
 from .figures import save_png
 from .sweep import (
@@ -31,9 +30,10 @@ from .sweep import (
     SweepPoint,
     SweepSpec,
     SweepStore,
+    current_points,
     detect_jumps,
     output_grid,
-    run_sweep,
+    run_sweeps,
 )
 
 #: the sweep range and step of the report (the issue's default step is 0.002: `gear-harness sweep` runs it)
@@ -72,8 +72,13 @@ REFERENCE_OPTIONS = {"method": "scipy-dop853", "rtol": 1e-10, "restart_at_switch
 #: restarted, and fixed-step methods (RK4 and two of the paper's rows) at two steps
 COMPARED = (
     ("gear, rtol 1e-6", {"method": "gear", "rtol": 1e-6}),
+    ("gear, rtol 1e-6, restarted at the kinks", {"method": "gear", "rtol": 1e-6, "restart_at_switches": True}),
     ("cvode-bdf, rtol 1e-6", {"method": "cvode-bdf", "rtol": 1e-6}),
+    ("cvode-bdf, rtol 1e-6, restarted at the kinks", {"method": "cvode-bdf", "rtol": 1e-6,
+                                                      "restart_at_switches": True}),
     ("scipy-lsoda, rtol 1e-6", {"method": "scipy-lsoda", "rtol": 1e-6}),
+    ("scipy-lsoda, rtol 1e-6, restarted at the kinks", {"method": "scipy-lsoda", "rtol": 1e-6,
+                                                        "restart_at_switches": True}),
     ("scipy-dop853, rtol 1e-6", {"method": "scipy-dop853", "rtol": 1e-6}),
     ("scipy-dop853, rtol 1e-6, restarted at the kinks", {"method": "scipy-dop853", "rtol": 1e-6,
                                                           "restart_at_switches": True}),
@@ -82,6 +87,8 @@ COMPARED = (
     ("gear-k, h 0.05", {"method": "gear-k", "h": 0.05}),
     ("state-space, h 0.05", {"method": "state-space", "h": 0.05}),
 )
+#: the suffix of a compared label whose method is restarted at the kinks, beside the label without it
+RESTARTED = ", restarted at the kinks"
 #: a method gets a gear engineer's recommendation when it misclassifies no point, finds every jump where the
 #: reference does and stays within this relative amplitude error of it
 RECOMMEND_AMPLITUDE = 0.01
@@ -98,34 +105,33 @@ def comparison_pairs() -> list[tuple[str, SweepSpec, SweepSpec]]:
 
 
 def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
-                 on_point: Callable[[SweepSpec, SweepPoint], None] | None = None) -> dict[str, tuple[list, list]]:
-    """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` into the sweep store ``db``; the points of each
-    pair by label, ``(up, down)``."""
+                 on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, *, jobs: int = 1,
+                 executor: Executor | None = None) -> dict[str, tuple[list, list]]:
+    """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` and of the solver comparison into the sweep store
+    ``db``, side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.sweep.run_sweeps`); the points
+    of each pair by label, ``(up, down)``."""
+    pairs = [*DYNAMICS_SWEEPS, *comparison_pairs()]
+    specs = [spec for _, up, down in pairs for spec in (up, down)]
+    with SweepStore(db) as store:
+        branches = run_sweeps(specs, db=store, on_point=on_point, jobs=jobs, executor=executor)
+    return {label: (branches[2 * i], branches[2 * i + 1]) for i, (label, _, _) in enumerate(pairs)}
+
+
+def stored_dynamics(db: str | Path = DEFAULT_SWEEP_DB) -> dict[str, tuple[list, list]]:
+    """The stored, current points (:func:`gear_harness.sweep.current_points`) of every pair of
+    :data:`DYNAMICS_SWEEPS` and of the comparison (``ValueError`` when one is incomplete or stale)."""
     out = {}
     with SweepStore(db) as store:
         for label, up, down in (*DYNAMICS_SWEEPS, *comparison_pairs()):
             branches = []
             for spec in (up, down):
-                def each(point, spec=spec):
-                    if on_point is not None:
-                        on_point(spec, point)
-                branches.append(run_sweep(spec, db=store, on_point=each))
-            out[label] = tuple(branches)
-    return out
-
-
-def stored_dynamics(db: str | Path = DEFAULT_SWEEP_DB) -> dict[str, tuple[list, list]]:
-    """The stored points of every pair of :data:`DYNAMICS_SWEEPS` (``ValueError`` when one is incomplete)."""
-    out = {}
-    with SweepStore(db) as store:
-        for label, up, down in (*DYNAMICS_SWEEPS, *comparison_pairs()):
-            branches = (store.points(up), store.points(down))
-            for spec, points in zip((up, down), branches):
-                expected = len(np.arange(0, round(abs(spec.stop - spec.start) / spec.step) + 1))
+                points = current_points(spec, store.points(spec))
+                expected = len(spec.values())
                 if len(points) < expected:
-                    raise ValueError(f"sweep {label} {spec.direction}: {len(points)} of {expected} points stored in "
-                                     f"{db}; run `gear-harness dynamics` to finish it")
-            out[label] = branches
+                    raise ValueError(f"sweep {label} {spec.direction}: {len(points)} of {expected} points stored and "
+                                     f"current in {db}; run `gear-harness dynamics` to finish it")
+                branches.append([points[i] for i in sorted(points)])
+            out[label] = tuple(branches)
     return out
 
 
@@ -371,6 +377,26 @@ def compare_with_reference(reference: tuple, candidate: tuple) -> dict:
             "nfev": sum(p.nfev or 0 for p in points), "points": len(points)}
 
 
+def restart_part(results: dict[str, dict]) -> list[str]:
+    """With and without the restart at the kinks, per method that has both rows: what the restart changes in
+    the largest amplitude error and in the cost (``results``: :func:`compare_with_reference` by label)."""
+    pairs = [(label, label + RESTARTED) for label in results if label + RESTARTED in results]
+    if not pairs:
+        return []
+    lines = ["", "With and without the restart at the kinks (`restart_at_switches`: the method's `<method>+restart` "
+             "form stops at every crossing of x = ±1 and starts afresh from the state there, so that no step "
+             "carries a kink):", "",
+             "| method | largest amplitude error, stepping across → restarted | misclassified | solve time [s] "
+             "(ratio) | nfev (ratio) |", "|---|---|---|---|---|"]
+    for plain, restarted in pairs:
+        a, b = results[plain], results[restarted]
+        lines.append(f"| {plain} | {max(a['amplitude'].values()):.2g} → {max(b['amplitude'].values()):.2g} | "
+                     f"{a['misclassified']} → {b['misclassified']} | {a['wall']:.1f} → {b['wall']:.1f} "
+                     f"({b['wall'] / a['wall'] if a['wall'] else math.nan:.2g}×) | {a['nfev']} → {b['nfev']} "
+                     f"({b['nfev'] / a['nfev'] if a['nfev'] else math.nan:.2g}×) |")
+    return lines
+
+
 def comparison_part(pairs: dict[str, tuple]) -> list[str]:
     """The solver comparison on the frequency response: a table, and the recommendation its rule gives."""
     reference = pairs[REFERENCE_LABEL]
@@ -394,6 +420,7 @@ def comparison_part(pairs: dict[str, tuple]) -> list[str]:
     ref_cost = compare_with_reference(reference, reference)
     lines.append(f"| {REFERENCE_LABEL} | – | – | – | – | {ref_cost['failed']} | {ref_cost['wall']:.1f} | "
                  f"{ref_cost['nfev']} |")
+    lines += restart_part(results)
     good = [label for label, c in results.items()
             if c["failed"] == 0 and c["misclassified"] == 0 and c["extra_jumps"] == 0
             and all(math.isfinite(e) and e <= COMPARISON_STEP / 2 for e in c["jump_errors"])
@@ -409,6 +436,25 @@ def comparison_part(pairs: dict[str, tuple]) -> list[str]:
         lines.append(f"No method passes the rule (no point misclassified or unsolved, every jump at the reference's "
                      f"sweep step, amplitudes within {RECOMMEND_AMPLITUDE:.0%}).")
     return lines + [""]
+
+
+def points_provenance(pairs: dict[str, tuple]) -> list[str]:
+    """Where the report's points were computed: the commits and hosts they record, with the count of each,
+    and a warning when they come from several hosts (their solve times then do not compare)."""
+    from collections import Counter
+
+    points = [p for branches in pairs.values() for branch in branches for p in branch]
+    commits = Counter(p.commit or "not recorded" for p in points)
+    hosts = Counter(p.host or "not recorded" for p in points)
+
+    def listed(counter: Counter) -> str:
+        return ", ".join(f"{name} ({count})" for name, count in counter.most_common())
+
+    lines = [f"The {len(points)} points were computed on commit {listed(commits)} and on host {listed(hosts)}."]
+    if len(hosts) > 1:
+        lines.append("**The points come from more than one host: their solve times (the comparison's cost column) "
+                     "were measured on different machines and do not compare.**")
+    return lines
 
 
 def write_dynamics_report(db: str | Path = DEFAULT_SWEEP_DB, results_dir: str | Path = "results") -> Path:
@@ -487,6 +533,8 @@ def write_dynamics_report(db: str | Path = DEFAULT_SWEEP_DB, results_dir: str | 
         f"gear-harness {prov.get('harness_version')}, commit {prov.get('git_commit')}, Python {prov.get('python')}, "
         f"NumPy {prov.get('numpy')}, SciPy {prov.get('scipy')}, scikits.odes {prov.get('scikits_odes')}, SUNDIALS "
         f"{prov.get('sundials')}; CPU {prov.get('cpu')}. Written {time.strftime('%Y-%m-%d %H:%M')}.",
+        "",
+        *points_provenance(pairs),
     ]
     text = clean_text("\n".join(parts) + "\n")
     write_atomic(out / "report.md", lambda t: t.write_text(text, encoding="utf-8"))
@@ -516,7 +564,8 @@ def _fixed(items: Sequence[str] | None) -> dict[str, str]:
 
 def sweep_specs(args) -> list[SweepSpec]:
     """The sweeps ``gear-harness sweep`` asks for: up, down or both, over [from, to] (``ValueError`` on bad input;
-    the problem's own parameter checks run when the sweep starts)."""
+    the problem's own parameter checks run when the sweep starts). With ``--no-continuation`` "both" is the
+    up-sweep alone: the points do not depend on the order they are solved in."""
     from gear_harness.problems.gear_pair import gear_pair
 
     given = _fixed(args.param)
@@ -524,27 +573,27 @@ def sweep_specs(args) -> list[SweepSpec]:
     fixed = {key: values[key] for key in given}
     low, high = min(args.start, args.stop), max(args.start, args.stop)
     common = dict(fixed=fixed, settle_periods=args.settle, measured_periods=args.periods, method=args.method,
-                  rtol=args.rtol)
+                  rtol=args.rtol, continuation=not args.no_continuation)
     specs = []
     if args.direction in ("up", "both"):
         specs.append(SweepSpec(low, high, args.step, "up", **common))
-    if args.direction in ("down", "both"):
+    if args.direction == "down" or (args.direction == "both" and not args.no_continuation):
         specs.append(SweepSpec(high, low, args.step, "down", **common))
+    # without continuation the two directions are the same independent points: one sweep holds them
     return specs
 
 
-def cmd_sweep(args) -> int:
-    """Run the sweeps, each point stored as it ends (a rerun resumes), and print what they found."""
+def cmd_sweep(args, executor: Executor | None = None) -> int:
+    """Run the sweeps (side by side with ``--jobs``/``--executor``), each point stored as it ends (a rerun
+    resumes), and print what they found."""
     specs = sweep_specs(args)
-    results = []
     with SweepStore(args.db or DEFAULT_SWEEP_DB) as store:
-        for spec in specs:
-            points = run_sweep(spec, db=store)
-            results.append(points)
-            ok = _ok(points)
-            print(f"{spec.direction}-sweep {spec.parameter} {spec.start:g} → {spec.stop:g} step {spec.step:g}: "
-                  f"{len(points)} points, {len(ok)} ok; regimes: {_regime_text(points) or 'none'}; periods: "
-                  f"{_period_text(points) or 'none'}")
+        results = run_sweeps(specs, db=store, jobs=args.jobs, executor=executor)
+    for spec, points in zip(specs, results):
+        ok = _ok(points)
+        print(f"{spec.direction}-sweep {spec.parameter} {spec.start:g} → {spec.stop:g} step {spec.step:g}"
+              f"{'' if spec.continuation else ' (each point from rest)'}: {len(points)} points, {len(ok)} ok; "
+              f"regimes: {_regime_text(points) or 'none'}; periods: {_period_text(points) or 'none'}")
     if len(results) == 2:
         jumps = detect_jumps(*results)
         for j in jumps:
@@ -558,10 +607,11 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def cmd_dynamics(args) -> int:
-    """Run (or resume) the report's sweeps and write results/gear-dynamics/report.md."""
+def cmd_dynamics(args, executor: Executor | None = None) -> int:
+    """Run (or resume) the report's sweeps (side by side with ``--jobs``/``--executor``) and write
+    results/gear-dynamics/report.md."""
     started = time.monotonic()
-    run_dynamics(args.db or DEFAULT_SWEEP_DB)
+    run_dynamics(args.db or DEFAULT_SWEEP_DB, jobs=args.jobs, executor=executor)
     path = write_dynamics_report(args.db or DEFAULT_SWEEP_DB)
     print(f"wrote {path} ({time.monotonic() - started:.0f} s in all)")
     return 0

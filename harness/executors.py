@@ -16,7 +16,9 @@ Two things make Dask fit the runner:
    *interrupted*, and a resumed run runs it again.
 
 The cluster is started (or the scheduler connected to) at the first submitted cell, so that a run with
-nothing to do starts none.
+nothing to do starts none. Each worker process imports what a cell imports (the registry's methods and problems,
+the metrics, the store) before it forks its first cell's child (:func:`warm_worker`): otherwise every child
+imports them anew, about 0.3 s a cell here (results/benchmarks/executors.md).
 """
 
 from __future__ import annotations
@@ -38,6 +40,33 @@ INSTALL_HINT = "pip install 'gear-harness[distributed]'"
 CONNECT_TIMEOUT = 30.0
 #: the Dask configuration of the cluster's lifetime (see the module docstring)
 WORKER_CONFIG = {"distributed.worker.daemon": False}
+
+
+#: whether this process has imported what a cell imports (:func:`warm_worker`)
+_WARM = False
+
+
+def warm_worker() -> None:
+    """Import, once per process, the modules a cell's child imports: every registered method and problem (the
+    plugins' entry points included), the metrics, references, fingerprints and the store. A worker's children
+    then inherit them through the fork instead of importing them each, which is most of a short cell's cost on
+    a worker (the client process has them already: it built the matrix). A plugin that fails to load is an
+    :class:`~gear_harness.registry.Unavailable` entry, as anywhere, so this never raises for one."""
+    global _WARM
+    if _WARM:
+        return
+    from . import fingerprint, metrics, references, store  # noqa: F401 - imported for the children to inherit
+    from .registry import methods, problems
+
+    methods()
+    problems()
+    _WARM = True
+
+
+def _on_worker(fn: Callable, /, *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` on a worker, after :func:`warm_worker`."""
+    warm_worker()
+    return fn(*args, **kwargs)
 
 
 class ExecutorUnavailable(RuntimeError):
@@ -101,7 +130,7 @@ class DaskExecutor(Executor):
                 "process each cell runs in: start the workers with DASK_DISTRIBUTED__WORKER__DAEMON=False")
 
     def submit(self, fn: Callable, /, *args: Any, **kwargs: Any) -> Future:
-        inner = self._start().submit(fn, *args, **kwargs)
+        inner = self._start().submit(_on_worker, fn, *args, **kwargs)
         outer: Future = Future()
 
         def forward(done: Future) -> None:

@@ -235,8 +235,54 @@ def problems() -> Mapping[str, ProblemFactory | Unavailable]:
 
 
 def get_method(name: str) -> Method | Unavailable:
-    """The method registered as ``name``; :class:`UnknownNameError` with suggestions when there is none."""
+    """The method registered as ``name``; :class:`UnknownNameError` with suggestions when there is none.
+
+    ``"<name>+restart"`` is the registered method ``name`` restarted at the switches of each problem
+    (:class:`gear_harness.switching.RestartedMethod`), for a method with the ``terminal_events`` trait: not
+    registered (:func:`methods` does not list it) but made on first use and kept, so that every lookup
+    gives the same object while ``name``'s registration stays the same. An unavailable ``name`` gives an
+    :class:`Unavailable` with its reason; an unknown one, or one without the trait, :class:`UnknownNameError`
+    naming the methods that have it.
+    """
+    from .switching import RESTART_SUFFIX
+
+    if name.endswith(RESTART_SUFFIX) and name not in _METHODS.view():
+        return _restarted(name[: -len(RESTART_SUFFIX)])
     return _METHODS.get(name)
+
+
+#: base name -> (the base method, its restarted wrapper), see :func:`get_method`
+_RESTARTED: dict[str, tuple[Method, Method]] = {}
+
+
+def _restarted(base_name: str) -> Method | Unavailable:
+    from .switching import RESTART_SUFFIX, RestartedMethod
+
+    name = base_name + RESTART_SUFFIX
+    try:
+        base = _METHODS.get(base_name)
+    except UnknownNameError as exc:
+        raise UnknownNameError(f"unknown method {name!r}: {exc}; methods that can restart at the switches: "
+                               f"{', '.join(terminal_event_methods()) or 'none'}") from None
+    if isinstance(base, Unavailable):
+        return Unavailable(name, base.reason, base.origin)
+    if not base.capabilities.terminal_events:
+        raise UnknownNameError(
+            f"unknown method {name!r}: {base_name} cannot stop at an event (it has no terminal_events trait), so it "
+            f"cannot restart at the switches; methods that can: {', '.join(terminal_event_methods()) or 'none'}"
+        )
+    with _METHODS.lock:
+        cached = _RESTARTED.get(base_name)
+        if cached is None or cached[0] is not base:
+            cached = _RESTARTED[base_name] = (base, RestartedMethod(base))
+        return cached[1]
+
+
+def terminal_event_methods() -> list[str]:
+    """The names of the registered methods with the ``terminal_events`` trait (those that
+    ``"<name>+restart"`` can wrap, see :func:`get_method`), sorted."""
+    return sorted(name for name, method in methods().items()
+                  if isinstance(method, Method) and method.capabilities.terminal_events)
 
 
 def get_problem_factory(name: str) -> ProblemFactory | Unavailable:

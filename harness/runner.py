@@ -68,6 +68,15 @@ MAX_REPEATS = 10_000
 MIN_MEMORY_LIMIT = 2**30
 #: the share of the machine's memory the cells in flight may take together, by default
 MEMORY_SHARE = 0.75
+#: the environment variable that turns :data:`FREEZE_BEFORE_FORK` off ("0") or on (anything else), read at import
+#: (so that it reaches processes that import the runner themselves, such as Dask workers)
+FREEZE_ENV = "GEAR_HARNESS_GC_FREEZE"
+#: whether :func:`_in_child` calls ``gc.freeze()`` right before it forks a cell's (or a reference's) child and
+#: ``gc.unfreeze()`` in the parent right after: the child starts with the parent's objects in the collector's
+#: permanent generation, so its collections (one before each timing run) neither walk them nor write their GC
+#: headers, which would copy the parent's memory pages into the child (copy-on-write); the parent collects as
+#: before. It changes no result, only the cost of starting and timing a cell (results/benchmarks/executors.md).
+FREEZE_BEFORE_FORK = os.environ.get(FREEZE_ENV, "1").strip() != "0"
 
 
 def physical_memory() -> int | None:
@@ -634,8 +643,10 @@ def _signal_name(number: int) -> str:
 def _enter_child(options: RunOptions) -> None:
     """What a cell's (or a reference's) child process does first: die with the parent, lead its own
     process group (so that processes a plugin starts are ended with the cell), take the memory limit, and
-    let an interrupt end it."""
-    global _MEMORY_LIMIT
+    let an interrupt end it. The parent's objects stay frozen (:data:`FREEZE_BEFORE_FORK`); the lock the forking
+    thread held is made anew, for a cell that runs cells itself."""
+    global _MEMORY_LIMIT, _FREEZE_LOCK
+    _FREEZE_LOCK = threading.Lock()
     _die_with_parent()
     try:
         os.setpgid(0, 0)
@@ -707,6 +718,8 @@ def _fallback_row(cell: Cell, status: Status, message: str) -> dict[str, Any]:
 #: the child processes of cells in flight, killed when a run is interrupted
 _LIVE: set = set()
 _LIVE_LOCK = threading.Lock()
+#: held from ``gc.freeze()`` to ``gc.unfreeze()`` around a fork (:data:`FREEZE_BEFORE_FORK`)
+_FREEZE_LOCK = threading.Lock()
 
 
 def _die_with_parent() -> None:
@@ -738,7 +751,15 @@ def _in_child(target: Callable, args: tuple, hard_limit: float) -> tuple[str, An
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
     process = ctx.Process(target=target, args=(child, *args), daemon=True)
-    process.start()
+    if FREEZE_BEFORE_FORK:
+        with _FREEZE_LOCK:  # one freeze … unfreeze at a time: a thread's unfreeze must not thaw another's fork
+            gc.freeze()
+            try:
+                process.start()
+            finally:
+                gc.unfreeze()  # in the parent only: the child keeps the frozen generation
+    else:
+        process.start()
     try:
         os.setpgid(process.pid, process.pid)  # also done in the child: whichever runs first
     except OSError:

@@ -15,8 +15,11 @@ such a sweep point by point, as a Python API:
    response in forcing periods from its Poincaré samples, the samples themselves, the end state.
 3. :func:`detect_jumps` compares an up- and a down-sweep: the hysteresis intervals where the branches
    part, and the abrupt changes of amplitude (the jumps) on each branch.
-4. :class:`SweepStore` keeps the points, one row each as it is finished, so that a rerun of the same
-   spec resumes after the last stored point. It is a separate SQLite file (``results/sweeps.sqlite``,
+4. :func:`run_sweeps` runs several sweeps side by side (and the points of a sweep without continuation),
+   on a pool of child processes or on Dask workers (:mod:`gear_harness.executors`).
+5. :class:`SweepStore` keeps the points, one row each as it is finished, with the fingerprints of the
+   definitions they were computed with, so that a rerun of the same spec keeps the current ones and
+   solves the rest. It is a separate SQLite file (``results/sweeps.sqlite``,
    :func:`sweep_db_beside` the results database) with its own schema version: the results store's
    schema is left as it is, so every harness that reads ``results/harness.sqlite`` still opens it.
 
@@ -28,21 +31,28 @@ is T = 2π/Ω (the mesh stiffness k(τ) and the transmission error both vary at 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
+import inspect
 import json
 import math
 import os
+import socket
 import sqlite3
 import time
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .core import Request, Status
+from .core import Method, Problem, Request, Status
 from .instrument import CallCounter, instrument
 from .registry import Unavailable, available_problem_factory, get_method, get_problem
+from .switching import RESTART_SUFFIX
 
 #: the problem family the sweep was written for, and the parameters a sweep sets on each of its points
 DEFAULT_PROBLEM = "gear-pair"
@@ -77,9 +87,8 @@ ABRUPT_FRACTION = 0.3
 #: rounding of swept values, so that an up- and a down-sweep of the same range hold the same numbers
 VALUE_DIGITS = 12
 DEFAULT_SWEEP_DB = Path("results") / "sweeps.sqlite"
-#: the registered SciPy methods and their solve_ivp names (``restart_at_switches`` drives solve_ivp itself)
-SCIPY_SOLVERS = {"scipy-dop853": "DOP853", "scipy-rk45": "RK45", "scipy-radau": "Radau", "scipy-bdf": "BDF",
-                 "scipy-lsoda": "LSODA"}
+#: seconds after which a point run in a child process of its own (:func:`solve_point_isolated`) is killed
+POINT_HARD_LIMIT = 900.0
 SWEEP_SCHEMA_VERSION = 1
 
 
@@ -105,6 +114,10 @@ class SweepSpec:
     restart there, so that no step carries a kink (a SciPy method only, through its terminal events, as the
     computed references do); off, the method steps across the kinks. Left out of :attr:`key` when off.
     ``h``: the step of a fixed-step method (then ``rtol`` is not used); left out of :attr:`key` when None.
+    ``continuation``: each point starts from the previous point's end state (the default: it follows one
+    branch through a hysteresis); off, every point starts from the problem's own x0, x'0, so the points are
+    independent (they can run side by side, and show which branch the initial state falls on); left out of
+    :attr:`key` when on.
 
     Structural errors (a step ≤ 0, a start beyond the stop for the direction, …) raise ``ValueError``
     here; names the registry must judge (the problem, the parameter, the fixed values) are checked by
@@ -128,6 +141,7 @@ class SweepSpec:
     max_period: int = MAX_PERIOD
     restart_at_switches: bool = False
     h: float | None = None
+    continuation: bool = True
 
     def __post_init__(self) -> None:
         fixed = dict(self.fixed) if not isinstance(self.fixed, Mapping) else dict(self.fixed.items())
@@ -155,6 +169,9 @@ class SweepSpec:
                 raise ValueError(f"SweepSpec: {name}={value!r} must be an integer ≥ {least}")
         if self.h is not None and not (isinstance(self.h, (int, float)) and math.isfinite(self.h) and self.h > 0):
             raise ValueError(f"SweepSpec: h={self.h!r} must be a step > 0 (or None for an adaptive method)")
+        if not isinstance(self.continuation, bool) or not isinstance(self.restart_at_switches, bool):
+            raise ValueError(f"SweepSpec: continuation={self.continuation!r} and restart_at_switches="
+                             f"{self.restart_at_switches!r} must be True or False")
         if not self.period_tol > 0:
             raise ValueError(f"SweepSpec: period_tol={self.period_tol!r} must be > 0")
         owned = sorted({self.parameter, *SWEEP_OWNED} & set(fixed))
@@ -170,8 +187,9 @@ class SweepSpec:
     def key(self) -> str:
         """The canonical JSON of the spec: the sweep's key in a :class:`SweepStore`."""
         fields = dataclasses.asdict(self)
-        for name in ("restart_at_switches", "h"):  # keys of the sweeps stored before these options are unchanged
-            if not fields[name]:
+        # the keys of sweeps stored before these options existed are unchanged
+        for name, default in (("restart_at_switches", False), ("h", None), ("continuation", True)):
+            if fields[name] == default:
                 del fields[name]
         return json.dumps(fields, sort_keys=True, separators=(",", ":"), default=str)
 
@@ -219,7 +237,11 @@ class SweepPoint:
     the end of its span, where the next point starts (None when the solve failed). ``status``: a
     :class:`~gear_harness.core.Status` value, or ``"invalid"`` when the problem could not be built;
     ``message`` says why. ``nfev`` (counted by the harness), ``nsteps`` (the method's), ``wall_s``: the
-    solve. A failed point has NaN numbers, no regime and no samples.
+    solve. A failed point has NaN numbers, no regime and no samples. ``fingerprint``: the definitions it was
+    computed with (:func:`point_fingerprint`: the problem's, with its parameters and start state, and the
+    method's; ``""`` when the problem could not be built); a stored point whose fingerprint is not today's is
+    stale and solved again. ``commit``: the harness's git commit (``+dirty`` when its code was changed) of
+    the run that stored it; ``host``: the machine that solved it, whose clock ``wall_s`` is.
     """
 
     index: int
@@ -241,6 +263,9 @@ class SweepPoint:
     nfev: int | None = None
     nsteps: int | None = None
     wall_s: float = math.nan
+    fingerprint: str = ""
+    commit: str = ""
+    host: str = ""
 
     @property
     def ok(self) -> bool:
@@ -374,52 +399,90 @@ def output_grid(settle_time: float, t_end: float, periods: int, points_per_perio
     return grid
 
 
-def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> SweepPoint:
-    """One point: the problem at ``value`` from ``start`` = (x0, x'0) (None: the problem's own x0, v0),
-    solved and classified. A problem the factory refuses (a value or the continued state out of its
-    range, a span above its MAX_CYCLES) is an ``"invalid"`` point with the factory's message; a failed
-    solve is a point with the solve's status and message. Never raises for either."""
+def _point_problem(spec: SweepSpec, value: float, start: tuple[float, float] | None) -> Problem:
+    """The problem of one point: the family at ``value`` with the spec's fixed parameters and periods, from
+    ``start`` = (x0, x'0) (None: the problem's own). ``ValueError`` when the factory refuses it."""
     params = {**spec.fixed_params, spec.parameter: value, "settle_periods": spec.settle_periods,
               "periods": spec.measured_periods}
     if start is not None:
         params.update(x0=start[0], v0=start[1])
+    return get_problem(spec.problem, **params)
+
+
+def _point_method(spec: SweepSpec) -> Method | Unavailable:
+    """The method a point is solved with: ``spec.method``, or its restarted form ``<method>+restart``
+    (:mod:`gear_harness.switching`) with ``restart_at_switches``."""
+    return get_method(f"{spec.method}{RESTART_SUFFIX}" if spec.restart_at_switches else spec.method)
+
+
+def point_fingerprint(problem: Problem, method: Method) -> str:
+    """What a point was computed with: the problem's fingerprint (its code, parameters, start state and span),
+    the method's, and a hash of the code that classifies its window (:func:`classify_response` and the
+    functions it calls, :func:`output_grid`), as ``"<problem>:<method>:<classifier>"``."""
+    return f"{problem.fingerprint}:{method.fingerprint}:{_classifier_hash()}"
+
+
+@functools.lru_cache(maxsize=1)
+def _classifier_hash() -> str:
+    """A hash of the source of the functions that turn a solution into a point's numbers."""
+    text = "".join(inspect.getsource(f) for f in (classify_response, contact_regime, response_period, output_grid))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def current_fingerprint(spec: SweepSpec, point: SweepPoint) -> str:
+    """Today's fingerprint of a stored point: its problem rebuilt from its value and start state (the
+    previous point's end state when it was continued), and the spec's method; ``""`` when the problem cannot
+    be built today (as for an ``"invalid"`` point) or the method is unavailable."""
+    start = point.start_state if point.continued else None
     try:
-        problem = get_problem(spec.problem, **params)
+        problem = _point_problem(spec, point.value, start)
+        method = _point_method(spec)
+    except (ValueError, KeyError):
+        return ""
+    return "" if isinstance(method, Unavailable) else point_fingerprint(problem, method)
+
+
+def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> SweepPoint:
+    """One point: the problem at ``value`` from ``start`` = (x0, x'0) (None: the problem's own x0, v0),
+    solved and classified. A problem the factory refuses (a value or the continued state out of its
+    range, a span above its MAX_CYCLES) is an ``"invalid"`` point with the factory's message; a failed
+    solve is a point with the solve's status and message. Never raises for either. The point carries its
+    :func:`point_fingerprint` and the host that solved it (the caller that stores it adds the commit)."""
+    host = socket.gethostname()
+    try:
+        problem = _point_problem(spec, value, start)
     except ValueError as exc:
         origin = (f"from the previous point's end state x={start[0]!r}, x'={start[1]!r}: " if start is not None
                   else "")
         return SweepPoint(index=index, value=value, status=INVALID, message=f"{origin}{exc}",
                           start_state=tuple(start) if start is not None else (math.nan, math.nan),
-                          continued=start is not None)
+                          continued=start is not None, host=host)
     x0, v0 = (float(a) for a in problem.y0)
+    try:
+        method = _point_method(spec)
+    except (ValueError, KeyError) as exc:  # <method>+restart of a method that cannot stop at the switches
+        return SweepPoint(index=index, value=value, status=INVALID, start_state=(x0, v0), continued=start is not None,
+                          message=f"restart_at_switches: {exc}", host=host)
+    if isinstance(method, Unavailable):
+        return SweepPoint(index=index, value=value, status=INVALID, start_state=(x0, v0), continued=start is not None,
+                          message=f"method {spec.method!r} is unavailable: {method.reason}", host=host)
     period = 2.0 * math.pi / float(problem.params[DEFAULT_PARAMETER])
     # gear-pair says where its window starts; another family's is its last measured periods
     settle_time = float(getattr(problem, "settle_time", problem.t_end - spec.measured_periods * period))
     grid = output_grid(settle_time, problem.t_end, spec.measured_periods, spec.points_per_period)
     atol = spec.atol if spec.atol is not None else problem.atol_for(spec.rtol)
     counter = CallCounter()
-    began = time.perf_counter()
-    if spec.restart_at_switches and spec.method not in SCIPY_SOLVERS:
-        return SweepPoint(index=index, value=value, status=INVALID, start_state=(x0, v0), continued=start is not None,
-                          message=f"restart_at_switches needs a SciPy method, one of {', '.join(SCIPY_SOLVERS)}; "
-                                  f"got {spec.method!r}")
-    try:
-        if spec.restart_at_switches and problem.switches:
-            from .references import _restarted_solve
-
-            solution = _restarted_solve(instrument(problem, counter), SCIPY_SOLVERS[spec.method], spec.rtol, atol,
-                                        grid)
-        else:
-            request = (Request(h=spec.h, t_eval=grid) if spec.h is not None
-                       else Request(rtol=spec.rtol, atol=atol, t_eval=grid))
-            solution = get_method(spec.method).solve(instrument(problem, counter), request)
-    except Exception as exc:  # a method that raises is a failed point, as the runner makes it a failed cell
-        return SweepPoint(index=index, value=value, status=Status.FAILED.value,
-                          message=f"{type(exc).__name__}: {exc}", start_state=(x0, v0), continued=start is not None,
-                          nfev=counter.nfev, wall_s=time.perf_counter() - began)
-    wall = time.perf_counter() - began
     common = {"index": index, "value": value, "start_state": (x0, v0), "continued": start is not None,
-              "nfev": counter.nfev, "nsteps": solution.counters.nsteps, "wall_s": wall}
+              "fingerprint": point_fingerprint(problem, method), "host": host}
+    began = time.perf_counter()
+    try:
+        request = (Request(h=spec.h, t_eval=grid) if spec.h is not None
+                   else Request(rtol=spec.rtol, atol=atol, t_eval=grid))
+        solution = method.solve(instrument(problem, counter), request)
+    except Exception as exc:  # a method that raises is a failed point, as the runner makes it a failed cell
+        return SweepPoint(status=Status.FAILED.value, message=f"{type(exc).__name__}: {exc}", nfev=counter.nfev,
+                          wall_s=time.perf_counter() - began, **common)
+    common.update(nfev=counter.nfev, nsteps=solution.counters.nsteps, wall_s=time.perf_counter() - began)
     y = solution.y_eval
     if solution.status is not Status.OK or y is None or not np.all(np.isfinite(y)):
         status = solution.status if solution.status is not Status.OK else Status.DIVERGED
@@ -430,9 +493,88 @@ def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, f
                       **dataclasses.asdict(summary), **common)
 
 
+def _fallback_point(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None, status: str,
+                    message: str) -> SweepPoint:
+    """The point of a solve that gave none (its process crashed, hung or raised outside the method): with the
+    fingerprint and start state it would have had, so that a rerun judges it as it judges a solved point."""
+    point = SweepPoint(index=index, value=value, status=status, message=message, continued=start is not None,
+                       start_state=tuple(start) if start is not None else (math.nan, math.nan),
+                       host=socket.gethostname())
+    try:
+        problem, method = _point_problem(spec, value, start), _point_method(spec)
+    except (ValueError, KeyError):
+        return point
+    if isinstance(method, Unavailable):
+        return point
+    return dataclasses.replace(point, start_state=tuple(float(a) for a in problem.y0),
+                               fingerprint=point_fingerprint(problem, method))
+
+
+def _point_child(conn, spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None,
+                 memory_limit: int) -> None:
+    from .runner import RunOptions, _enter_child
+
+    _enter_child(RunOptions(memory_limit=memory_limit))
+    try:
+        point = solve_point(spec, index, value, start)
+    except BaseException as exc:  # noqa: BLE001 - SystemExit, KeyboardInterrupt, MemoryError … in the point
+        point = _fallback_point(spec, index, value, start, Status.FAILED.value,
+                                f"{type(exc).__name__} raised in the point's process: {exc}")
+    conn.send(point.to_json())
+    conn.close()
+
+
+def solve_point_isolated(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None,
+                         hard_limit: float = POINT_HARD_LIMIT, memory_limit: int = 0) -> SweepPoint:
+    """:func:`solve_point` in a forked child process, as the runner runs a cell: what side-by-side points run
+    (on the local pool's threads or on a Dask worker). ``memory_limit``: bytes of address space the child may
+    add (0: none), as a cell's (:class:`gear_harness.runner.RunOptions`). A child that gives no point within
+    ``hard_limit`` seconds is killed: a ``"timeout"`` point; one that crashes is a ``"failed"`` point (both
+    with the fingerprint a solved point would have, so that a rerun keeps them as it keeps a failed solve);
+    one killed from outside (a kill, the OOM killer) is an ``"interrupted"`` point, which :func:`run_sweeps`
+    does not store."""
+    from .runner import EXTERNAL_SIGNALS, _in_child, _signal_name
+
+    kind, payload = _in_child(_point_child, (spec, index, value, start, memory_limit), hard_limit)
+    if kind == "result":
+        return SweepPoint.from_json(payload)
+    if kind == "timeout":
+        return _fallback_point(spec, index, value, start, Status.TIMEOUT.value,
+                               f"killed after {hard_limit:g} s (hard limit)")
+    if payload is not None and payload < 0 and -payload in EXTERNAL_SIGNALS:
+        return _fallback_point(spec, index, value, start, Status.INTERRUPTED.value,
+                               f"the point's process was killed by {_signal_name(-payload)} from outside; a rerun "
+                               "solves it again")
+    how = f"crashed with {_signal_name(-payload)}" if payload is not None and payload < 0 else f"exited ({payload})"
+    return _fallback_point(spec, index, value, start, Status.FAILED.value,
+                           f"the point's process {how} without giving a point")
+
+
+def current_points(spec: SweepSpec, stored: Sequence[SweepPoint]) -> dict[int, SweepPoint]:
+    """The stored points of ``spec`` that are current, by index: of the spec's values, with today's
+    :func:`current_fingerprint`, and not interrupted. With continuation only the leading run 0, 1, … k of
+    such points counts, each started where the one before it ended (the problem's own state after a point
+    that was not solved): a point after a stale one started from a state that is no longer the one computed."""
+    values = spec.values()
+    out: dict[int, SweepPoint] = {}
+    for point in sorted(stored, key=lambda p: p.index):
+        fits = (0 <= point.index < len(values) and round(point.value, 9) == round(values[point.index], 9)
+                and point.status != Status.INTERRUPTED.value and point.fingerprint == current_fingerprint(spec, point))
+        if spec.continuation:
+            expected = _next_start(out[point.index - 1]) if point.index > 0 and point.index - 1 in out else None
+            chained = point.continued == (expected is not None) and (
+                expected is None or tuple(point.start_state) == tuple(expected))
+            if not fits or point.index != len(out) or not chained:
+                break
+        if fits:
+            out[point.index] = point
+    return out
+
+
 def run_sweep(spec: SweepSpec, *, db: SweepStore | str | os.PathLike | None = None,
-              on_point: Callable[[SweepPoint], None] | None = None) -> list[SweepPoint]:
-    """The points of ``spec``, in sweep order, with continuation.
+              on_point: Callable[[SweepPoint], None] | None = None, jobs: int = 1,
+              executor: Executor | None = None) -> list[SweepPoint]:
+    """The points of ``spec``, in sweep order, with continuation (unless ``spec.continuation`` is off).
 
     1. :func:`sweep_values` checks the spec against the registry (``ValueError``/``RuntimeError`` before
        any solve).
@@ -440,36 +582,155 @@ def run_sweep(spec: SweepSpec, *, db: SweepStore | str | os.PathLike | None = No
        state (x, x') at τ_end. Every point's time starts at τ = 0 with the forcing's phase 0, and its span
        is settle + measured whole forcing periods, so the state at τ_end of one point has the forcing
        phase 0 of the next: the continuation is consistent. (Only the mesh terms are in phase: an external
-       load F_aT at Ω_T ≠ Ω restarts its phase at each point.)
+       load F_aT at Ω_T ≠ Ω restarts its phase at each point.) Without continuation every point starts
+       from the problem's x0, x'0.
     3. Each point's problem is ``get_problem(spec.problem, <parameter>=value, x0=…, v0=…,
        settle_periods=…, periods=…, **fixed)``, solved by ``get_method(spec.method).solve(problem,
-       Request(rtol, atol or problem.atol_for(rtol), t_eval=grid))``, grid as in :func:`output_grid`.
+       Request(rtol, atol or problem.atol_for(rtol), t_eval=grid))``, grid as in :func:`output_grid`
+       (with ``restart_at_switches``, by ``<method>+restart``, :mod:`gear_harness.switching`).
     4. A point that fails (the factory refuses it, e.g. an end state beyond the problem's STATE_LIMIT, or
        the solve fails) is kept, with its status and message; the next point starts again from the
        problem's x0, x'0, and the sweep goes on.
     5. ``db`` (a :class:`SweepStore` or the path of one): each point is stored as it is finished; a rerun of
-       the same spec reads the stored points and resumes after the last of them, from its end state.
+       the same spec keeps the stored points that are current (:func:`current_points`) and solves the rest.
        ``on_point`` is called with each new point after it is stored (an exception there stops the sweep,
        with the points so far stored).
+    ``jobs``/``executor``: as for :func:`run_sweeps` (which this is, for one spec).
     """
-    values = sweep_values(spec)
+    each = None if on_point is None else (lambda _spec, point: on_point(point))
+    return run_sweeps([spec], db=db, on_point=each, jobs=jobs, executor=executor)[0]
+
+
+def canonical(spec: SweepSpec) -> SweepSpec:
+    """``spec`` with its fixed values converted by the problem factory (``harmonics="0"`` → ``0``, …), so that
+    one sweep has one key however its values were written. ``ValueError`` for a value the factory refuses."""
+    factory = available_problem_factory(spec.problem)
+    if not spec.fixed:
+        return spec
+    values = factory.values(**spec.fixed_params)
+    return dataclasses.replace(spec, fixed={name: values[name] for name, _ in spec.fixed})
+
+
+@dataclass
+class _Cursor:
+    """Where one sweep of :func:`run_sweeps` stands: its points so far by index, the indices still to solve
+    (in sweep order), the points in flight, and whether it was stopped (a point lost with its worker)."""
+
+    spec: SweepSpec
+    values: tuple[float, ...]
+    points: dict[int, SweepPoint]
+    todo: list[int]
+    in_flight: int = 0
+    stopped: str = ""
+
+    def ready(self) -> bool:
+        if self.stopped or not self.todo:
+            return False
+        return not self.spec.continuation or self.in_flight == 0
+
+    def start_of(self, index: int) -> tuple[float, float] | None:
+        if not self.spec.continuation or index == 0:
+            return None
+        return _next_start(self.points[index - 1])
+
+
+def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike | None = None,
+               on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, jobs: int = 1,
+               executor: Executor | None = None, hard_limit: float = POINT_HARD_LIMIT,
+               memory_limit: int | None = None) -> list[list[SweepPoint]]:
+    """The points of several sweeps, each in sweep order (one list per spec, as :func:`run_sweep` gives it),
+    run side by side.
+
+    What is independent runs at once, up to ``jobs`` points in flight: the sweeps (directions, models,
+    parameter values) run side by side, and within a sweep without continuation every point; a sweep with
+    continuation has one point in flight at a time, since each starts from the previous one's end state.
+    Where they run: with one job and no ``executor``, here, one after the other (the points are the same
+    whichever way they ran, bar ``wall_s`` and ``host``); with ``jobs > 1``, each point in a child process
+    of its own (:func:`solve_point_isolated`) on a pool of ``jobs`` threads; with an ``executor``
+    (:mod:`gear_harness.executors`: Dask), as one task per point on its workers. Every point is stored here
+    as it comes back, with this checkout's commit, so that a lost worker loses only its points in flight:
+    a sweep whose point was lost (or interrupted) stops, the others go on, and a rerun resumes it.
+    A call of the executor that fails otherwise (not the method: :func:`solve_point` makes a failing method a
+    point) stops its sweep the same way, with the error in the warning. The continued sweeps get the free slots
+    first (each is a chain, the longest path of the run). ``hard_limit``/``memory_limit``: the seconds and bytes
+    of address space a point's child process may take (``memory_limit`` None: the runner's default for
+    ``jobs`` cells, :func:`gear_harness.runner.default_memory_limit`; 0: none; not applied to points run
+    here, serially). ``on_point(spec, point)`` is called with each new point after it is stored (``spec`` as
+    :func:`canonical` makes it). All specs are checked (:func:`sweep_values`) before any solve; a spec given
+    twice is run once.
+    """
+    if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
+        raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
+    from .provenance import _git_commit
+    from .runner import CellLost, SerialExecutor, _kill_live_children, default_memory_limit
+
+    specs = [canonical(spec) for spec in specs]
+    for spec in specs:
+        sweep_values(spec)
     store = SweepStore(db) if isinstance(db, (str, os.PathLike)) else db
+    commit = _git_commit() or ""
+    cursors: dict[str, _Cursor] = {}
+    for spec in specs:
+        if spec.key not in cursors:
+            stored = current_points(spec, store.points(spec)) if store is not None else {}
+            values = spec.values()
+            cursors[spec.key] = _Cursor(spec, values, stored, [i for i in range(len(values)) if i not in stored])
+    own = executor is None
+    if own:
+        executor = SerialExecutor() if jobs == 1 else ThreadPoolExecutor(max_workers=jobs)
+    work = solve_point if own and jobs == 1 else solve_point_isolated
+    if memory_limit is None:
+        memory_limit = default_memory_limit(jobs) or 0
+    extra = () if work is solve_point else (hard_limit, memory_limit)
+    # the continued sweeps first: each is a chain of points, one at a time
+    order = sorted(cursors.values(), key=lambda cursor: not cursor.spec.continuation)
+    pending: dict[Future, tuple[_Cursor, int]] = {}
     try:
-        points = store.points(spec) if store is not None else []
-        points = [p for i, p in enumerate(points) if p.index == i and i < len(values)]
-        start = _next_start(points[-1]) if points else None
-        for index in range(len(points), len(values)):
-            point = solve_point(spec, index, values[index], start)
-            if store is not None:
-                store.put(spec, point)
-            points.append(point)
-            start = _next_start(point)
-            if on_point is not None:
-                on_point(point)
-        return points
+        while True:
+            for cursor in order:  # fill the free slots
+                while len(pending) < jobs and cursor.ready():
+                    index = cursor.todo.pop(0)
+                    args = (cursor.spec, index, cursor.values[index], cursor.start_of(index), *extra)
+                    pending[executor.submit(work, *args)] = (cursor, index)
+                    cursor.in_flight += 1
+            if not pending:
+                break
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                cursor, index = pending.pop(future)
+                cursor.in_flight -= 1
+                try:
+                    point = future.result()
+                except CellLost as exc:
+                    cursor.stopped = f"point {index} lost: {exc}"
+                    continue
+                except Exception as exc:  # noqa: BLE001 - the executor (or the harness) failed, not the method
+                    cursor.stopped = f"point {index}: the executor failed: {type(exc).__name__}: {exc}"
+                    continue
+                if point.status == Status.INTERRUPTED.value:
+                    cursor.stopped = f"point {index}: {point.message}"
+                    continue
+                point = dataclasses.replace(point, commit=commit)
+                if store is not None:
+                    store.put(cursor.spec, point)
+                cursor.points[index] = point
+                if on_point is not None:
+                    on_point(cursor.spec, point)
     finally:
+        for future in pending:
+            future.cancel()
+        if pending:
+            _kill_live_children()  # interrupted: the points in flight are lost, their processes go too
+        if own:
+            executor.shutdown(wait=False, cancel_futures=True)
         if store is not None and store is not db:
             store.close()
+    for cursor in cursors.values():
+        if cursor.stopped:
+            warnings.warn(f"sweep {cursor.spec.direction} {cursor.spec.parameter} {cursor.spec.start:g} → "
+                          f"{cursor.spec.stop:g} ({cursor.spec.method}) stopped after {len(cursor.points)} of "
+                          f"{len(cursor.values)} points ({cursor.stopped}); run it again to resume", stacklevel=2)
+    return [[cursors[spec.key].points[i] for i in sorted(cursors[spec.key].points)] for spec in specs]
 
 
 def _next_start(point: SweepPoint) -> tuple[float, float] | None:
@@ -623,14 +884,24 @@ class SweepStore:
                 self.conn.execute("ROLLBACK")
             raise
 
+    @staticmethod
+    def key_of(spec: SweepSpec) -> str:
+        """The key ``spec`` is stored under: that of :func:`canonical` ``(spec)``, so that one sweep has one key
+        however its values were written (the spec's own key when its problem cannot be judged here)."""
+        try:
+            return canonical(spec).key
+        except (ValueError, KeyError, RuntimeError):
+            return spec.key
+
     def put(self, spec: SweepSpec, point: SweepPoint) -> None:
         """Store ``point`` of ``spec`` (replacing a stored point of the same index), committed at once."""
+        key = self.key_of(spec)
         now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         self.conn.execute("BEGIN IMMEDIATE")
         try:
-            self.conn.execute("INSERT OR IGNORE INTO sweeps VALUES (?, ?)", (spec.key, now))
+            self.conn.execute("INSERT OR IGNORE INTO sweeps VALUES (?, ?)", (key, now))
             self.conn.execute("INSERT OR REPLACE INTO sweep_points VALUES (?, ?, ?, ?, ?, ?)",
-                              (spec.key, point.index, point.value, point.status, point.to_json(), now))
+                              (key, point.index, point.value, point.status, point.to_json(), now))
             self.conn.execute("COMMIT")
         except BaseException:
             if self.conn.in_transaction:
@@ -639,7 +910,8 @@ class SweepStore:
 
     def points(self, spec: SweepSpec) -> list[SweepPoint]:
         """The stored points of ``spec``, by index."""
-        rows = self.conn.execute("SELECT point FROM sweep_points WHERE sweep_key = ? ORDER BY idx", (spec.key,))
+        rows = self.conn.execute("SELECT point FROM sweep_points WHERE sweep_key = ? ORDER BY idx",
+                                 (self.key_of(spec),))
         return [SweepPoint.from_json(text) for (text,) in rows]
 
     def specs(self) -> list[SweepSpec]:
@@ -663,7 +935,9 @@ class SweepStore:
 
 __all__ = [
     "ABRUPT_FRACTION", "DEFAULT_SWEEP_DB", "DOUBLE_SIDED", "INVALID", "MAX_PERIOD", "NOT_PERIODIC", "NO_IMPACT",
-    "PERIOD_TOL", "REL_TOL", "SINGLE_SIDED", "AbruptChange", "Jump", "ResponseSummary", "SweepPoint", "SweepSpec",
-    "SweepStore", "abrupt_changes", "classify_response", "contact_regime", "detect_jumps", "output_grid",
-    "response_period", "run_sweep", "solve_point", "sweep_db_beside", "sweep_values",
+    "PERIOD_TOL", "POINT_HARD_LIMIT", "REL_TOL", "RESTART_SUFFIX", "SINGLE_SIDED", "AbruptChange", "Jump",
+    "ResponseSummary", "SweepPoint", "SweepSpec", "SweepStore", "abrupt_changes", "canonical", "classify_response",
+    "contact_regime", "current_fingerprint", "current_points", "detect_jumps", "output_grid", "point_fingerprint",
+    "response_period", "run_sweep", "run_sweeps", "solve_point", "solve_point_isolated", "sweep_db_beside",
+    "sweep_values",
 ]

@@ -37,7 +37,7 @@ from scipy.integrate import OdeSolution, OdeSolver
 
 from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
 from gear_harness.fingerprint import definition_hash
-from gear_harness.interpolate import locate_events
+from gear_harness.interpolate import TerminalZero, first_terminal_zero, locate_events, with_terminal_zero
 
 #: the constructor arguments the adapter sets itself; ``options`` may not give them
 RESERVED_OPTIONS = frozenset({"fun", "t0", "y0", "t_bound", "rtol", "atol", "jac", "jac_sparsity"})
@@ -111,7 +111,11 @@ class OdeSolverMethod(Method):
        max_steps and t). A non-finite final state gives ``diverged``.
     3. Only when ``t_eval`` or events are requested, ``solver.dense_output()`` is kept after each step;
        ``y_eval``, the events (:func:`~gear_harness.interpolate.locate_events`) and ``Solution.dense``
-       come from those interpolants.
+       come from those interpolants. With a terminal event (see :class:`~gear_harness.core.Method`, item 4)
+       each accepted step is searched on its interpolant for a zero
+       (:func:`~gear_harness.interpolate.first_terminal_zero`); at the first the solve stops there with status
+       ``ok``, and the history (``y_eval``, the events, ``dense``) ends at it. The adapter can do this for any
+       solver, but ``terminal_events`` is not derived: a method declares it in its capabilities.
     4. Counters: see the table in :mod:`gear_harness.methods.adapters`.
     5. Capabilities default to :func:`derived_capabilities`; ``capabilities=`` replaces them whole.
        Exceptions raised by ``step()`` (a right-hand side that raises) are not caught: the runner
@@ -178,8 +182,9 @@ class OdeSolverMethod(Method):
             return Solution.failure(Status.FAILED, f"{self.name}: {self.solver_class.__name__} could not be set up: "
                                                    f"{type(exc).__name__}: {exc}")
         keep = request.t_eval is not None or bool(request.events)
+        terminal = any(event.terminal for event in request.events)
         ts, ys, interpolants = [solver.t], [solver.y.copy()], []
-        status, message, nsteps = Status.OK, "", 0
+        status, message, nsteps, stop = Status.OK, "", 0, None
         while solver.status == "running":
             if nsteps >= request.max_steps:
                 status = Status.FAILED
@@ -194,9 +199,14 @@ class OdeSolverMethod(Method):
                 ts.append(solver.t)
                 ys.append(solver.y)
                 interpolants.append(solver.dense_output())
-        y_final = solver.y.copy()
+            if terminal:
+                stop = first_terminal_zero(request.events, ts[-2], ys[-2], ts[-1], ys[-1], interpolants[-1])
+                if stop is not None:  # the history ends at the zero (contract, item 3)
+                    ts[-1], ys[-1] = stop.t, stop.y
+                    break
+        t_final, y_final = (stop.t, stop.y.copy()) if stop is not None else (solver.t, solver.y.copy())
         if not np.isfinite(y_final).all():
-            status, message = Status.DIVERGED, f"non-finite state at t={solver.t:.8g}"
+            status, message = Status.DIVERGED, f"non-finite state at t={t_final:.8g}"
         counters = Counters(
             njev=_counter(solver, "njev"),
             nlu=_counter(solver, "nlu"),
@@ -207,11 +217,11 @@ class OdeSolverMethod(Method):
         dense = None
         if keep and interpolants:
             dense = _TrajectoryDense(OdeSolution(np.array(ts), interpolants))
-        y_eval, t_events, y_events = trajectory_outputs(problem, request, np.array(ts), np.array(ys), dense)
+        y_eval, t_events, y_events = trajectory_outputs(problem, request, np.array(ts), np.array(ys), dense, stop)
         return Solution(
             status=status,
             message=message,
-            t_final=float(solver.t),
+            t_final=float(t_final),
             y_final=y_final,
             y_eval=y_eval,
             t_events=t_events,
@@ -222,11 +232,12 @@ class OdeSolverMethod(Method):
 
 
 def trajectory_outputs(
-    problem: Problem, request: Request, ts: np.ndarray, ys: np.ndarray, dense
+    problem: Problem, request: Request, ts: np.ndarray, ys: np.ndarray, dense, stop: TerminalZero | None = None
 ) -> tuple[np.ndarray | None, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """``y_eval``, ``t_events`` and ``y_events`` of a solve from its accepted steps ``ts``/``ys`` and its
     ``dense`` output on ``[t0, ts[-1]]`` (``None`` when no step was kept): rows of ``t_eval`` past the last
-    step stay NaN, the row at t0 is y0."""
+    step stay NaN, the row at t0 is y0. ``stop``: the terminal zero the solve stopped at (then
+    ``ts[-1] == stop.t``), recorded exactly as the last zero of its event."""
     y_eval = None
     t_events: tuple[np.ndarray, ...] = ()
     y_events: tuple[np.ndarray, ...] = ()
@@ -239,6 +250,8 @@ def trajectory_outputs(
             y_eval[inside] = dense(t_eval[inside])
     if request.events and dense is not None:
         t_events, y_events = locate_events(request.events, ts, ys, dense)
+        if stop is not None:
+            t_events, y_events = with_terminal_zero(t_events, y_events, stop, after=ts[-2])
     return y_eval, t_events, y_events
 
 

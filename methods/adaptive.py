@@ -33,7 +33,7 @@ import numpy as np
 from scipy.integrate._ivp.common import select_initial_step as select_step
 
 from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
-from gear_harness.interpolate import hermite_dense
+from gear_harness.interpolate import TerminalZero, first_terminal_zero, hermite_dense
 
 from .adapters import trajectory_outputs
 from .nordsieck import error_weights, wrms_norm
@@ -101,7 +101,8 @@ class AdaptiveMethod(Method):
 
     1. It sets ``name``, ``description``, ``citation`` and the integer class attributes ``order`` (of the
        propagated solution) and ``error_order`` (of the embedded one; ``order − 1`` when not given).
-       ``capabilities`` default to ``Capabilities(adaptive=True, order=order, events=True)``.
+       ``capabilities`` default to ``Capabilities(adaptive=True, order=order, events=True,
+       terminal_events=True)``.
     2. It defines :meth:`attempt`, one step from ``(t, y)`` with slope ``f = f(t, y)`` and size ``h``,
        returning ``(y_new, f_new, err)``: the new state, ``f(t + h, y_new)`` when the step computed it
        anyway (FSAL pairs; it is then reused as the next step's ``f``) or ``None``, and the local error
@@ -114,7 +115,9 @@ class AdaptiveMethod(Method):
     t); ``failed`` with a message when h falls below MIN_STEP_ULPS spacings of t; a non-finite attempt is
     rejected like a too-large error, and when h underflows after such a rejection the status is
     ``diverged``. With ``t_eval`` or events, the accepted steps are kept and give ``Solution.dense``
-    (cubic Hermite through ``y`` and ``f`` at the step points), ``y_eval`` and the events. Counters:
+    (cubic Hermite through ``y`` and ``f`` at the step points), ``y_eval`` and the events; with a terminal
+    event each accepted step is searched on its cubic and the solve stops at the first zero (status ``ok``,
+    see :class:`~gear_harness.core.Method`, item 4). Counters:
     ``nsteps``, ``nreject``; ``nfev`` is the harness's; the others are ``None``.
     """
 
@@ -124,7 +127,7 @@ class AdaptiveMethod(Method):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if isinstance(getattr(cls, "order", None), int) and "capabilities" not in vars(cls):
-            cls.capabilities = Capabilities(adaptive=True, order=cls.order, events=True)
+            cls.capabilities = Capabilities(adaptive=True, order=cls.order, events=True, terminal_events=True)
 
     @property
     def estimate_order(self) -> int:
@@ -160,18 +163,30 @@ class AdaptiveMethod(Method):
         return Step(Status.DIVERGED if nonfinite else Status.FAILED,
                     f"{cause}step size underflow: h={h:.3g} at t={t:.8g}", t, y, None, h, nreject, nonfinite)
 
+    @staticmethod
+    def _terminal_zero(request: Request, ts: list, ys: list, fs: list) -> TerminalZero | None:
+        """The first zero of a terminal event in the last accepted step, on its cubic Hermite interpolant;
+        when there is one the history is cut there: its last point becomes the zero, with the cubic's slope
+        (on the shortened step the cubic through those ends is the same cubic)."""
+        step = hermite_dense(np.array(ts[-2:]), np.array(ys[-2:]), np.array(fs[-2:]))
+        stop = first_terminal_zero(request.events, ts[-2], ys[-2], ts[-1], ys[-1], step)
+        if stop is not None:
+            ts[-1], ys[-1], fs[-1] = stop.t, stop.y, step.derivative()(stop.t)
+        return stop
+
     def solve(self, problem: Problem, request: Request) -> Solution:
         if request.rtol is None:
             return Solution.failure(Status.FAILED, f"{self.name} needs rtol")
         atol = request.atol if request.atol is not None else problem.suggested_atol(request.rtol)
         control = Controller(request.rtol, atol, -1.0 / (self.estimate_order + 1))
         keep = request.t_eval is not None or bool(request.events)
+        terminal = any(event.terminal for event in request.events)
         t, y = problem.t0, np.array(problem.y0, dtype=float)
         f = problem.rhs(t, y)
         ts, ys, fs = [t], [y], [f]
         h = select_initial_step(problem, t, y, f, self.estimate_order, request.rtol, atol)
         nsteps = nreject = 0
-        status, message, nonfinite = Status.OK, "", False
+        status, message, nonfinite, stop = Status.OK, "", False, None
         while t < problem.t_end:
             if nsteps >= request.max_steps:
                 status, message = Status.FAILED, f"step limit reached: max_steps={request.max_steps} at t={t:.8g}"
@@ -188,9 +203,14 @@ class AdaptiveMethod(Method):
                 ts.append(t)
                 ys.append(y)
                 fs.append(f)
+            if terminal:
+                stop = self._terminal_zero(request, ts, ys, fs)
+                if stop is not None:
+                    t, y = stop.t, stop.y
+                    break
         counters = Counters(nsteps=nsteps, nreject=nreject)
         dense = hermite_dense(np.array(ts), np.array(ys), np.array(fs)) if keep and len(ts) > 1 else None
-        y_eval, t_events, y_events = trajectory_outputs(problem, request, np.array(ts), np.array(ys), dense)
+        y_eval, t_events, y_events = trajectory_outputs(problem, request, np.array(ts), np.array(ys), dense, stop)
         return Solution(
             status=status,
             message=message,

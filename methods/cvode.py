@@ -57,7 +57,11 @@ nreject        ``NumErrTestFails`` (error-test failures only;       ``NumErrTest
 
 Events: CVODE's root finding (``rootfn``) on its own interpolant. scikits.odes cannot set the root
 direction, so the direction of each root is read from the sign of ∇g·f there, by a central difference
-along f (one extra ``rhs`` call per root found).
+along f (one extra ``rhs`` call per root found). Terminal events (the ``terminal_events`` trait): at each
+root ``solve`` returns to its ``onroot`` callback, which reads the owner and direction of the root at once
+and returns 1 (stop: ``solve`` returns with flag ``ROOT_RETURN``, the root last in ``out.roots``) when a
+terminal event keeps it, 0 (go on) otherwise; scikits.odes exposes no ``CVodeGetRootInfo``, so which
+function has the root is judged from |g| as for the other events.
 """
 
 from __future__ import annotations
@@ -342,6 +346,8 @@ class CVODE(Method):
                 return 0
 
             options.update(rootfn=rootfn, nr_rootfns=len(funs), onroot=lambda t, y, solver: 0)
+            if any(e.terminal for e in request.events):
+                options["onroot"] = _TerminalRoots(problem, request.events, raised)
         return options
 
     def solve(self, problem: Problem, request: Request) -> Solution:
@@ -373,7 +379,9 @@ class CVODE(Method):
 
         t_eval = None if request.t_eval is None else np.asarray(request.t_eval, dtype=float)
         tspan = np.array([problem.t0, problem.t_end]) if t_eval is None else _with_start(t_eval, problem.t0)
-        solver = _ode("cvode", rhs_inplace, **self._options(problem, request, raised))
+        options = self._options(problem, request, raised)
+        roots = options.get("onroot") if isinstance(options.get("onroot"), _TerminalRoots) else None
+        solver = _ode("cvode", rhs_inplace, **options)
         out = solver.solve(tspan, np.array(problem.y0))
         info = dict(solver.get_info())
         counters = self._counters(info, self._preconditioned(problem))
@@ -381,13 +389,15 @@ class CVODE(Method):
         failed = out.flag < 0
         t_final = float(out.errors.t) if failed and out.errors.t is not None else float(ts[-1])
         y_final = np.asarray(out.errors.y, dtype=float) if failed and out.errors.y is not None else ys[-1]
+        if roots is not None and roots.stopped and not failed:  # returned at the root onroot stopped it at
+            t_final, y_final = float(out.roots.t[-1]), np.asarray(out.roots.y[-1], dtype=float)
         y_eval = None
         if t_eval is not None:
             y_eval = np.full((t_eval.size, problem.n), np.nan)
             offset = tspan.size - t_eval.size  # 1 when t0 was put in front of the grid
             reached = ys[offset:]
             y_eval[: len(reached)] = reached
-        t_events, y_events = self._events(problem, request, out)
+        t_events, y_events = self._events(problem, request, out, roots.verdicts if roots is not None else None)
         status, message = Status.OK, ""
         if counters.nsteps > request.max_steps:  # CVODE's own limit counts per output interval
             status, message = Status.FAILED, f"more than max_steps={request.max_steps} steps ({counters.nsteps})"
@@ -429,32 +439,62 @@ class CVODE(Method):
         )
 
     @staticmethod
-    def _events(problem: Problem, request: Request, out) -> tuple[tuple, tuple]:
+    def _events(problem: Problem, request: Request, out,
+                verdicts: list[np.ndarray] | None = None) -> tuple[tuple, tuple]:
+        """The roots CVODE reported, given to the events that own them (:func:`root_verdict`); ``verdicts``:
+        the verdicts already reached on them during the solve (by :class:`_TerminalRoots`), in order."""
         if not request.events:
             return (), ()
         roots_t = np.atleast_1d(np.asarray(out.roots.t if out.roots.t is not None else [], dtype=float))
         roots_y = np.asarray(out.roots.y if out.roots.y is not None else [], dtype=float).reshape(-1, problem.n)
-        # a root belongs to the event functions closest to zero there (CVODE reports it once for all)
-        g_abs = np.array([[abs(e.fun(t, y)) for e in request.events] for t, y in zip(roots_t, roots_y)],
-                         dtype=float).reshape(len(roots_t), len(request.events))  # (0, k) when no root was found
-        owners = g_abs <= ROOT_OWNER_FACTOR * g_abs.min(axis=1, initial=np.inf, keepdims=True) + 1e-300
+        if verdicts is None or len(verdicts) != len(roots_t):
+            verdicts = [root_verdict(problem, request.events, t, y) for t, y in zip(roots_t, roots_y)]
         t_events, y_events = [], []
-        for index, event in enumerate(request.events):
-            keep = []
-            for t, y, owned in zip(roots_t, roots_y, owners[:, index] if len(roots_t) else ()):
-                if not owned:
-                    continue
-                if event.direction:
-                    # dg/dt along the solution, ∂g/∂t + ∇g·f, by a central difference
-                    f = problem.rhs(t, y)
-                    eps = 1e-7 * (1.0 + abs(t) + np.linalg.norm(y)) / (1.0 + np.linalg.norm(f))
-                    slope = event.fun(t + eps, y + eps * f) - event.fun(t - eps, y - eps * f)
-                    if slope * event.direction <= 0:
-                        continue
-                keep.append((t, y))
+        for index in range(len(request.events)):
+            keep = [(t, y) for t, y, verdict in zip(roots_t, roots_y, verdicts) if verdict[index]]
             t_events.append(np.array([t for t, _ in keep]))
             y_events.append(np.array([y for _, y in keep]).reshape(-1, problem.n))
         return tuple(t_events), tuple(y_events)
+
+
+def root_verdict(problem: Problem, events, t: float, y: np.ndarray) -> np.ndarray:
+    """Which of ``events`` a root CVODE found at (t, y) is a zero of: CVODE reports a root once for all its
+    functions, so it belongs to those closest to zero there (within :data:`ROOT_OWNER_FACTOR` of the
+    smallest |g|); of those, an event with a ``direction`` keeps it only when g moves that way, by the sign
+    of dg/dt = ∂g/∂t + ∇g·f from a central difference along f (one ``rhs`` call per such event)."""
+    g_abs = np.array([abs(e.fun(t, y)) for e in events], dtype=float)
+    owned = g_abs <= ROOT_OWNER_FACTOR * g_abs.min(initial=np.inf) + 1e-300
+    for index, event in enumerate(events):
+        if owned[index] and event.direction:
+            f = problem.rhs(t, y)
+            eps = 1e-7 * (1.0 + abs(t) + np.linalg.norm(y)) / (1.0 + np.linalg.norm(f))
+            slope = event.fun(t + eps, y + eps * f) - event.fun(t - eps, y - eps * f)
+            owned[index] = slope * event.direction > 0
+    return owned
+
+
+class _TerminalRoots:
+    """scikits.odes' ``onroot`` callback when some events are terminal: at each root CVODE returns with, the
+    verdict of :func:`root_verdict` (kept in ``verdicts``, one per root, for :meth:`CVODE._events`); it
+    stops the solve (returns 1, ``stopped`` set) when a terminal event keeps the root, else lets it go on
+    (0). An exception is kept in ``raised`` (shared with the right-hand side) and stops the solve: the
+    binding's callback cannot raise through CVODE."""
+
+    def __init__(self, problem: Problem, events, raised: list[BaseException]):
+        self.problem, self.events, self.raised = problem, tuple(events), raised
+        self.terminal = np.array([e.terminal for e in self.events])
+        self.verdicts: list[np.ndarray] = []
+        self.stopped = False
+
+    def __call__(self, t, y, solver) -> int:
+        try:
+            verdict = root_verdict(self.problem, self.events, float(t), np.array(y, dtype=float))
+        except Exception as exc:  # noqa: BLE001 - reported with the solution
+            self.raised.append(exc)
+            return 1
+        self.verdicts.append(verdict)
+        self.stopped = bool(np.any(verdict & self.terminal))
+        return 1 if self.stopped else 0
 
 
 def _with_start(t_eval: np.ndarray, t0: float) -> np.ndarray:
@@ -462,11 +502,11 @@ def _with_start(t_eval: np.ndarray, t0: float) -> np.ndarray:
     return t_eval if t_eval.size and t_eval[0] == t0 else np.concatenate([[t0], t_eval])
 
 
-_BDF = Capabilities(adaptive=True, max_order=5, implicit=True, uses_jacobian=True, events=True)
-_BDF_MATRIX_FREE = Capabilities(adaptive=True, max_order=5, implicit=True, events=True)
+_BDF = Capabilities(adaptive=True, max_order=5, implicit=True, uses_jacobian=True, events=True, terminal_events=True)
+_BDF_MATRIX_FREE = Capabilities(adaptive=True, max_order=5, implicit=True, events=True, terminal_events=True)
 _BDF_SPARSE = Capabilities(adaptive=True, max_order=5, implicit=True, uses_jacobian=True, sparse_jacobian=True,
-                           events=True)
-_ADAMS = Capabilities(adaptive=True, max_order=12, events=True)
+                           events=True, terminal_events=True)
+_ADAMS = Capabilities(adaptive=True, max_order=12, events=True, terminal_events=True)
 
 cvode_bdf = CVODE("cvode-bdf", "BDF", _BDF, "SUNDIALS CVODE BDF (orders 1-5), Newton iteration, dense LU (C)", DENSE)
 cvode_bdf_spgmr = CVODE(

@@ -818,8 +818,10 @@ class GearMethod(OdeSolverMethod):
     """The registry's face of :class:`GearBDF` / :class:`GearAdams`: the :class:`OdeSolverMethod` adapter
     with Gear's citation (see the adapter for what it reads and derives). It stops with status ``failed`` at
     ``max_steps`` steps or on the solver's own failure (its message says which), fills ``y_eval`` from the
-    Nordsieck interpolants and locates events on them (only then are the interpolants kept). ``nsteps``
-    counted by the adapter equals ``GearBDF.nsteps``; ``nreject`` is ``GearBDF.nreject``.
+    Nordsieck interpolants and locates events on them (only then are the interpolants kept); with a terminal
+    event it checks each accepted step on its interpolant and stops at the first zero (the
+    ``terminal_events`` trait, see the adapter's contract, item 3). ``nsteps`` counted by the adapter equals
+    ``GearBDF.nsteps``; ``nreject`` is ``GearBDF.nreject``.
     """
 
     def __init__(self, name: str, solver_class: type[GearBDF], capabilities: Capabilities, description: str):
@@ -830,13 +832,14 @@ gear = GearMethod(
     "gear",
     GearBDF,
     Capabilities(
-        adaptive=True, max_order=MAX_ORDER_BDF, implicit=True, uses_jacobian=True, sparse_jacobian=True, events=True
+        adaptive=True, max_order=MAX_ORDER_BDF, implicit=True, uses_jacobian=True, sparse_jacobian=True, events=True,
+        terminal_events=True,
     ),
     "handwritten variable-order BDF (1-5) in Nordsieck form, modified Newton with LU reuse (DIFSUB/CVODE line)",
 )
 gear_adams = GearMethod(
     "gear-adams",
     GearAdams,
-    Capabilities(adaptive=True, max_order=MAX_ORDER_ADAMS, events=True),
+    Capabilities(adaptive=True, max_order=MAX_ORDER_ADAMS, events=True, terminal_events=True),
     "handwritten variable-order Adams-Moulton (1-12) in Nordsieck form, fixed-point iteration",
 )

@@ -13,6 +13,9 @@ nsteps         the number of calls of the solver's ``_step_impl`` (one accepted 
                by a subclass of the SciPy solver class, which also enforces ``max_steps``
 nreject        ``None``: solve_ivp does not report rejected steps
 =============  ===============================================================================
+
+Terminal events (the ``terminal_events`` trait) are solve_ivp's own: ``terminal`` is set on the event
+function, and solve_ivp's status 1 (stopped by one) is status ok with ``t_final`` that zero.
 """
 
 from __future__ import annotations
@@ -26,6 +29,10 @@ from scipy.integrate import OdeSolver, solve_ivp
 from gear_harness.core import Capabilities, Counters, Method, Problem, Request, Solution, Status
 
 SCIPY_CITATION = "Virtanen et al., SciPy 1.0, Nature Methods 17 (2020); scipy.integrate.solve_ivp"
+
+
+#: what SciPy's brentq says when the ends of an interval do not bracket a zero
+BRACKET_ERROR = "f(a) and f(b) must have different signs"
 
 
 class StepLimitReached(Exception):
@@ -76,20 +83,29 @@ class ScipyIVP(Method):
         events = []
         for event in request.events:
             fun = (lambda e: lambda t, y: e.fun(t, y))(event)
-            fun.direction = event.direction
+            fun.direction, fun.terminal = event.direction, event.terminal
             events.append(fun)
         solver_class, taken = counted_solver(self.solver, request.max_steps)
-        sol = solve_ivp(
-            problem.rhs,
-            problem.t_span,
-            np.array(problem.y0),
-            method=solver_class,
-            rtol=request.rtol,
-            atol=request.atol,
-            dense_output=request.t_eval is not None,
-            events=events or None,
-            **self._jacobian_options(problem),
-        )
+        try:
+            sol = solve_ivp(
+                problem.rhs,
+                problem.t_span,
+                np.array(problem.y0),
+                method=solver_class,
+                rtol=request.rtol,
+                atol=request.atol,
+                dense_output=request.t_eval is not None,
+                events=events or None,
+                **self._jacobian_options(problem),
+            )
+        except ValueError as exc:
+            # solve_ivp brackets an event by the signs of g at the ends of a step but refines it on the step's
+            # interpolant: for a g within rounding of 0 at a step end (a restart on a switch the trajectory
+            # chatters on) the two can disagree, and its brentq raises
+            if not (any(e.terminal for e in request.events) and BRACKET_ERROR in str(exc)):
+                raise
+            return Solution.failure(Status.FAILED, f"solve_ivp could not locate an event: {exc}",
+                                    Counters(nsteps=taken[0]))
         counters = Counters(
             nfev_backend=int(sol.nfev),
             njev=int(sol.njev),
@@ -102,8 +118,11 @@ class ScipyIVP(Method):
             t_eval = np.asarray(request.t_eval)
             y_eval = np.full((t_eval.size, problem.n), np.nan)
             inside = t_eval <= sol.t[-1]
-            y_eval[inside] = sol.sol(t_eval[inside]).T
-        status = Status.OK if sol.status == 0 else Status.FAILED
+            if inside.any():  # SciPy's OdeSolution cannot evaluate an empty array of times
+                y_eval[inside] = sol.sol(t_eval[inside]).T
+        # status 1: a terminal event stopped the solve; t_final (sol.t[-1]) is then its zero, which SciPy also
+        # records as the last entry of that event's t_events
+        status = Status.OK if sol.status in (0, 1) else Status.FAILED
         if status is Status.OK and (y_final is None or not np.all(np.isfinite(y_final))):
             status = Status.DIVERGED
         return Solution(
@@ -123,7 +142,8 @@ def _dense(matrix):
     return matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
 
 
-_IMPLICIT = dict(adaptive=True, implicit=True, uses_jacobian=True, sparse_jacobian=True, events=True)
+_IMPLICIT = dict(adaptive=True, implicit=True, uses_jacobian=True, sparse_jacobian=True, events=True,
+                 terminal_events=True)
 
 scipy_bdf = ScipyIVP(
     "scipy-bdf", "BDF", Capabilities(max_order=5, **_IMPLICIT),
@@ -141,12 +161,12 @@ scipy_lsoda = ScipyIVP(
     "Petzold, SIAM J. Sci. Stat. Comput. 4 (1983); Hindmarsh, ODEPACK (1983)",
 )
 scipy_rk45 = ScipyIVP(
-    "scipy-rk45", "RK45", Capabilities(adaptive=True, order=5, events=True),
+    "scipy-rk45", "RK45", Capabilities(adaptive=True, order=5, events=True, terminal_events=True),
     "SciPy RK45: explicit Dormand-Prince 5(4), pure Python",
     "Dormand & Prince, J. Comput. Appl. Math. 6 (1980)",
 )
 scipy_dop853 = ScipyIVP(
-    "scipy-dop853", "DOP853", Capabilities(adaptive=True, order=8, events=True),
+    "scipy-dop853", "DOP853", Capabilities(adaptive=True, order=8, events=True, terminal_events=True),
     "SciPy DOP853: explicit Dormand-Prince 8(5,3), pure Python",
     "Hairer, Nørsett & Wanner, Solving ODEs I (1993), sec. II.10",
 )

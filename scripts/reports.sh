@@ -15,7 +15,7 @@ echo "reports: the paper reproduced (results/wang-wen-2006)"
 $GH reproduce wang-wen-2006
 
 echo "reports: the gear pair's frequency response (results/gear-dynamics)"
-$GH dynamics
+$GH dynamics --jobs 2
 
 echo "reports: the stiff test set (results/stiff)"
 $GH run "${STIFF[@]}" "${STIFF_METHODS[@]}" --rtol "$RTOLS" --repeats 3

@@ -111,3 +111,33 @@ def test_the_comparison_covers_the_reference_and_every_method_over_the_same_valu
     assert pairs[0][0] == dynamics.REFERENCE_LABEL and pairs[0][1].restart_at_switches
     values = {sweep_values(up) for _, up, _ in pairs}
     assert len(values) == 1 and len(pairs) == 1 + len(dynamics.COMPARED)
+
+
+def test_the_restart_table_pairs_each_method_with_its_restarted_form():
+    def result(amplitude, wall, nfev, misclassified=0):
+        return {"amplitude": {"up": amplitude, "down": amplitude / 2}, "wall": wall, "nfev": nfev,
+                "misclassified": misclassified}
+
+    results = {"gear, rtol 1e-6": result(0.02, 10.0, 1000, 3),
+               "gear, rtol 1e-6" + dynamics.RESTARTED: result(0.001, 15.0, 1500),
+               "rk4, h 0.05": result(0.1, 1.0, 10)}
+    lines = dynamics.restart_part(results)
+    rows = [line for line in lines if line.startswith("| gear")]
+    assert rows == ["| gear, rtol 1e-6 | 0.02 → 0.001 | 3 → 0 | 10.0 → 15.0 (1.5×) | 1000 → 1500 (1.5×) |"]
+    assert not any("rk4" in line for line in lines)  # no restarted form: no row
+    assert dynamics.restart_part({"rk4, h 0.05": result(0.1, 1.0, 10)}) == []
+    # every restarted row of the comparison has its plain row beside it
+    labels = [label for label, _ in dynamics.COMPARED]
+    assert all(label.removesuffix(dynamics.RESTARTED) in labels for label in labels if dynamics.RESTARTED in label)
+
+
+def test_the_report_says_where_its_points_were_computed_and_warns_when_hosts_differ():
+    from gear_harness.sweep import SweepPoint
+
+    def point(host, commit="abc"):
+        return SweepPoint(index=0, value=0.5, status="ok", host=host, commit=commit)
+
+    one = dynamics.points_provenance({"a": ([point("h1"), point("h1")], [point("h1", "")])})
+    assert one == ["The 3 points were computed on commit abc (2), not recorded (1) and on host h1 (3)."]
+    two = dynamics.points_provenance({"a": ([point("h1")], [point("h2")])})
+    assert len(two) == 2 and "more than one host" in two[1] and "h2 (1)" in two[0]

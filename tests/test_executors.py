@@ -9,6 +9,7 @@ the extra.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import io
 import os
@@ -219,3 +220,179 @@ def test_reproduce_runs_its_stages_on_the_dask_executor():
     assert code == 0, err
     assert len(seen) == 1 and type(seen[0]).__name__ == "DaskExecutor" and seen[0].client is None
     assert runner._EXECUTOR.get() is None  # and only within the command
+
+
+# -- sweeps side by side (gear_harness.sweep.run_sweeps) ---------------------------------------------
+
+#: two continued sweeps (both directions of one range) and one without continuation, short and deterministic
+SWEEP_COMMON = {"settle_periods": 10, "measured_periods": 4, "method": "scipy-dop853", "rtol": 1e-6}
+
+
+def _sweep_specs():
+    from gear_harness.sweep import SweepSpec
+
+    up = SweepSpec(0.7, 0.74, 0.02, "up", fixed={"backlash": "exact"}, **SWEEP_COMMON)
+    return [up, up.reversed(), SweepSpec(0.7, 0.74, 0.02, "up", fixed={"backlash": "poly7"}, continuation=False,
+                                         **SWEEP_COMMON)]
+
+
+def _same_points(points):
+    """The points without what depends on when and where they ran."""
+    import dataclasses
+
+    return [dataclasses.replace(p, wall_s=0.0, host="", commit="") for p in points]
+
+
+def test_sweeps_give_the_same_points_serially_on_the_local_pool_and_on_a_local_cluster(tmp_path, dask):
+    from gear_harness.sweep import SweepStore, run_sweeps
+
+    specs = _sweep_specs()
+    serial = run_sweeps(specs, db=tmp_path / "serial.sqlite")
+    pool = run_sweeps(specs, db=tmp_path / "pool.sqlite", jobs=2)
+    cluster = run_sweeps(specs, db=tmp_path / "dask.sqlite", jobs=2, executor=dask)
+    assert [len(points) for points in serial] == [3, 3, 3]
+    assert all(p.ok for points in serial for p in points), [p.message for points in serial for p in points]
+    for other in (pool, cluster):
+        assert [_same_points(points) for points in other] == [_same_points(points) for points in serial]
+    # every point says where it ran and on which commit; the stored ones are what was returned
+    assert {p.host for points in cluster for p in points} == {socket.gethostname()}
+    assert all(p.commit and p.fingerprint for points in pool for p in points)
+    with SweepStore(tmp_path / "dask.sqlite") as store:
+        assert [store.points(spec) for spec in specs] == cluster
+
+
+def test_a_sweep_without_continuation_starts_every_point_from_rest_and_runs_them_side_by_side(tmp_path):
+    from gear_harness.sweep import run_sweeps, solve_point
+
+    spec = _sweep_specs()[2]
+    started = []
+    (points,) = run_sweeps([spec], db=tmp_path / "s.sqlite", jobs=2, on_point=lambda s, p: started.append(p.index))
+    assert sorted(started) == [0, 1, 2]
+    assert all(not p.continued and p.start_state == (0.0, 0.0) for p in points)
+    # each point is the one solved alone from the problem's own initial state
+    assert _same_points(points) == _same_points([solve_point(spec, i, v, None) for i, v in enumerate(spec.values())])
+    assert "continuation" in spec.key and "continuation" not in _sweep_specs()[0].key
+
+
+class _LosingExecutor(concurrent.futures.Executor):
+    """Runs calls here, but loses the call of one (spec direction, index) as a dead worker would."""
+
+    def __init__(self, direction, index):
+        self.lose = (direction, index)
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = concurrent.futures.Future()
+        spec, index = args[0], args[1]
+        if (spec.direction, index) == self.lose:
+            future.set_exception(runner.CellLost("the worker running the point was lost"))
+        else:
+            future.set_result(fn(*args, **kwargs))
+        return future
+
+
+def test_a_lost_point_stops_only_its_sweep_and_a_rerun_resumes_it(tmp_path):
+    from gear_harness.sweep import SweepStore, run_sweeps
+
+    specs = _sweep_specs()[:2]
+    db = tmp_path / "s.sqlite"
+    with pytest.warns(UserWarning, match=r"stopped after 1 of 3 points \(point 1 lost"):
+        up, down = run_sweeps(specs, db=db, jobs=2, executor=_LosingExecutor("up", 1))
+    assert [p.index for p in up] == [0] and [p.index for p in down] == [0, 1, 2]
+    solved = []
+    up, down = run_sweeps(specs, db=db, on_point=lambda s, p: solved.append((s.direction, p.index)))
+    assert solved == [("up", 1), ("up", 2)]  # only what was lost, continued from the stored point 0
+    assert up[1].continued and up[1].start_state == up[0].end_state
+    with SweepStore(db) as store:
+        assert len(store.points(specs[0])) == 3
+
+
+def test_a_point_whose_process_is_killed_from_outside_is_not_stored(tmp_path):
+    """A point's child process killed by SIGKILL (an OOM kill, a user's kill) is *interrupted*: not stored, its
+    sweep stops with a warning, and the next run solves it."""
+    from gear_harness import registry
+    from gear_harness.core import Capabilities, Method
+    from gear_harness.sweep import SweepSpec, SweepStore, run_sweeps
+
+    class Killed(Method):
+        name = "killed-in-its-process"
+        capabilities = Capabilities(adaptive=True)
+
+        def solve(self, problem, request):
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    registry.register_method(Killed())
+    try:
+        spec = SweepSpec(0.7, 0.72, 0.02, fixed={"backlash": "exact"}, settle_periods=4, measured_periods=2,
+                         method="killed-in-its-process")
+        with pytest.warns(UserWarning, match="killed by SIGKILL from outside"):
+            (points,) = run_sweeps([spec], db=tmp_path / "s.sqlite", jobs=2)
+        assert points == []
+        with SweepStore(tmp_path / "s.sqlite") as store:
+            assert store.points(spec) == []
+    finally:
+        registry.unregister("method", "killed-in-its-process")
+
+
+def test_the_sweep_command_runs_points_side_by_side_and_refuses_a_scheduler_without_dask(tmp_path, capsys):
+    db = str(tmp_path / "s.sqlite")
+    argv = ["sweep", "--from", "0.7", "--to", "0.72", "--step", "0.02", "--settle", "4", "--periods", "2",
+            "--direction", "up", "--no-continuation", "--jobs", "2", "--method", "scipy-dop853", "--db", db]
+    assert cli.main(argv) == 0
+    assert "up-sweep Omega 0.7 → 0.72 step 0.02 (each point from rest): 2 points, 2 ok" in capsys.readouterr().out
+    assert cli.main([*argv, "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "needs --executor dask" in capsys.readouterr().err
+    assert cli.main([*argv[:-2], "--jobs", "0", "--db", db]) == 2
+
+
+class _FailingExecutor(_LosingExecutor):
+    """Runs calls here, but one (spec direction, index) fails in the executor itself (not in the method)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        spec, index = args[0], args[1]
+        if (spec.direction, index) == self.lose:
+            future = concurrent.futures.Future()
+            future.set_exception(RuntimeError("the scheduler broke"))
+            return future
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_an_executor_failure_stops_its_sweep_without_storing_a_point(tmp_path):
+    from gear_harness.sweep import SweepStore, run_sweeps
+
+    specs = _sweep_specs()[:2]
+    db = tmp_path / "s.sqlite"
+    with pytest.warns(UserWarning, match=r"stopped after 1 of 3 points \(point 1: the executor failed: RuntimeError"):
+        up, down = run_sweeps(specs, db=db, jobs=2, executor=_FailingExecutor("up", 1))
+    assert [p.index for p in up] == [0] and len(down) == 3
+    with SweepStore(db) as store:
+        assert [p.index for p in store.points(specs[0])] == [0]
+
+
+def test_a_point_that_hangs_is_a_stored_timeout_that_a_rerun_keeps(tmp_path):
+    """A hung point is killed at the hard limit and stored as *timeout*, with the fingerprint a solved point
+    would have: a rerun keeps it (and the point continued after it) instead of hanging on it again."""
+    from gear_harness import registry
+    from gear_harness.core import Capabilities, Method
+    from gear_harness.sweep import SweepSpec, current_fingerprint, run_sweeps
+
+    class Hangs(Method):
+        name = "hangs-in-its-process"
+        capabilities = Capabilities(adaptive=True)
+
+        def solve(self, problem, request):
+            time.sleep(60)
+
+    registry.register_method(Hangs())
+    try:
+        spec = SweepSpec(0.7, 0.72, 0.02, fixed={"backlash": "exact"}, settle_periods=4, measured_periods=2,
+                         method="hangs-in-its-process")
+        db = tmp_path / "s.sqlite"
+        (points,) = run_sweeps([spec], db=db, jobs=2, hard_limit=1.0)
+        assert [p.status for p in points] == ["timeout", "timeout"]
+        assert all(p.fingerprint and p.fingerprint == current_fingerprint(spec, p) for p in points)
+        assert not points[1].continued  # the point after a failed one starts from the problem's own state
+        again = []
+        run_sweeps([spec], db=db, jobs=2, hard_limit=1.0, on_point=lambda s, p: again.append(p))
+        assert again == []
+    finally:
+        registry.unregister("method", "hangs-in-its-process")

@@ -243,12 +243,86 @@ def test_restarting_at_the_switches_agrees_with_stepping_across_them_at_tight_to
     assert restarted.nfev != across.nfev
 
 
-def test_restart_at_switches_needs_a_scipy_method_and_stays_out_of_the_key_when_off():
+def test_restart_at_switches_needs_a_method_that_stops_at_events_and_stays_out_of_the_key_when_off():
     from gear_harness.sweep import solve_point
 
-    spec = SweepSpec(0.7, 0.7, 0.1, fixed={"backlash": "exact"}, settle_periods=4, measured_periods=2,
-                     method="gear", restart_at_switches=True)
+    common = dict(fixed={"backlash": "exact", "harmonics": 0, "Fah": 0.2}, settle_periods=4, measured_periods=2)
+    spec = SweepSpec(0.7, 0.7, 0.1, method="rk4", h=0.05, restart_at_switches=True, **common)
     point = solve_point(spec, 0, 0.7, None)
-    assert point.status == "invalid" and "scipy-dop853" in point.message
+    assert point.status == "invalid" and "terminal_events" in point.message and "cvode-bdf" in point.message
     assert "restart_at_switches" not in SweepSpec(0.6, 0.7, 0.05).key
     assert "restart_at_switches" in spec.key
+    # gear and cvode-bdf can: their restarted forms solve the point, with another fingerprint than the plain one
+    for method in ("gear", "cvode-bdf"):
+        plain = solve_point(SweepSpec(0.7, 0.7, 0.1, method=method, **common), 0, 0.7, None)
+        restarted = solve_point(SweepSpec(0.7, 0.7, 0.1, method=method, restart_at_switches=True, **common), 0, 0.7,
+                                None)
+        assert plain.ok and restarted.ok and restarted.regime == "single-sided impact"
+        assert restarted.fingerprint != plain.fingerprint and restarted.nfev != plain.nfev
+        assert restarted.amplitude == pytest.approx(plain.amplitude, rel=1e-2)
+
+
+# -- what a rerun keeps: current points only -----------------------------------------------------------
+
+
+def _tamper(db, spec, index, **changes):
+    """Rewrite stored point ``index`` of ``spec`` with ``changes`` (as a changed definition would leave it)."""
+    with SweepStore(db) as store:
+        point = next(p for p in store.points(spec) if p.index == index)
+        store.put(spec, dataclasses.replace(point, **changes))
+
+
+def test_a_point_stored_with_other_definitions_is_solved_again_and_so_is_every_point_continued_from_it(tmp_path):
+    spec = SweepSpec(0.6, 0.7, 0.05, **SHORT)
+    db = tmp_path / "sweeps.sqlite"
+    first = run_sweep(spec, db=db)
+    assert all(p.fingerprint == sweep.current_fingerprint(spec, p) != "" for p in first)
+    _tamper(db, spec, 1, fingerprint="0" * 16 + ":" + "0" * 16, amplitude=99.0)
+    solved = []
+    again = run_sweep(spec, db=db, on_point=solved.append)
+    assert [p.index for p in solved] == [1, 2]  # the stale point, and the one that continued from it
+    assert again[1].amplitude == first[1].amplitude != 99.0
+    # without continuation only the stale point itself is solved again
+    free = dataclasses.replace(spec, continuation=False)
+    run_sweep(free, db=db)
+    _tamper(db, free, 0, fingerprint="")
+    solved.clear()
+    run_sweep(free, db=db, on_point=solved.append)
+    assert [p.index for p in solved] == [0]
+
+
+def test_a_changed_method_makes_its_stored_points_stale(tmp_path, monkeypatch):
+    spec = SweepSpec(0.6, 0.65, 0.05, **SHORT)
+    (point, _) = run_sweep(spec, db=tmp_path / "s.sqlite")
+    method = sweep.get_method(spec.method)
+    monkeypatch.setattr(type(method), "fingerprint", property(lambda self: "changed"))
+    assert sweep.current_fingerprint(spec, point) != point.fingerprint
+    assert sweep.current_points(spec, [point]) == {}
+
+
+def test_one_sweep_has_one_key_however_its_values_are_written(tmp_path):
+    as_text = SweepSpec(0.6, 0.65, 0.05, fixed={"harmonics": "0", "Fah": "0.05"}, **SHORT)
+    as_numbers = SweepSpec(0.6, 0.65, 0.05, fixed={"harmonics": 0, "Fah": 0.05}, **SHORT)
+    assert sweep.canonical(as_text).key == sweep.canonical(as_numbers).key == as_numbers.key
+    run_sweep(as_text, db=tmp_path / "s.sqlite")
+    solved = []
+    run_sweep(as_numbers, db=tmp_path / "s.sqlite", on_point=solved.append)
+    assert solved == []
+    with pytest.raises(ValueError, match="harmonics"):
+        sweep.canonical(SweepSpec(0.6, 0.65, 0.05, fixed={"harmonics": "many"}))
+
+
+def test_a_continued_point_whose_start_is_not_its_predecessors_end_is_solved_again(tmp_path):
+    """The chain is checked: point 1 was continued from point 0's end state; once point 0 is stored as not
+    solved (so the next point should have started from the problem's own state), point 1 no longer fits."""
+    spec = SweepSpec(0.6, 0.7, 0.05, **SHORT)
+    db = tmp_path / "sweeps.sqlite"
+    run_sweep(spec, db=db)
+    _tamper(db, spec, 0, status="failed", end_state=None)
+    with SweepStore(db) as store:
+        kept = sweep.current_points(spec, store.points(spec))
+    assert sorted(kept) == [0]  # point 0 is current (a failed solve is kept), point 1's start breaks the chain
+    solved = []
+    points = run_sweep(spec, db=db, on_point=solved.append)
+    assert [p.index for p in solved] == [1, 2]
+    assert not points[1].continued and points[1].start_state == (0.0, 0.0)
