@@ -15,7 +15,8 @@ reproduce: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness reproduce wang-wen-2006
 
 ## the gear pair's frequency response swept (jumps, regimes, bifurcations, the solver comparison)
-## -> results/gear-dynamics/report.md (about 25 minutes on 2 cores from an empty results/sweeps.sqlite; resumes)
+## -> results/gear-dynamics/report.md (17 minutes on 2 cores, two points at once, from an empty results/sweeps.sqlite;
+## resumes)
 dynamics: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness dynamics --jobs 2
 
