@@ -644,9 +644,9 @@ def _enter_child(options: RunOptions) -> None:
     """What a cell's (or a reference's) child process does first: die with the parent, lead its own
     process group (so that processes a plugin starts are ended with the cell), take the memory limit, and
     let an interrupt end it. The parent's objects stay frozen (:data:`FREEZE_BEFORE_FORK`); the lock the forking
-    thread held is made anew, for a cell that runs cells itself."""
-    global _MEMORY_LIMIT, _FREEZE_LOCK
-    _FREEZE_LOCK = threading.Lock()
+    thread held, and the parent's record of its children, are made anew, for a cell that runs cells itself."""
+    global _MEMORY_LIMIT, _LIVE, _LIVE_LOCK, _STOPPING
+    _LIVE, _LIVE_LOCK, _STOPPING = set(), threading.Lock(), threading.Event()
     _die_with_parent()
     try:
         os.setpgid(0, 0)
@@ -718,8 +718,8 @@ def _fallback_row(cell: Cell, status: Status, message: str) -> dict[str, Any]:
 #: the child processes of cells in flight, killed when a run is interrupted
 _LIVE: set = set()
 _LIVE_LOCK = threading.Lock()
-#: held from ``gc.freeze()`` to ``gc.unfreeze()`` around a fork (:data:`FREEZE_BEFORE_FORK`)
-_FREEZE_LOCK = threading.Lock()
+#: set while a run is being interrupted: no more children are started (:func:`_kill_live_children`)
+_STOPPING = threading.Event()
 
 
 def _die_with_parent() -> None:
@@ -747,25 +747,32 @@ def _kill_group(process) -> None:
 def _in_child(target: Callable, args: tuple, hard_limit: float) -> tuple[str, Any]:
     """Run ``target(conn, *args)`` in a forked child that sends one message on ``conn``. Returns
     ``("result", message)``, ``("timeout", None)`` when nothing came within ``hard_limit`` seconds (the child
-    is killed), or ``("died", exit code)``. The child's process group is killed when it ends."""
+    is killed), or ``("died", exit code)``. The child's process group is killed when it ends. While a run is
+    being interrupted (:func:`_kill_live_children`, until the next run begins) no child is started: the call
+    returns ``("died", -SIGINT)``, which the callers take for an interruption."""
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
     process = ctx.Process(target=target, args=(child, *args), daemon=True)
-    if FREEZE_BEFORE_FORK:
-        with _FREEZE_LOCK:  # one freeze … unfreeze at a time: a thread's unfreeze must not thaw another's fork
+    # started and recorded in one step, so that _kill_live_children never misses a child forked as it runs;
+    # one fork at a time also keeps a thread's gc.unfreeze() from thawing another's fork
+    with _LIVE_LOCK:
+        if _STOPPING.is_set():  # the run is being interrupted: start nothing more
+            parent.close()
+            child.close()
+            return "died", -signal.SIGINT
+        if FREEZE_BEFORE_FORK:
             gc.freeze()
             try:
                 process.start()
             finally:
                 gc.unfreeze()  # in the parent only: the child keeps the frozen generation
-    else:
-        process.start()
+        else:
+            process.start()
+        _LIVE.add(process)
     try:
         os.setpgid(process.pid, process.pid)  # also done in the child: whichever runs first
     except OSError:
         pass
-    with _LIVE_LOCK:
-        _LIVE.add(process)
     child.close()
     try:
         if parent.poll(hard_limit):
@@ -813,9 +820,17 @@ def run_cell_isolated(cell: Cell, options: RunOptions,
 
 
 def _kill_live_children() -> None:
+    """Kill every child in flight, and refuse new ones (:func:`_in_child`) until :func:`_begin_run`: the threads
+    of an interrupted run that were about to fork start nothing."""
     with _LIVE_LOCK:
+        _STOPPING.set()
         for process in list(_LIVE):
             _kill_group(process)
+
+
+def _begin_run() -> None:
+    """A run begins: children may be started again (after an interrupted run in this process)."""
+    _STOPPING.clear()
 
 
 class CellLost(Exception):
@@ -884,6 +899,7 @@ def execute(
     cells = list(cells)
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
+    _begin_run()
     options = with_memory_limit(options, jobs)
     failures = reference_failures or {}
     executor = executor if executor is not None else _EXECUTOR.get()
@@ -1029,6 +1045,7 @@ def run_matrix(
     from .store import DEFAULT_DB, RETRY_STATUSES, Store
 
     cells = matrix.cells()
+    _begin_run()
     with Store(db or DEFAULT_DB) as store:
         failures = prepare_references(cells, options)
         # after the references: a reference is part of what makes a stored row current (read from the cache)

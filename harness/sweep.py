@@ -662,11 +662,12 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
     from .provenance import _git_commit
-    from .runner import CellLost, SerialExecutor, _kill_live_children, default_memory_limit
+    from .runner import CellLost, SerialExecutor, _begin_run, _kill_live_children, default_memory_limit
 
     specs = [canonical(spec) for spec in specs]
     for spec in specs:
         sweep_values(spec)
+    _begin_run()
     store = SweepStore(db) if isinstance(db, (str, os.PathLike)) else db
     commit = _git_commit() or ""
     cursors: dict[str, _Cursor] = {}

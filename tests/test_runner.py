@@ -317,3 +317,23 @@ def test_a_time_out_that_a_c_callback_turns_into_another_error_is_still_a_time_o
     solution = _guarded_solve(_AlarmInCallback(), problem, counter, Request(rtol=1e-6, atol=1e-8), limit=0.2)
     assert solution.status is Status.TIMEOUT, solution.message
     assert "time limit" in solution.message
+
+
+def test_an_interrupted_run_starts_no_more_children_until_the_next_run_begins():
+    """A thread of an interrupted run that was about to fork starts nothing (its cell is *interrupted*, run again on
+    resume), so that no child escapes the kill of the children in flight; the next run forks again."""
+    from gear_harness import runner as runner_module
+
+    def child(conn):
+        conn.send("ran")
+        conn.close()
+
+    try:
+        runner_module._kill_live_children()
+        assert runner_module._in_child(child, (), 10.0) == ("died", -signal.SIGINT)
+        cell = runner_module.Matrix(problems=["dahlquist"], methods=["rk4"], steps=(0.1,)).cells()[0]
+        row = runner_module.run_cell_isolated(cell, runner_module.RunOptions(repeats=1, time_budget=0.05))
+        assert row["status"] == "interrupted" and "SIGINT" in row["message"]
+    finally:
+        runner_module._begin_run()
+    assert runner_module._in_child(child, (), 10.0) == ("result", "ran")
