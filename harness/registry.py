@@ -267,10 +267,9 @@ def _restarted(base_name: str) -> Method | Unavailable:
     if isinstance(base, Unavailable):
         return Unavailable(name, base.reason, base.origin)
     if not base.capabilities.terminal_events:
-        raise UnknownNameError(
-            f"unknown method {name!r}: {base_name} cannot stop at an event (it has no terminal_events trait), so it "
-            f"cannot restart at the switches; methods that can: {', '.join(terminal_event_methods()) or 'none'}"
-        )
+        from .switching import not_restartable
+
+        raise UnknownNameError(f"unknown method {name!r}: {not_restartable(base_name)}")
     with _METHODS.lock:
         cached = _RESTARTED.get(base_name)
         if cached is None or cached[0] is not base:

@@ -36,7 +36,10 @@ history its step-size control and its multistep formulas are built on, and loses
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -55,8 +58,7 @@ def restarted_solve(method: Method, problem: Problem, request: Request) -> Solut
     if not problem.switches:
         return method.solve(problem, request)
     if not method.capabilities.terminal_events:
-        raise ValueError(f"method {method.name!r} cannot stop at an event (it has no terminal_events trait), so it "
-                         f"cannot restart at the switches; methods that can: {', '.join(_restartable()) or 'none'}")
+        raise ValueError(not_restartable(method.name))
     switches, own = problem.switches, tuple(request.events)
     t_eval = None if request.t_eval is None else np.asarray(request.t_eval, dtype=float)
     stitched = _Stitched(problem.n, t_eval, len(own))
@@ -174,24 +176,24 @@ class _PiecewiseDense:
         return values if np.ndim(t) else values[0]
 
 
-def _restartable() -> list[str]:
+def not_restartable(name: str) -> str:
+    """Why the method ``name`` has no restarted form, with the methods that have one."""
     from .registry import terminal_event_methods
 
-    return terminal_event_methods()
+    return (f"method {name!r} cannot stop at an event (it has no terminal_events trait), so it cannot restart at "
+            f"the switches; methods that can: {', '.join(terminal_event_methods()) or 'none'}")
 
 
 class RestartedMethod(Method):
     """``base`` restarted at the switches of each problem (:func:`restarted_solve`): named
     ``"<base>+restart"``, with the base's capabilities, citation and version; its availability and what
     it does not fit are the base's, and it does not fit a problem without switches. Its fingerprint combines
-    the base's with this module's code, so that a change to either marks its rows stale. ``ValueError``
+    the base's with this module's own source, so that a change to either marks its rows stale. ``ValueError``
     when ``base`` lacks the ``terminal_events`` trait."""
 
     def __init__(self, base: Method):
         if not base.capabilities.terminal_events:
-            raise ValueError(f"method {base.name!r} cannot stop at an event (it has no terminal_events trait), so "
-                             f"it cannot restart at the switches; methods that can: "
-                             f"{', '.join(_restartable()) or 'none'}")
+            raise ValueError(not_restartable(base.name))
         self.base = base
         self.name = f"{base.name}{RESTART_SUFFIX}"
         self.capabilities = base.capabilities
@@ -216,5 +218,14 @@ class RestartedMethod(Method):
 
     @property
     def fingerprint(self) -> str:
-        return definition_hash(type(self), self.name, self.base.fingerprint)
+        """The base's fingerprint with a hash of this module's own source (not of the harness modules it
+        imports: as a built-in method's covers its own package, an edit of the registry or the core must not
+        make every restarted row stale)."""
+        return definition_hash(self.name, self.base.fingerprint, _own_source_hash())
+
+
+@functools.lru_cache(maxsize=1)
+def _own_source_hash() -> str:
+    """A hash of this module's source file, read from disk."""
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
 

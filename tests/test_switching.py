@@ -2,7 +2,9 @@
 ``terminal_events`` trait (parametrized over the registry)."""
 
 import copy
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from gear_harness import switching
 from gear_harness.core import Capabilities, Counters, Event, Method, Problem, Request, Solution, Status
-from gear_harness.fingerprint import module_closure
+from gear_harness.fingerprint import definition_hash
 from gear_harness.references import _restarted_solve
 from gear_harness.registry import (
     Unavailable,
@@ -260,8 +262,17 @@ def test_a_restarted_methods_fingerprint_follows_its_base_and_this_module():
     assert changed.fingerprint != base.fingerprint
     assert RestartedMethod(changed).fingerprint != wrapped.fingerprint
     assert RestartedMethod(copy.copy(base)).fingerprint == wrapped.fingerprint
-    # the code hashed with it is the module closure of gear_harness.switching
-    assert "gear_harness.switching" in {m.name for m in module_closure(switching)}
+    # the code hashed with it is this module's own source, not the harness modules it imports (an edit of the
+    # registry or the core leaves restarted rows current); a change to the module's source changes it
+    assert wrapped.fingerprint == definition_hash(wrapped.name, base.fingerprint, switching._own_source_hash())
+    assert switching._own_source_hash() == hashlib.sha256(Path(switching.__file__).read_bytes()).hexdigest()[:16]
+
+
+def test_a_change_to_the_switching_module_changes_a_restarted_fingerprint(monkeypatch):
+    wrapped = get_method("scipy-dop853+restart")
+    before = wrapped.fingerprint
+    monkeypatch.setattr(switching, "_own_source_hash", lambda: "0" * 16)
+    assert wrapped.fingerprint != before
 
 
 def test_the_registry_refuses_to_restart_a_method_without_the_trait():
