@@ -39,7 +39,6 @@ import gc
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -135,15 +134,12 @@ def _workers_freeze(client) -> list[bool]:
     return sorted(client.run(read).values())
 
 
-def _warm_worker(methods: list[str], problems: list[str]) -> int:
-    """Import in a Dask worker what a cell's child imports (the methods, the problems, the metrics), so that its
-    forked children inherit it instead of importing it anew each; returns the worker's number of modules."""
-    from gear_harness import metrics, registry, store  # noqa: F401
+def _warm_worker() -> int:
+    """The worker's number of modules after :func:`gear_harness.executors.warm_worker` (which the first run on
+    the cluster has done already)."""
+    from gear_harness.executors import warm_worker
 
-    for name in methods:
-        registry.get_method(name)
-    for spec in problems:
-        registry.get_problem(spec)
+    warm_worker()
     return len(sys.modules)
 
 
@@ -170,7 +166,7 @@ def run_config(config: str, freeze: bool, quick: bool, folder: str) -> list[dict
             warm = {"config": "dask-warm", "freeze": freeze, "load_before": _loadavg(), "startup": out["startup"],
                     "workers_freeze": out["workers_freeze"]}
             began = time.perf_counter()
-            modules = executor.client.run(_warm_worker, ["rk4"], ["pendulum", "dahlquist"])
+            modules = executor.client.run(_warm_worker)
             warm["warmup"] = time.perf_counter() - began
             warm["modules"] = sorted(modules.values())
             warm["speed"] = _timed_run(speed_matrix(quick), SPEED_OPTIONS, folder, f"wspeed-{tag}", JOBS, executor)
@@ -228,33 +224,13 @@ def _fmt_load(load) -> str:
     return "/".join(f"{x:.2f}" for x in load)
 
 
-def _git() -> tuple[str, str]:
-    def git(*args: str) -> str:
-        try:
-            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30).stdout.rstrip()
-        except (OSError, subprocess.SubprocessError):
-            return ""
-
-    commit = git("rev-parse", "--short", "HEAD") or "unknown"
-    dirty = git("status", "--porcelain", "--untracked-files=no")
-    return commit, ("dirty: " + ", ".join(line[3:] for line in dirty.splitlines())) if dirty else "clean"
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def report(results: list[dict], forks: dict[bool, float], args, wall: float, loads: tuple) -> str:
     import dask
     import distributed
 
-    commit, dirty = _git()
+    from gear_harness.provenance import provenance
+
+    prov = provenance()
     quick = args.quick
     by = {(r["repeat"], r["freeze"], r["config"]): r for r in results}
     repeats = sorted({r["repeat"] for r in results})
@@ -265,9 +241,9 @@ def report(results: list[dict], forks: dict[bool, float], args, wall: float, loa
         "",
         f"Written by `python benchmarks/executor_bench.py{' --quick' if quick else ''}"
         f"{f' --repeats {args.repeats}' if args.repeats != 3 else ''}` on {time.strftime('%Y-%m-%d %H:%M %Z')} "
-        f"in {wall / 60:.1f} min. Commit {commit} ({dirty}).",
+        f"in {wall / 60:.1f} min. Commit {prov.get('git_commit')} (`+dirty` when its code had uncommitted changes).",
         "",
-        f"Machine: {_cpu_model()}, {os.cpu_count()} CPUs, **shared with other work** (other sessions run tests and "
+        f"Machine: {prov.get('cpu')}, {os.cpu_count()} CPUs, **shared with other work** (other sessions run tests and "
         f"benchmarks on it at the same time), load average (1/5/15 min) {_fmt_load(loads[0])} at the start and "
         f"{_fmt_load(loads[1])} at the end. Python {platform.python_version()}, dask {dask.__version__}, "
         f"distributed {distributed.__version__}.",

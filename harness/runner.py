@@ -934,12 +934,20 @@ def execute(
                 bar.update()
     finally:
         bar.close()
-        for future in pending:
-            future.cancel()
-        if pending:
-            _kill_live_children()  # interrupted: the cells in flight are lost, their processes go too
-        if own:
-            executor.shutdown(wait=False, cancel_futures=True)
+        end_dispatch(pending, executor, own)
+
+
+def end_dispatch(pending: Iterable[Future], executor: Executor, own: bool) -> None:
+    """How a run that hands calls to ``executor`` ends, normally or not: the calls still ``pending`` are
+    cancelled and, when there were any (the run was interrupted), the child processes in flight are killed
+    with them (:func:`_kill_live_children`); an executor the run made itself (``own``) is shut down."""
+    pending = list(pending)
+    for future in pending:
+        future.cancel()
+    if pending:
+        _kill_live_children()  # interrupted: the calls in flight are lost, their processes go too
+    if own:
+        executor.shutdown(wait=False, cancel_futures=True)
 
 
 # ---------------------------------------------------------------------------------------------

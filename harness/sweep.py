@@ -433,13 +433,22 @@ def current_fingerprint(spec: SweepSpec, point: SweepPoint) -> str:
     """Today's fingerprint of a stored point: its problem rebuilt from its value and start state (the
     previous point's end state when it was continued), and the spec's method; ``""`` when the problem cannot
     be built today (as for an ``"invalid"`` point) or the method is unavailable."""
-    start = point.start_state if point.continued else None
+    return _fingerprint_at(spec, point.value, point.start_state if point.continued else None)[1]
+
+
+def _fingerprint_at(spec: SweepSpec, value: float,
+                    start: tuple[float, float] | None) -> tuple[Problem | None, str]:
+    """The problem of a point at ``value`` from ``start`` and its :func:`point_fingerprint` today: ``(None,
+    "")`` when the problem cannot be built, ``(problem, "")`` when the method is unknown or unavailable."""
     try:
-        problem = _point_problem(spec, point.value, start)
+        problem = _point_problem(spec, value, start)
+    except (ValueError, KeyError):
+        return None, ""
+    try:
         method = _point_method(spec)
     except (ValueError, KeyError):
-        return ""
-    return "" if isinstance(method, Unavailable) else point_fingerprint(problem, method)
+        return problem, ""
+    return problem, "" if isinstance(method, Unavailable) else point_fingerprint(problem, method)
 
 
 def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> SweepPoint:
@@ -497,17 +506,13 @@ def _fallback_point(spec: SweepSpec, index: int, value: float, start: tuple[floa
                     message: str) -> SweepPoint:
     """The point of a solve that gave none (its process crashed, hung or raised outside the method): with the
     fingerprint and start state it would have had, so that a rerun judges it as it judges a solved point."""
-    point = SweepPoint(index=index, value=value, status=status, message=message, continued=start is not None,
-                       start_state=tuple(start) if start is not None else (math.nan, math.nan),
-                       host=socket.gethostname())
-    try:
-        problem, method = _point_problem(spec, value, start), _point_method(spec)
-    except (ValueError, KeyError):
-        return point
-    if isinstance(method, Unavailable):
-        return point
-    return dataclasses.replace(point, start_state=tuple(float(a) for a in problem.y0),
-                               fingerprint=point_fingerprint(problem, method))
+    problem, fingerprint = _fingerprint_at(spec, value, start)
+    if problem is not None:
+        start_state = tuple(float(a) for a in problem.y0)
+    else:
+        start_state = tuple(start) if start is not None else (math.nan, math.nan)
+    return SweepPoint(index=index, value=value, status=status, message=message, continued=start is not None,
+                      start_state=start_state, fingerprint=fingerprint, host=socket.gethostname())
 
 
 def _point_child(conn, spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None,
@@ -662,7 +667,7 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
     from .provenance import _git_commit
-    from .runner import CellLost, SerialExecutor, _begin_run, _kill_live_children, default_memory_limit
+    from .runner import CellLost, SerialExecutor, _begin_run, default_memory_limit, end_dispatch
 
     specs = [canonical(spec) for spec in specs]
     for spec in specs:
@@ -718,12 +723,7 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
                 if on_point is not None:
                     on_point(cursor.spec, point)
     finally:
-        for future in pending:
-            future.cancel()
-        if pending:
-            _kill_live_children()  # interrupted: the points in flight are lost, their processes go too
-        if own:
-            executor.shutdown(wait=False, cancel_futures=True)
+        end_dispatch(pending, executor, own)
         if store is not None and store is not db:
             store.close()
     for cursor in cursors.values():

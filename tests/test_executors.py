@@ -396,3 +396,20 @@ def test_a_point_that_hangs_is_a_stored_timeout_that_a_rerun_keeps(tmp_path):
         assert again == []
     finally:
         registry.unregister("method", "hangs-in-its-process")
+
+
+def test_the_workers_import_what_a_cell_imports_before_their_first_cell(tmp_path, dask):
+    """Each Dask worker runs :func:`gear_harness.executors.warm_worker` before the call it is given, so that the
+    cells' forked children inherit the registry's methods and problems instead of importing them each."""
+    from gear_harness import executors
+
+    def state():
+        import sys
+
+        from gear_harness import executors as worker_executors
+
+        return worker_executors._WARM, "gear_harness.methods.cvode" in sys.modules
+
+    run_matrix(MATRIX, db=tmp_path / "warm.sqlite", options=OPTIONS, jobs=2, executor=dask, progress=False)
+    assert set(dask.client.run(state).values()) == {(True, True)}
+    assert executors._on_worker(pow, 2, 5) == 32  # the call itself, after the warm-up
