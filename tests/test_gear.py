@@ -8,7 +8,6 @@ Jacobian forms (analytic, differences, sparse); clean failures.
 from __future__ import annotations
 
 import math
-import time
 from fractions import Fraction
 
 import numpy as np
@@ -445,16 +444,16 @@ def test_singular_iteration_matrix_fails_with_its_name():
 
 
 def test_step_size_underflow_at_a_blow_up():
-    """y' = y² from y(0) = 1 blows up at t = 1: the step size underflows before t_end = 2."""
+    """y' = y² from y(0) = 1 blows up at t = 1: the step size underflows before t_end = 2, after bounded work
+    (measured: 1922 calls of f for gear, 1221 for gear-adams)."""
     problem = Problem(name="blow-up", rhs=lambda t, y: y**2, jac=lambda t, y: np.diag(2 * y),
                       y0=np.array([1.0]), t_span=(0.0, 2.0))
     for method in (gear, gear_adams):
-        start = time.perf_counter()
-        solution = method.solve(problem, Request(rtol=1e-6, atol=1e-8))
+        solution, calls = _counted_solve(method, problem, rtol=1e-6, atol=1e-8)
         assert solution.status is Status.FAILED
         assert "step size underflow" in solution.message
         assert 0.99 < solution.t_final < 1.0
-        assert time.perf_counter() - start < 5.0
+        assert calls.nfev < 10_000, method.name
 
 
 def test_step_limit():

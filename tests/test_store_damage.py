@@ -18,8 +18,6 @@ import pytest
 
 from gear_harness.store import SCHEMA_VERSION, Owner, SchemaError, Store, StoreError, process_start
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 def _row(key, **extra):
     return {"key": key, "problem": "p", "method": "m", "setting": "rtol=1e-06", "status": "ok", "rtol": 1e-6,
@@ -316,12 +314,29 @@ def test_a_run_on_a_store_left_in_wal_mode_by_an_older_harness(tmp_path):
         assert len(store.frame()) == 4
 
 
+#: the user the read-only checks run as when the tests run as root, whom file modes do not stop: nobody
+NOBODY = 65534
+
+#: Opens each database read-only and for a run, as the user ``sys.argv[1]``. It imports the store first and only
+#: then, when that user is not the one running it, drops to it: another user need not reach the checkout or the
+#: venv, which may sit in a folder private to whoever cloned them (``mktemp -d``, a private home). What is still
+#: imported after the drop is reported, since that import would fail in such a clone only.
 NOT_ROOT_SCRIPT = textwrap.dedent(
     """
-    import json, sys
+    import json, os, sys
     from gear_harness.store import Store, StoreError
+    uid, paths = int(sys.argv[1]), sys.argv[2:]
+    if uid != os.geteuid():
+        try:
+            os.setgroups([])
+            os.setgid(uid)
+            os.setuid(uid)
+        except OSError as exc:
+            print(json.dumps({"cannot become": f"uid {uid}: {exc}"}))
+            sys.exit()
+    imported = set(sys.modules)
     out = {}
-    for path in sys.argv[1:]:
+    for path in paths:
         with Store(path, readonly=True) as store:
             out[path + " read"] = len(store.frame())
         try:
@@ -329,6 +344,7 @@ NOT_ROOT_SCRIPT = textwrap.dedent(
             out[path + " write"] = "opened"
         except StoreError as exc:
             out[path + " write"] = [exc.exit_code, str(exc)]
+    out["imported after the drop"] = sorted(set(sys.modules) - imported)
     print(json.dumps(out))
     """
 )
@@ -336,7 +352,8 @@ NOT_ROOT_SCRIPT = textwrap.dedent(
 
 @pytest.fixture
 def shared_dir():
-    """A folder another user can reach (pytest's tmp_path is private to whoever runs the tests)."""
+    """A folder another user can enter (pytest's tmp_path is private to whoever runs the tests). The checks
+    start in it and name its files relative to it, so the folders above it need not be reachable."""
     folder = Path(tempfile.mkdtemp(prefix="gear-harness-store-"))
     folder.chmod(0o755)
     yield folder
@@ -348,14 +365,8 @@ def shared_dir():
 
 def test_read_only_on_a_database_the_user_can_only_read(shared_dir):
     """File 0444 in a folder 0555, and each alone: readable, never written, refused for a run (exit 1).
-    Run as another user than root (``nobody``) when the tests run as root, whom file modes do not stop."""
-    if os.geteuid() == 0:
-        setpriv = shutil.which("setpriv")
-        if setpriv is None:
-            pytest.skip("running as root without setpriv: cannot become a user that file modes stop")
-        prefix = [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
-    else:
-        prefix = []
+    Run as another user than root (``nobody``) when the tests run as root, whom file modes do not stop; that
+    user reads no file of the checkout or the venv (NOT_ROOT_SCRIPT), so the test runs wherever it is cloned."""
     paths = []
     for folder_mode, file_mode in ((0o555, 0o444), (0o755, 0o444), (0o555, 0o666)):
         folder = shared_dir / f"{folder_mode:o}-{file_mode:o}"
@@ -366,21 +377,22 @@ def test_read_only_on_a_database_the_user_can_only_read(shared_dir):
             if at_rest == "wal":
                 _to_wal_at_rest(db)
             db.chmod(file_mode)
-            paths.append(db)
+            paths.append(db.relative_to(shared_dir))
         folder.chmod(folder_mode)
-    before = {p.parent: _state(p.parent) for p in paths}
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run([*prefix, sys.executable, "-c", NOT_ROOT_SCRIPT, *map(str, paths)], capture_output=True,
-                          text=True, env=env, cwd=shared_dir, timeout=60)
-    if prefix and done.returncode != 0 and "Permission denied" in done.stderr and "harness" not in done.stderr:
-        pytest.skip(f"user nobody cannot run this Python: {done.stderr[-300:]}")
+    before = {p.parent: _state(shared_dir / p.parent) for p in paths}
+    user = NOBODY if os.geteuid() == 0 else os.geteuid()
+    done = subprocess.run([sys.executable, "-c", NOT_ROOT_SCRIPT, str(user), *map(str, paths)], capture_output=True,
+                          text=True, cwd=shared_dir, timeout=60)
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
+    if "cannot become" in out:
+        pytest.skip(f"running as root, but cannot become another user, whom file modes stop: {out['cannot become']}")
+    assert out.pop("imported after the drop") == [], "imported as another user: fails where the venv is private"
     for db in paths:
         assert out[f"{db} read"] == 3
         exit_code, message = out[f"{db} write"]
         assert exit_code == 1 and message.startswith(f"{db} is read-only: "), message
-    assert {p.parent: _state(p.parent) for p in paths} == before
+    assert {p.parent: _state(shared_dir / p.parent) for p in paths} == before
 
 
 def _downgrade(db, version):

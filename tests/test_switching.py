@@ -4,6 +4,7 @@
 import copy
 import hashlib
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,16 @@ TERMINAL = sorted(name for name, method in methods().items()
 RTOL = 1e-8
 AGREEMENT = 2e-5
 LOOSE_RTOL = 1e-4
+#: the chattering solve: a segment guard and a step budget that end it after bounded work
+CHATTER_SEGMENTS = 50
+CHATTER_STEPS = 2000
+#: how restarted_solve ends a chattering solve (module docstring, items 4 and 5): the segment guard, a later
+#: segment's own failure (its message prefixed), or the step budget spent between two segments
+CHATTER_ENDINGS = (
+    rf"more than {CHATTER_SEGMENTS} segments: the trajectory chatters on a switch \(at t=(?P<t>[^)\s]+)\)",
+    r"segment (?P<segment>\d+) \(from t=(?P<t>[^)\s]+)\): .+",
+    rf"step limit reached: max_steps={CHATTER_STEPS} over (?P<segment>\d+) segments at t=(?P<t>\S+)",
+)
 
 
 def oscillator(t_end: float = 10.0, switches=()) -> Problem:
@@ -301,16 +312,26 @@ def test_more_than_max_segments_is_a_failure(monkeypatch):
 @pytest.mark.parametrize("name", TERMINAL)
 def test_a_trajectory_chattering_on_a_switch_fails_and_returns(name, monkeypatch):
     """y' = -sign(y) reaches y = 0 at t = 0.1 and then crosses it back and forth without end: each method
-    ends in a failed Solution (the segment guard, the step budget, or the method's own failure)."""
+    ends in a failed Solution after the first segment stopped at the switch (the segment guard, the step
+    budget, or the method's own failure in a later segment), its output on the grid up to where it stopped
+    and NaN past it. Where exactly the event search lands (a few ulps either side of 0.1, with the CPU and
+    the BLAS) decides only whether the grid point 0.1 is reached, so that is not asserted."""
     method = method_or_skip(name)
-    monkeypatch.setattr(switching, "MAX_SEGMENTS", 50)
+    monkeypatch.setattr(switching, "MAX_SEGMENTS", CHATTER_SEGMENTS)
     problem = Problem("chatter", lambda t, y: -np.sign(y), np.array([0.1]), (0.0, 1.0),
                       switches=(Event("zero", lambda t, y: y[0]),))
-    solution = restarted_solve(method, problem, Request(rtol=1e-6, atol=1e-9, t_eval=np.linspace(0.0, 1.0, 11),
-                                                        max_steps=2000))
+    t_eval = np.linspace(0.0, 1.0, 11)
+    solution = restarted_solve(method, problem, Request(rtol=1e-6, atol=1e-9, t_eval=t_eval,
+                                                        max_steps=CHATTER_STEPS))
     assert solution.status is Status.FAILED
     assert solution.t_final == pytest.approx(0.1, abs=1e-3)
-    assert np.isfinite(solution.y_eval[:2]).all() and np.isnan(solution.y_eval[2:]).all()
+    ending = next(filter(None, (re.fullmatch(form, solution.message, re.DOTALL) for form in CHATTER_ENDINGS)), None)
+    assert ending is not None, solution.message
+    assert float(ending["t"]) == pytest.approx(0.1, abs=1e-3)  # it failed at the switch, not on the way to it
+    assert int(ending.groupdict().get("segment", CHATTER_SEGMENTS)) >= 2  # the first segment stopped there
+    reached = t_eval <= solution.t_final
+    assert reached[0] and np.isfinite(solution.y_eval[reached]).all() and np.isnan(solution.y_eval[~reached]).all()
+    assert solution.y_eval[reached, 0] == pytest.approx(np.maximum(0.1 - t_eval[reached], 0.0), abs=1e-6)
 
 
 # -- the runner option: `gear-harness run --restart-at-switches` -----------------------------------------
