@@ -540,7 +540,8 @@ class Method(abc.ABC):
     Contract (checked for every registered method by :func:`gear_harness.testing.check_method`):
 
     1. ``name`` is unique in the registry; ``capabilities`` states the traits; ``description`` and
-       ``citation`` say what it is and where it comes from.
+       ``citation`` say what it is and where it comes from. ``aliases`` (a tuple, default empty) are other
+       names :func:`gear_harness.registry.get_method` answers with this method; listings show it once.
     2. ``solve(problem, request)`` returns a :class:`Solution`. It does not raise for numerical
        trouble: a failure is a Solution with a status and a message saying what went wrong. (The runner
        catches anything that escapes anyway, but a method that reports its own failures gives better
@@ -566,6 +567,7 @@ class Method(abc.ABC):
     """
 
     name: str = ""
+    aliases: tuple[str, ...] = ()
     capabilities: Capabilities = Capabilities()
     description: str = ""
     citation: str = ""

@@ -6,6 +6,11 @@ point names a :class:`~gear_harness.core.Method` instance, or a :class:`~gear_ha
 :class:`~gear_harness.core.ProblemFactory`. Inside a script or notebook, :func:`register_method` and
 :func:`register_problem` do the same at run time.
 
+A method may also answer to other names: those in its ``aliases`` attribute (a tuple of names; none
+when it has no such attribute). :func:`get_method` resolves an alias to the method itself, and
+:func:`methods` lists the method once, under its name, so that a run over every method has one row per
+method. A registered name always wins over an alias of the same spelling.
+
 Entry points are loaded lazily, on first use. A plugin that fails to import is kept as an
 :class:`Unavailable` entry with its error, so that listing the others still works and runs show it as
 a row with status ``unavailable``.
@@ -144,6 +149,14 @@ class _Registry:
                 raise TypeError(f"{origin} is a {type(obj).__name__}, not a gear_harness.Method instance")
             if obj.name != name:
                 raise ValueError(f"{origin} registers the name {name!r} for a method named {obj.name!r}")
+            aliases = getattr(obj, "aliases", ())
+            if not isinstance(aliases, tuple):
+                raise TypeError(f"{origin}: the aliases of method {name!r} must be a tuple of names, got {aliases!r}")
+            for alias in aliases:
+                if not isinstance(alias, str) or not NAME_PATTERN.match(alias) or alias == name:
+                    raise ValueError(f"{origin}: method {name!r} has the alias {alias!r}; an alias must be a name "
+                                     f"other than the method's own, of 1-80 letters, digits, '.', '_' or '-', starting "
+                                     f"with a letter or digit")
             return obj
         if isinstance(obj, Problem):
             obj = ProblemFactory.of(obj)
@@ -167,9 +180,15 @@ class _Registry:
 
     def get(self, name: str) -> Any:
         self.load_entry_points()
-        try:
-            return self.entries[name]
-        except KeyError:
+        with self.lock:
+            if name in self.entries:
+                return self.entries[name]
+            owners = [entry for entry in self.entries.values() if name in getattr(entry, "aliases", ())]
+            if len(owners) == 1:
+                return owners[0]
+            if owners:
+                raise UnknownNameError(f"the {self.kind} name {name!r} is an alias of {len(owners)} {self.kind}s: "
+                                       f"{', '.join(sorted(o.name for o in owners))}; use one of their names")
             close = difflib.get_close_matches(name, list(self.entries), n=3, cutoff=0.5)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise UnknownNameError(
@@ -235,7 +254,8 @@ def problems() -> Mapping[str, ProblemFactory | Unavailable]:
 
 
 def get_method(name: str) -> Method | Unavailable:
-    """The method registered as ``name``; :class:`UnknownNameError` with suggestions when there is none.
+    """The method registered as ``name``, or the one that has ``name`` among its ``aliases``;
+    :class:`UnknownNameError` with suggestions when there is none.
 
     ``"<name>+restart"`` is the registered method ``name`` restarted at the switches of each problem
     (:class:`gear_harness.switching.RestartedMethod`), for a method with the ``terminal_events`` trait: not

@@ -16,6 +16,14 @@ for the whole solve, the linear part integrated exactly by ``e^{hA}`` (the "prec
 Wanxie, 1994) and the remainder ``g = f − A y`` by the fourth-order exponential time-differencing Runge–Kutta
 method ETDRK4 of Cox & Matthews (2002).
 
+``state-space-etd2`` (``StateSpace("etd2rk")``) — the same split with the same A, the remainder by their
+second-order ETD2RK (eq. 22)::
+
+    a_n = e^{hA} y_n + h φ1(hA) g(t_n, y_n),    y_{n+1} = a_n + h φ2(hA) (g(t_n + h, a_n) − g(t_n, y_n)).
+
+The paper gives neither row's order; the order-2 readings (this one and ``taylor-2``) come closer to the
+magnitudes of its Table 1 than the order-4 ones.
+
 Glossary
 --------
 ``J``, ``J_n``   the Jacobian ∂f/∂y, at (t_n, y_n); ``problem.jac`` when given (a sparse one is made dense),
@@ -26,8 +34,9 @@ Glossary
                  φ1(z) = (e^z − 1)/z, φ2(z) = (e^z − 1 − z)/z², φ3(z) = (e^z − 1 − z − z²/2)/z³; of a matrix
                  argument they are computed by :func:`phi_matrices` (no series, no cancellation for small z).
 ``A``, ``g``     the linear part of the state-space form and the remainder g(t, y) = f(t, y) − A y.
-``Z = hA``       the argument of the φ-functions of ETDRK4; they depend only on Z, so they are formed once per
-                 solve (twice when the last step is shortened to end on t_end).
+``Z = hA``       the argument of the φ-functions of ETDRK4 and ETD2RK; they depend only on Z, so they are formed
+                 once per solve (twice when the last step is shortened to end on t_end).
+``E``, ``P1``, ``P2``  ETD2RK's matrices e^{hA}, h φ1(hA), h φ2(hA); ETDRK4's are in :class:`_Etdrk4Coefficients`.
 
 φ-functions through one matrix exponential (Y. Saad, SIAM J. Numer. Anal. 29 (1992) 209-228; R. B. Sidje,
 Expokit, ACM TOMS 24 (1998) 130-156; N. J. Higham, *Functions of Matrices*, SIAM 2008): for the block matrix
@@ -40,6 +49,9 @@ approximants, Al-Mohy & Higham 2009) evaluates it; for a vector action on a larg
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -58,10 +70,11 @@ MAX_N_INSTANTANEOUS_LINEAR = 2000
 #: from this size on the instantaneous-linear step uses ``expm_multiply`` (the action on one vector) instead of
 #: the full ``expm`` of the augmented matrix, whose cost grows like (n+2)³ with a large constant
 EXPM_MULTIPLY_FROM = 64
-#: the largest system the state-space method takes: it forms ``expm`` of a dense 4n×4n matrix once per solve
+#: the largest system the state-space methods take: they form ``expm`` of a dense 4n×4n (ETDRK4) or 3n×3n (ETD2RK)
+#: matrix once per solve
 MAX_N_STATE_SPACE = 500
 #: steps of the grid that differ from the nominal step by at most this many ulps of the largest |t| are the
-#: nominal step (their difference is the rounding of t0 + k h) and share its ETDRK4 coefficients
+#: nominal step (their difference is the rounding of t0 + k h) and share its ETDRK4 or ETD2RK coefficients
 GRID_ROUNDING_ULPS = 8
 
 
@@ -193,7 +206,7 @@ class InstantaneousLinear(FixedStepMethod):
 
 
 # ---------------------------------------------------------------------------------------------
-# state-space: y' = A y + g(t, y), e^{hA} exact, g by ETDRK4
+# state-space: y' = A y + g(t, y), e^{hA} exact, g by ETDRK4 or ETD2RK
 # ---------------------------------------------------------------------------------------------
 
 
@@ -215,42 +228,94 @@ class _Etdrk4Coefficients:
         self.F3 = h * (-phi2 + 4.0 * phi3)
 
 
-class _Etdrk4Stepper(FixedStepMethod):
-    """The per-solve state of :class:`StateSpace`: the matrix A and its ETDRK4 coefficients for the grid ``ts``.
+def _etdrk4_step(c: _Etdrk4Coefficients, f: Callable, A: np.ndarray, t: float, y: np.ndarray, fy: np.ndarray,
+                 h: float) -> np.ndarray:
+    """One ETDRK4 step from (t, y), ``fy = f(t, y)`` (the stages of :class:`StateSpace`)."""
+    g_y = fy - A @ y
+    E2_y = c.E2 @ y
+    a = E2_y + c.Q @ g_y
+    g_a = f(t + 0.5 * h, a) - A @ a
+    b = E2_y + c.Q @ g_a
+    g_b = f(t + 0.5 * h, b) - A @ b
+    cc = c.E2 @ a + c.Q @ (2.0 * g_b - g_y)
+    g_c = f(t + h, cc) - A @ cc
+    return c.E @ y + c.F1 @ g_y + 2.0 * (c.F2 @ (g_a + g_b)) + c.F3 @ g_c
+
+
+class _Etd2rkCoefficients:
+    """The matrices of one ETD2RK step of size h for the constant A (Cox & Matthews 2002, eq. 22)::
+
+        E = e^{hA},  P1 = h φ1(hA),  P2 = h φ2(hA)
+
+    Cox & Matthews write P1 = (e^{hA} − I) A^{-1} and P2 = (e^{hA} − I − hA) A^{-2} / h; from
+    :func:`phi_matrices` they need no inverse of A (which may be singular) and do not cancel for small ‖hA‖."""
+
+    def __init__(self, A: np.ndarray, h: float):
+        E, phi1, phi2 = phi_matrices(h * A, 2)
+        self.E, self.P1, self.P2 = E, h * phi1, h * phi2
+
+
+def _etd2rk_step(c: _Etd2rkCoefficients, f: Callable, A: np.ndarray, t: float, y: np.ndarray, fy: np.ndarray,
+                 h: float) -> np.ndarray:
+    """One ETD2RK step from (t, y), ``fy = f(t, y)`` (the stages of :class:`StateSpace`)."""
+    g_y = fy - A @ y
+    a = c.E @ y + c.P1 @ g_y
+    return a + c.P2 @ (f(t + h, a) - A @ a - g_y)
+
+
+@dataclass(frozen=True)
+class EtdScheme:
+    """An exponential time-differencing Runge–Kutta scheme for the remainder g of the state-space form: its
+    label and classical order, the name it gives :class:`StateSpace`, how the matrices of a step of size h
+    are formed for the constant A (``coefficients(A, h)``, once per distinct step), and the step itself,
+    ``step(coefficients, f, A, t, y, f(t, y), h) -> y_next``."""
+
+    label: str
+    order: int
+    method_name: str
+    coefficients: Callable[[np.ndarray, float], Any]
+    step: Callable[..., np.ndarray]
+
+
+#: the schemes of :class:`StateSpace`, by the name its constructor takes
+ETD_SCHEMES = {
+    "etdrk4": EtdScheme("ETDRK4", 4, "state-space", _Etdrk4Coefficients, _etdrk4_step),
+    "etd2rk": EtdScheme("ETD2RK", 2, "state-space-etd2", _Etd2rkCoefficients, _etd2rk_step),
+}
+#: the scheme of the registered ``state-space``
+DEFAULT_SCHEME = "etdrk4"
+
+
+class _EtdStepper(FixedStepMethod):
+    """The per-solve state of :class:`StateSpace`: the matrix A and its scheme's coefficients for the grid ``ts``.
 
     The steps of :func:`~gear_harness.methods.fixed_step.step_grid` are equal up to the rounding of the grid
     points (a few ulps of t_end): those share the coefficients of the nominal step ``ts[1] − ts[0]``; a last
     step shortened to end on t_end gets its own. Fresh for every solve."""
 
-    def __init__(self, A: np.ndarray, ts: np.ndarray):
+    def __init__(self, scheme: EtdScheme, A: np.ndarray, ts: np.ndarray):
+        self.scheme = scheme
         self.A = A
         self.h = float(ts[1] - ts[0])
         self.slack = GRID_ROUNDING_ULPS * EPS * max(abs(ts[0]), abs(ts[-1]), self.h)
-        self.nominal = _Etdrk4Coefficients(A, self.h)
-        self.other: dict[float, _Etdrk4Coefficients] = {}
+        self.nominal = scheme.coefficients(A, self.h)
+        self.other: dict[float, Any] = {}
 
-    def coefficients(self, h: float) -> _Etdrk4Coefficients:
+    def coefficients(self, h: float) -> Any:
         if abs(h - self.h) <= self.slack:
             return self.nominal
         if h not in self.other:
-            self.other[h] = _Etdrk4Coefficients(self.A, h)
+            self.other[h] = self.scheme.coefficients(self.A, h)
         return self.other[h]
 
     def advance(self, problem, t, y, fy, h):
-        c = self.coefficients(h)
-        f, A = problem.rhs, self.A
-        g_y = fy - A @ y
-        a = c.E2 @ y + c.Q @ g_y
-        g_a = f(t + 0.5 * h, a) - A @ a
-        b = c.E2 @ y + c.Q @ g_a
-        g_b = f(t + 0.5 * h, b) - A @ b
-        cc = c.E2 @ a + c.Q @ (2.0 * g_b - g_y)
-        g_c = f(t + h, cc) - A @ cc
-        return c.E @ y + c.F1 @ g_y + 2.0 * (c.F2 @ (g_a + g_b)) + c.F3 @ g_c
+        return self.scheme.step(self.coefficients(h), problem.rhs, self.A, t, y, fy, h)
 
 
 class StateSpace(FixedStepMethod):
-    """The paper's "state space method" read as precise integration of the state-space form, with ETDRK4.
+    """The paper's "state space method" read as precise integration of the state-space form, with ETDRK4
+    (``scheme="etdrk4"``: ``state-space``, order 4) or ETD2RK (``scheme="etd2rk"``: ``state-space-etd2``,
+    order 2); the paper does not say which order its row used.
 
     The first-order state-space form ``y' = A y + g(t, y)`` takes A = J(t0, y0), the Jacobian at the initial
     point (``problem.jac``, or forward differences of ``problem.rhs``: :func:`jacobian`), once per solve, and
@@ -265,23 +330,29 @@ class StateSpace(FixedStepMethod):
         c = E2 a + Q (2 g(t_n + h/2, b) − g(t_n, y_n))
         y_{n+1} = E y_n + F1 g(t_n, y_n) + 2 F2 (g(t_n + h/2, a) + g(t_n + h/2, b)) + F3 g(t_n + h, c)
 
-    with E, E2, Q, F1–F3 as in :class:`_Etdrk4Coefficients`. t enters only through g, at the stage times, so a
-    non-autonomous f needs nothing more.
+    with E, E2, Q, F1–F3 as in :class:`_Etdrk4Coefficients`, or by ETD2RK (Cox & Matthews 2002, eq. 22)::
 
-    Order 4: ETDRK4 satisfies the classical order conditions up to order 4 (it reduces to the classical RK4 as
-    A → 0), which is what fixed A and the smooth problems here show (Hochbruck & Ostermann, SIAM J. Numer.
-    Anal. 43 (2005) 1069-1090, show that for stiff semilinear parabolic problems its order can drop to 2 in the
-    worst case). On an affine y' = A y + c, where A = J(t0, y0) is the problem's own matrix, g is constant and
-    the method is exact (y_{n+1} = e^{hA} y_n + h φ1(hA) c) to round-off at every h; it is stable for every h
-    when the stiffness sits in A.
+        a = E y_n + P1 g(t_n, y_n)
+        y_{n+1} = a + P2 (g(t_n + h, a) − g(t_n, y_n))
+
+    with E = e^{hA}, P1 = h φ1(hA), P2 = h φ2(hA) (:class:`_Etd2rkCoefficients`). t enters only through g, at
+    the stage times, so a non-autonomous f needs nothing more.
+
+    Orders 4 and 2: ETDRK4 satisfies the classical order conditions up to order 4 (it reduces to the classical
+    RK4 as A → 0), ETD2RK those up to order 2 (it reduces to Heun's method as A → 0), which is what fixed A and
+    the smooth problems here show (Hochbruck & Ostermann, SIAM J. Numer. Anal. 43 (2005) 1069-1090, show that
+    for stiff semilinear parabolic problems the order of ETDRK4 can drop to 2 in the worst case). On an affine
+    y' = A y + c, where A = J(t0, y0) is the problem's own matrix, g is constant and both schemes are exact
+    (y_{n+1} = e^{hA} y_n + h φ1(hA) c) to round-off at every h; they are stable for every h when the stiffness
+    sits in A.
 
     The φ-functions: Kassam & Trefethen (2005) evaluate them by a contour integral, a mean over points on a
     circle around each eigenvalue, which suits a diagonal A (Fourier spectral methods) but for a general matrix
     needs a contour around the whole spectrum and a complex linear solve per point. For the small dense A here
-    one ``expm`` of an augmented matrix (:func:`phi_matrices`) gives e^{hA}, φ1, φ2, φ3 at once with the
-    accuracy of ``expm`` and no contour to choose; it costs O((4n)³) once per solve, hence the limit
-    :data:`MAX_N_STATE_SPACE`. Work per step: four right-hand sides (as RK4) and eight matrix-vector products;
-    ``njev`` = 1 per solve.
+    one ``expm`` of an augmented matrix (:func:`phi_matrices`) gives e^{hA}, φ1, φ2 (, φ3) at once with the
+    accuracy of ``expm`` and no contour to choose; it costs O((4n)³) (ETDRK4) or O((3n)³) (ETD2RK) once per
+    solve, hence the limit :data:`MAX_N_STATE_SPACE`. Work per step: ETDRK4 four right-hand sides (as RK4) and
+    thirteen matrix-vector products, ETD2RK two right-hand sides (as Heun) and five; ``njev`` = 1 per solve.
 
     References: Zhong Wanxie, On precise time-integration method for structural dynamics, J. Dalian Univ.
     Technol. 34 (1994) 131-136; W. X. Zhong and F. W. Williams, A precise time step integration method, Proc.
@@ -291,20 +362,26 @@ class StateSpace(FixedStepMethod):
     integrators, Acta Numerica 19 (2010) 209-286.
     """
 
-    name = "state-space"
-    capabilities = Capabilities(fixed_step=True, order=4, uses_jacobian=True, events=True)
-    description = ("state space method read as precise integration: y' = A y + g with A the Jacobian at t0, e^{hA} "
-                   "exact (expm), g by ETDRK4 with phi-functions of an augmented expm; fixed step h, order 4")
     citation = ("Zhong (1994) J. Dalian Univ. Technol. 34; Zhong & Williams (1994) Proc. IMechE C 208; Cox & Matthews "
                 "(2002) J. Comput. Phys. 176; Hochbruck & Ostermann (2010) Acta Numerica 19; Wang & Wen (2006) Table 1")
 
+    def __init__(self, scheme: str = DEFAULT_SCHEME):
+        if scheme not in ETD_SCHEMES:
+            raise ValueError(f"StateSpace: scheme must be one of {', '.join(map(repr, ETD_SCHEMES))}, got {scheme!r}")
+        self.scheme = ETD_SCHEMES[scheme]
+        self.name = self.scheme.method_name
+        self.capabilities = Capabilities(fixed_step=True, order=self.scheme.order, uses_jacobian=True, events=True)
+        self.description = (f"state space method read as precise integration: y' = A y + g with A the Jacobian at "
+                            f"t0, e^{{hA}} exact (expm), g by {self.scheme.label} with phi-functions of an augmented "
+                            f"expm; fixed step h, order {self.scheme.order}")
+
     def unsupported_reason(self, problem: Problem) -> str | None:
         return super().unsupported_reason(problem) or _too_large(
-            self.name, problem, MAX_N_STATE_SPACE, "one dense 4n-square exponential per solve")
+            self.name, problem, MAX_N_STATE_SPACE, "one dense exponential of a 4n-square matrix at most per solve")
 
     def integrate(self, problem: Problem, ts: np.ndarray) -> StepHistory:
         f0 = problem.rhs(ts[0], problem.y0)
-        stepper = _Etdrk4Stepper(jacobian(problem, ts[0], problem.y0, f0), ts)
+        stepper = _EtdStepper(self.scheme, jacobian(problem, ts[0], problem.y0, f0), ts)
         history = stepper.integrate(problem, ts)
         history.counters["njev"] = 1
         return history
@@ -312,3 +389,4 @@ class StateSpace(FixedStepMethod):
 
 instantaneous_linear = InstantaneousLinear()
 state_space = StateSpace()
+state_space_etd2 = StateSpace("etd2rk")

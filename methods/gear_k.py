@@ -232,15 +232,19 @@ def extrapolated_backward_euler(corrector: NewtonCorrector, t: float, x: np.ndar
 
 
 class GearK(FixedStepMethod):
-    """The paper's k-step Gear formula (eq. 18) with a fixed step h: order k, Newton corrector."""
+    """The paper's k-step Gear formula (eq. 18) with a fixed step h: order k, Newton corrector.
+
+    Named ``gear-k<k>`` unless given a ``name``; ``aliases`` are other names the registry resolves to this
+    method (see :mod:`gear_harness.registry`)."""
 
     description_template = "fixed-step {k}-step Gear formula (BDF{k}) of Wang & Wen (2006) eq. 18, Newton corrector"
 
-    def __init__(self, k: int = DEFAULT_K, name: str | None = None):
+    def __init__(self, k: int = DEFAULT_K, name: str | None = None, aliases: tuple[str, ...] = ()):
         if not 1 <= k <= MAX_K:
             raise ValueError(f"k must be within 1..{MAX_K}, got {k}")
         self.k = k
         self.name = name or f"gear-k{k}"
+        self.aliases = aliases
         self.capabilities = Capabilities(
             fixed_step=True, order=k, implicit=True, uses_jacobian=True, sparse_jacobian=True, events=True
         )
@@ -293,7 +297,8 @@ class GearK(FixedStepMethod):
         return history
 
 
-gear_k = GearK(DEFAULT_K, name="gear-k")
+#: Table 1's member, k = 4; ``gear-k4`` is another name for it (one method, one row in a run over every method)
+gear_k = GearK(DEFAULT_K, name="gear-k", aliases=(f"gear-k{DEFAULT_K}",))
 #: the other members of the family, registered as ``gear-k1`` … ``gear-k6`` (``gear-k`` is k = 4), so that the
 #: reproduction can show every k the paper's eq. 18 allows beside the one Table 1 uses
 gear_k1, gear_k2, gear_k3, gear_k5, gear_k6 = (GearK(k) for k in (1, 2, 3, 5, 6))

@@ -565,3 +565,6 @@ class TaylorMethod(FixedStepMethod):
 
 
 taylor = TaylorMethod()
+#: the order-2 reading of the paper's Taylor row, registered as ``taylor-2`` beside ``taylor``: the paper does not
+#: say which order it used, and order 2 comes closer to the magnitude of its Table 1 error than order 4
+taylor_2 = TaylorMethod(2)

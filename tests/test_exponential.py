@@ -1,6 +1,6 @@
-"""The exponential methods for the paper's "instantaneous linear algorithm" and "state space method":
-contract, φ-function kernel, observed orders, exactness on linear problems, the pendulum's closed-form
-linearized step, stiff stability and counters."""
+"""The exponential methods for the paper's "instantaneous linear algorithm" and "state space method" (with
+ETDRK4 and with ETD2RK): contract, φ-function kernel, observed orders, exactness on linear problems, the
+limits A → 0, the pendulum's closed-form linearized step, Table 1's magnitude, stiff stability and counters."""
 
 import dataclasses
 import math
@@ -9,19 +9,23 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from gear_harness.core import ExactReference, Problem, Request, Status
+from gear_harness.core import ExactReference, Problem, Request, Setting, Status
 from gear_harness.methods.exponential import (
     EXPM_MULTIPLY_FROM,
     MAX_N_INSTANTANEOUS_LINEAR,
     MAX_N_STATE_SPACE,
+    StateSpace,
     instantaneous_linear,
     phi_matrices,
     state_space,
+    state_space_etd2,
 )
+from gear_harness.methods.fixed_step import rk4
 from gear_harness.registry import get_method, get_problem
+from gear_harness.runner import Cell, RunOptions, run_cell
 from gear_harness.testing import check_method, oscillator
 
-METHODS = [instantaneous_linear, state_space]
+METHODS = [instantaneous_linear, state_space, state_space_etd2]
 
 
 def final_error(method, problem, h):
@@ -75,6 +79,42 @@ def test_observed_order(method, problem_name, params):
     assert abs(slope - order) <= 0.3, f"{method.name} on {problem_name}: slope {slope:.3f}, errors {errors}"
 
 
+def test_the_state_space_schemes_by_name_and_order():
+    assert (state_space.name, state_space.capabilities.order) == ("state-space", 4)
+    assert (state_space_etd2.name, state_space_etd2.capabilities.order) == ("state-space-etd2", 2)
+    assert get_method("state-space") is state_space and get_method("state-space-etd2") is state_space_etd2
+    with pytest.raises(ValueError, match="'etdrk4', 'etd2rk', got 'etd3'"):
+        StateSpace("etd3")
+
+
+def cosine_field() -> Problem:
+    """y' = cos y, y(0) = 0: J(0, y0) = −sin 0 = 0, so A = 0 and g = f."""
+    return Problem(name="check-cosine", rhs=lambda t, y: np.cos(y), jac=lambda t, y: np.diag(-np.sin(y)),
+                   y0=np.zeros(1), t_span=(0.0, 2.0))
+
+
+def test_with_a_zero_matrix_the_schemes_are_rk4_and_heun():
+    problem, h = cosine_field(), 0.1
+    y = problem.y0
+    for _ in range(20):  # Heun's method, the explicit trapezoid
+        predictor = y + h * np.cos(y)
+        y = y + 0.5 * h * (np.cos(y) + np.cos(predictor))
+    assert np.allclose(state_space_etd2.solve(problem, Request(h=h)).y_final, y, rtol=1e-13, atol=0)
+    assert np.allclose(state_space.solve(problem, Request(h=h)).y_final, rk4.solve(problem, Request(h=h)).y_final,
+                       rtol=1e-13, atol=0)
+
+
+def test_the_order_2_state_space_reading_of_table_1():
+    """Table 1's row at h = 0.001: the peak-angle error as the study computes it (through the runner, the peak
+    located by the method's events). ETD2RK gives 9.4e-8 % (the paper prints 7.3e-7 %, our order-4 reading is
+    more than five decades below it). The audit's 4.7e-7 % is Cox & Matthews' multistep ETD2 (their eq. 6), not ETD2RK.
+    The peak is at t ≈ 0.5 s, so a span of 1 s gives the same figure as the paper's 10 s."""
+    row = run_cell(Cell("pendulum", (("t_end", 1.0),), "state-space-etd2", Setting(h=1e-3)),
+                   RunOptions(repeats=1, time_budget=0.01, isolate=False))
+    assert row["status"] == "ok" and row["qoi_source"] == "method"
+    assert 9.4e-8 / 3 <= row["peak_angle_pct_err"] <= 9.4e-8 * 3
+
+
 def linear_problem(A: np.ndarray, y0: np.ndarray, t_end: float) -> Problem:
     """y' = A y on [0, t_end] with its analytic Jacobian and the exact solution e^{tA} y0."""
     return Problem(
@@ -126,8 +166,9 @@ def test_instantaneous_linear_is_the_closed_form_linearized_pendulum_step(rate):
     assert np.allclose(solution.y_final, [theta, theta_dot], rtol=1e-12, atol=1e-14)
 
 
-def test_both_stay_stable_far_beyond_the_explicit_limit():
-    problem = get_problem("prothero-robinson", lam=-1e6, t_end=10.0)
+def test_all_stay_stable_far_beyond_the_explicit_limit():
+    lam = -1e6
+    problem = get_problem("prothero-robinson", lam=lam, t_end=10.0)
     h = 0.1  # h |λ| = 1e5; explicit RK4 is stable only for h |λ| ≲ 2.8
     with np.errstate(over="ignore", invalid="ignore"):
         assert get_method("rk4").solve(problem, Request(h=h)).status is not Status.OK
@@ -135,12 +176,15 @@ def test_both_stay_stable_far_beyond_the_explicit_limit():
     assert final_error(instantaneous_linear, problem, h) <= h**2
     # e^{hA} carries all of λ; ETDRK4 integrates the smooth remainder g(t) = −λ sin t + cos t
     assert final_error(state_space, problem, h) <= 1e-8
+    # ETD2RK takes g linear on the step: the last 1/|λ| of it, the only part e^{hA} does not damp, leaves
+    # ≈ h |g''| / (2 λ²) ≈ h / (2 |λ|) (2.6e-8 here)
+    assert final_error(state_space_etd2, problem, h) <= h / abs(lam)
 
 
 def test_counters_and_the_finite_difference_jacobian():
     problem = dataclasses.replace(oscillator(), jac=None)
     exact = problem.reference.final()
-    for method, njev in ((instantaneous_linear, 200), (state_space, 1)):
+    for method, njev in ((instantaneous_linear, 200), (state_space, 1), (state_space_etd2, 1)):
         solution = method.solve(problem, Request(h=0.01))
         assert solution.counters.njev == njev and solution.counters.nsteps == 200
         assert solution.counters.nlu is None
@@ -150,7 +194,8 @@ def test_counters_and_the_finite_difference_jacobian():
 
 
 @pytest.mark.parametrize("method, limit", [(instantaneous_linear, MAX_N_INSTANTANEOUS_LINEAR),
-                                           (state_space, MAX_N_STATE_SPACE)], ids=lambda x: getattr(x, "name", x))
+                                           (state_space, MAX_N_STATE_SPACE), (state_space_etd2, MAX_N_STATE_SPACE)],
+                         ids=lambda x: getattr(x, "name", x))
 def test_large_systems_are_refused_with_a_reason(method, limit):
     def sized(n):
         return Problem(name="check-large", rhs=lambda t, y: -y, y0=np.ones(n), t_span=(0.0, 1.0))
@@ -160,7 +205,10 @@ def test_large_systems_are_refused_with_a_reason(method, limit):
     assert reason and f"n = {limit + 1}" in reason and f"n = {limit}" in reason
 
 
-def test_state_space_forms_its_phi_matrices_once_per_step_size(monkeypatch):
+# per distinct step: ETDRK4 φ0…φ3 at hA and φ0, φ1 at hA/2; ETD2RK φ0…φ2 at hA
+@pytest.mark.parametrize("method, phi_orders", [(state_space, [3, 1]), (state_space_etd2, [2])],
+                         ids=["state-space", "state-space-etd2"])
+def test_state_space_forms_its_phi_matrices_once_per_step_size(monkeypatch, method, phi_orders):
     import gear_harness.methods.exponential as exponential
 
     calls = []
@@ -169,8 +217,8 @@ def test_state_space_forms_its_phi_matrices_once_per_step_size(monkeypatch):
     problem = get_problem("pendulum")  # [0, 10]: 10 000 steps at h = 1e-3, 28 at h = 0.37 (the last one shorter)
     for h, sets in ((1e-3, 1), (0.37, 2)):
         calls.clear()
-        state_space.solve(problem, Request(h=h))
-        assert calls == [3, 1] * sets  # φ0…φ3 at hA and φ0, φ1 at hA/2, per distinct step
+        method.solve(problem, Request(h=h))
+        assert calls == phi_orders * sets
 
 
 @pytest.mark.parametrize("method", METHODS, ids=lambda m: m.name)

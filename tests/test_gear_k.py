@@ -22,7 +22,7 @@ from gear_harness.methods.gear_k import (
     lagrange_value_weights,
     unequal_step_formula,
 )
-from gear_harness.registry import get_method, get_problem
+from gear_harness.registry import get_method, get_problem, methods
 
 #: eq. 18 on an equal grid, as tabulated for the BDF (Gear 1971, Table 11.1; Hairer & Wanner II, III.1):
 #: x_m + Σ c_{k,i} x_{m−i} = h g_k f_m
@@ -177,6 +177,9 @@ def test_events_and_t_eval():
 
 def test_registry_and_traits():
     assert get_method("gear-k") is gear_k and gear_k.name == "gear-k" and gear_k.k == DEFAULT_K
+    # gear-k4 is another name for gear-k, not a second registration (a run over every method has one row for it)
+    assert get_method(f"gear-k{DEFAULT_K}") is gear_k and f"gear-k{DEFAULT_K}" not in methods()
+    assert {f"gear-k{k}" for k in range(1, MAX_K + 1) if k != DEFAULT_K} <= set(methods())
     caps = gear_k.capabilities
     assert caps.fixed_step and caps.order == DEFAULT_K and caps.implicit and caps.uses_jacobian and caps.events
     assert GearK(6).capabilities.order == 6 and GearK(6).name == "gear-k6"

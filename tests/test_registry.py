@@ -10,7 +10,15 @@ import pytest
 
 import gear_harness
 from gear_harness.methods.fixed_step import Euler
-from gear_harness.registry import UnknownNameError, get_method, get_problem, parse_spec, register_method, unregister
+from gear_harness.registry import (
+    UnknownNameError,
+    get_method,
+    get_problem,
+    methods,
+    parse_spec,
+    register_method,
+    unregister,
+)
 
 EXAMPLE = Path(__file__).parent / "example_plugin"
 
@@ -29,6 +37,48 @@ def test_name_clash_raises_unless_replace():
         assert get_method("euler-copy") is replacement
     finally:
         unregister("method", "euler-copy")
+
+
+class Aliased(Euler):
+    name = "euler-aliased"
+    aliases = ("euler-alias",)
+
+
+def test_an_alias_resolves_to_its_method_which_is_listed_once():
+    method = register_method(Aliased())
+    try:
+        assert get_method("euler-alias") is method
+        assert "euler-alias" not in methods() and "euler-aliased" in methods()
+        # a registered name wins over an alias spelled the same
+        shadow = Renamed()
+        shadow.name = "euler-alias"
+        register_method(shadow)
+        assert get_method("euler-alias") is shadow
+        unregister("method", "euler-alias")
+        # an alias two methods claim is refused with both names
+        twin = Aliased()
+        twin.name = "euler-aliased-twin"
+        register_method(twin)
+        with pytest.raises(UnknownNameError, match="alias of 2 methods: euler-aliased, euler-aliased-twin"):
+            get_method("euler-alias")
+    finally:
+        for name in ("euler-aliased", "euler-aliased-twin", "euler-alias"):
+            unregister("method", name)
+
+
+@pytest.mark.parametrize("alias", ["euler-aliased", "", "bad/name"])
+def test_an_alias_must_be_another_valid_name(alias):
+    method = Aliased()
+    method.aliases = (alias,)
+    with pytest.raises(ValueError, match=f"has the alias {alias!r}"):
+        register_method(method)
+
+
+def test_aliases_must_be_a_tuple():
+    method = Aliased()
+    method.aliases = "euler-alias"  # a string, not a tuple of names: its letters would be aliases
+    with pytest.raises(TypeError, match="must be a tuple of names"):
+        register_method(method)
 
 
 def test_register_refuses_what_is_not_a_method():

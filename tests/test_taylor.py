@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.special import binom
 
-from gear_harness.core import Problem, Request, Status
+from gear_harness.core import Problem, Request, Setting, Status
 from gear_harness.instrument import CallCounter, instrument
 from gear_harness.methods.fixed_step import rk4
 from gear_harness.methods.taylor import (
@@ -29,9 +29,11 @@ from gear_harness.methods.taylor import (
     series_sqrt,
     series_tanh,
     taylor,
+    taylor_2,
     taylor_coefficients,
 )
-from gear_harness.registry import get_problem
+from gear_harness.registry import get_method, get_problem
+from gear_harness.runner import Cell, RunOptions, run_cell
 from gear_harness.testing import check_method, oscillator
 
 L = 9  # coefficients 0 … 8
@@ -157,6 +159,8 @@ def test_conformance():
 
 def test_names_orders_and_the_rhs_call_count():
     assert (taylor.name, taylor.capabilities.order) == ("taylor", 4)
+    assert (taylor_2.name, taylor_2.capabilities.order) == ("taylor-2", 2)
+    assert get_method("taylor") is taylor and get_method("taylor-2") is taylor_2
     assert (TaylorMethod(8).name, TaylorMethod(8).capabilities.order) == ("taylor-8", 8)
     with pytest.raises(ValueError):
         TaylorMethod(0)
@@ -174,6 +178,16 @@ def test_observed_order_on_the_pendulum(order):
               for h in steps]
     slope, _ = np.polyfit(np.log(steps), np.log(errors), 1)
     assert abs(slope - order) <= 0.3
+
+
+def test_the_order_2_reading_of_table_1():
+    """Table 1's Taylor row at h = 0.001: the peak-angle error as the study computes it (through the runner, the
+    peak located by the method's events) is the audit's 2.3e-7 % at order 2 (the paper prints 9.4e-7 %; order 4
+    is more than five decades below it). The peak is at t ≈ 0.5 s, so a span of 1 s gives the same figure as 10 s."""
+    row = run_cell(Cell("pendulum", (("t_end", 1.0),), "taylor-2", Setting(h=1e-3)),
+                   RunOptions(repeats=1, time_budget=0.01, isolate=False))
+    assert row["status"] == "ok" and row["qoi_source"] == "method"
+    assert 2.3e-7 / 3 <= row["peak_angle_pct_err"] <= 2.3e-7 * 3
 
 
 def test_math_module_is_restored_and_unchanged_for_floats():
