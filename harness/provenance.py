@@ -1,16 +1,30 @@
-"""Where a result comes from: versions of the harness and of every library that computes, and the CPU."""
+"""Where a result comes from: versions of the harness and of every library that computes, the lock they were
+installed from, the BLAS/OpenMP thread pools, and the CPU."""
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import os
 import platform
 import re
 import subprocess
 from functools import lru_cache
-from importlib.metadata import PackageNotFoundError, version
+from importlib.metadata import PackageNotFoundError, distributions, version
 from pathlib import Path
 from typing import Any
+
+#: the checkout holding this package (None of the lock files are there in a regular, non-editable install)
+CHECKOUT = Path(__file__).resolve().parent.parent
+#: the lock files scripts/bootstrap.sh installs from and `make lock` writes, relative to the checkout: their pins
+#: are what this environment should hold
+INSTALLED_LOCKS = ("requirements/lock.txt", "requirements/heyoka.txt")
+#: the lock of the CVODE binding's build environment (hashed; its pins are not installed in the environment)
+BUILD_LOCKS = ("requirements/scikits-odes-build.txt",)
+#: a pin of a lock file: ``name==version`` at the start of a line
+_PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;\\]+)", re.MULTILINE)
+#: what :func:`thread_pools` records of each pool threadpoolctl finds
+POOL_KEYS = ("user_api", "internal_api", "num_threads", "version", "library", "architecture")
 
 
 def _version(dist: str) -> str | None:
@@ -89,9 +103,68 @@ def scikits_odes_build() -> str | None:
     return f"{installed} (sunrealtype {realtype})" if realtype else installed
 
 
+def normalize(name: str) -> str:
+    """A distribution name in the normalized form of PEP 503 (``Scikits.ODES`` and ``scikits_odes`` alike
+    ``scikits-odes``)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def lock_pins(text: str) -> dict[str, str]:
+    """The pins ``name==version`` of a lock file's text, by normalized name (:func:`normalize`)."""
+    return {normalize(name): pinned for name, pinned in _PIN.findall(text)}
+
+
+def lock_differences(pins: dict[str, str]) -> list[str]:
+    """Each pin the installed distributions do not match, as ``name==version (installed X)`` or
+    ``name==version (not installed)``; empty when this environment holds every pin."""
+    versions: dict[str, str] = {}
+    for dist in distributions():  # the first on the path wins, as for importlib.metadata.version
+        versions.setdefault(normalize(dist.metadata["Name"] or ""), dist.version)
+    found = []
+    for name, pinned in sorted(pins.items()):
+        installed = versions.get(name)
+        if installed != pinned:
+            found.append(f"{name}=={pinned} ({'not installed' if installed is None else f'installed {installed}'})")
+    return found
+
+
+def lock_state(root: Path = CHECKOUT) -> dict[str, Any] | None:
+    """The lock files under ``root``: ``{"files": {path: sha256 of its bytes}, "differs": [...]}``, ``differs``
+    listing each pin of :data:`INSTALLED_LOCKS` this environment does not hold (:func:`lock_differences`; the
+    extra heyoka's pins where its wheel did not install); None when ``root`` has none of the files (a regular
+    install, away from the checkout)."""
+    files, pins = {}, {}
+    for relative in (*INSTALLED_LOCKS, *BUILD_LOCKS):
+        try:
+            data = (root / relative).read_bytes()
+        except OSError:
+            continue
+        files[relative] = hashlib.sha256(data).hexdigest()
+        if relative in INSTALLED_LOCKS:
+            pins.update(lock_pins(data.decode("utf-8")))
+    if not files:
+        return None
+    return {"files": files, "differs": lock_differences(pins)}
+
+
+def thread_pools() -> list[dict[str, Any]]:
+    """The BLAS and OpenMP thread pools loaded in this process (NumPy's and SciPy's BLAS are loaded first), as
+    threadpoolctl finds them: per pool the keys :data:`POOL_KEYS` (``library``: the file name of the shared
+    library; ``architecture``: the kernel OpenBLAS chose, None for the others)."""
+    import numpy  # noqa: F401 - loads NumPy's BLAS
+    import scipy.linalg  # noqa: F401 - loads SciPy's BLAS and LAPACK
+    from threadpoolctl import threadpool_info
+
+    return [{"user_api": pool.get("user_api"), "internal_api": pool.get("internal_api"),
+             "num_threads": pool.get("num_threads"), "version": pool.get("version"),
+             "library": Path(pool["filepath"]).name if pool.get("filepath") else None,
+             "architecture": pool.get("architecture")} for pool in threadpool_info()]
+
+
 @lru_cache(maxsize=1)
 def provenance() -> dict[str, Any]:
-    """A dict of versions and machine facts, recorded with every run."""
+    """A dict of versions and machine facts, recorded with every run: ``lock`` is :func:`lock_state`,
+    ``threadpools`` :func:`thread_pools` in the process that records it (the one that starts the run)."""
     return {
         "harness_version": _version("gear-harness"),
         "git_commit": _git_commit(),
@@ -105,4 +178,6 @@ def provenance() -> dict[str, Any]:
         "cores": os.cpu_count(),
         "platform": platform.platform(),
         "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+        "lock": lock_state(),
+        "threadpools": thread_pools(),
     }

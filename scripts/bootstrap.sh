@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# Builds .venv for gear-harness on a Debian/Ubuntu machine: SUNDIALS from Debian when we are root,
-# then the project (editable, with its dev tools, the extra distributed, and the extra heyoka when a wheel of it
-# installs) and the CVODE binding, scikits.odes 2.7.0, when SUNDIALS is there. Without SUNDIALS (not root, apt
-# step skipped) everything but the CVODE methods works; they are listed as unavailable with the install hint. In
-# CI (CI=true) a missing SUNDIALS is an error.
+# Builds .venv for gear-harness on a Debian/Ubuntu machine: SUNDIALS from Debian when we are root, then the exact
+# versions of the lock files under requirements/ (written by `make lock`; every file checked against its sha256,
+# wheels only, no dependency resolved here), the project itself (editable, built by the locked setuptools), and the
+# CVODE binding, scikits.odes 2.7.0, when SUNDIALS is there. requirements/lock.txt holds the dependencies with the
+# extras dev and distributed; requirements/heyoka.txt the extra heyoka, installed when its wheels install here.
+# An existing .venv is synced to the lock: each version that differs is replaced (packages the lock does not name
+# are left alone). Without SUNDIALS (not root, apt step skipped) everything but the CVODE methods works; they are
+# listed as unavailable with the install hint. In CI (CI=true) a missing SUNDIALS is an error.
 #
 # Why scikits.odes is built here from its sdist, patched: scikits.odes 2.7.0 declares
 # `ctypedef float sunrealtype` in scikits/odes/sundials/c_sundials.pxd, while Debian's SUNDIALS 6.4 is built
@@ -24,6 +27,11 @@ SUNDIALS_HEADER=${SUNDIALS_HEADER:-/usr/include/cvode/cvode.h}  # overridable, t
 # scikits.odes 2.7.x builds against SUNDIALS 6.x (Debian 12: 6.4); 3.x needs SUNDIALS 7 and fails here
 SCIKITS_ODES_VERSION=2.7.0
 SCIKITS_ODES_SHA256=a71e19e1485893754ae8c050668232fcc694f17b83602e75fbebf7bf9f975e1e  # its sdist on PyPI
+LOCK=requirements/lock.txt
+HEYOKA_LOCK=requirements/heyoka.txt
+SCIKITS_ODES_BUILD_LOCK=requirements/scikits-odes-build.txt  # its build environment
+# the lock's exact files only: --no-deps (the lock holds every transitive dependency), no sdist built
+install_locked() { "$VENV/bin/python" -m pip install --quiet --require-hashes --no-deps --only-binary :all: -r "$1"; }
 # patched: 2.7.0 from its sdist, sunrealtype declared double (SUNDIALS 6); newer: scikits.odes 3.x (SUNDIALS 7+);
 # pypi: PyPI's 2.7.0 as it is (refused by the self-check). The default follows the installed SUNDIALS.
 sundials_major() { sed -n 's/^#define SUNDIALS_VERSION_MAJOR \([0-9]*\).*/\1/p' /usr/include/sundials/sundials_config.h 2>/dev/null; }
@@ -51,7 +59,8 @@ install_patched_scikits_odes() (
     return 1
   fi
   echo "bootstrap: patched $pxd: ctypedef float sunrealtype -> ctypedef double sunrealtype"
-  "$VENV/bin/python" -m pip install --quiet "$tree"
+  # built in an isolated environment of the locked build requirements; its dependencies are in the lock already
+  "$VENV/bin/python" -m pip install --quiet --no-deps --build-constraint "$SCIKITS_ODES_BUILD_LOCK" "$tree"
 )
 
 # The binding is (re)built when it is missing or still declares float (an earlier, unpatched install).
@@ -88,8 +97,8 @@ else
   echo "bootstrap: creating $VENV with $PYTHON ($("$PYTHON" --version))"
   "$PYTHON" -m venv "$VENV"
 fi
-echo "bootstrap: installing gear-harness into $VENV (editable, with its dev tools; pip keeps what is up to date)"
-"$VENV/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
+echo "bootstrap: installing $LOCK into $VENV (exact versions; what differs from it is replaced)"
+install_locked "$LOCK"
 # A gear_harness.egg-info left in the checkout by an older build (pip install ., setup.py) holds old entry
 # points; Python reads it before the installed metadata whenever the checkout is on sys.path (python -m
 # pytest here), so it goes.
@@ -97,22 +106,16 @@ if [[ -e gear_harness.egg-info ]]; then
   echo "bootstrap: removing a stale gear_harness.egg-info from the checkout"
   rm -rf gear_harness.egg-info
 fi
-"$VENV/bin/python" -m pip install --quiet -e '.[dev]'
-# The heyoka method's library, the extra gear-harness[heyoka], from a wheel only: heyoka's newest releases are
-# sdists that would need LLVM to build. Without it the method is listed as unavailable (its tests fail in CI).
-if "$VENV/bin/python" -m pip install --quiet --only-binary heyoka -e '.[heyoka]'; then
-  echo "bootstrap: heyoka $(installed_version heyoka) installed (the heyoka method)"
+echo "bootstrap: installing gear-harness into $VENV (editable; its dependencies are the lock's)"
+# no build isolation: the locked setuptools builds it, rather than whichever one the registry serves today
+"$VENV/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e .
+# The heyoka method's library, the extra gear-harness[heyoka], from its wheel (heyoka's newest releases are sdists
+# that would need LLVM to build). Without it the method is listed as unavailable (its tests fail in CI).
+if install_locked "$HEYOKA_LOCK"; then
+  echo "bootstrap: heyoka $(installed_version heyoka) installed from $HEYOKA_LOCK (the heyoka method)"
 else
-  echo "bootstrap: heyoka could not be installed from a wheel, skipped (the heyoka method is listed as unavailable);"
-  echo "    to try again: $VENV/bin/python -m pip install --only-binary heyoka -e '.[heyoka]'"
-fi
-# Dask distributed, the extra gear-harness[distributed] (`--executor dask`). Without it that executor is refused
-# with the install hint (its tests fail in CI).
-if "$VENV/bin/python" -m pip install --quiet -e '.[distributed]'; then
-  echo "bootstrap: dask.distributed $(installed_version distributed) installed (--executor dask)"
-else
-  echo "bootstrap: dask.distributed could not be installed, skipped (--executor dask is refused with the hint);"
-  echo "    to try again: $VENV/bin/python -m pip install -e '.[distributed]'"
+  echo "bootstrap: heyoka could not be installed from $HEYOKA_LOCK, skipped (the heyoka method is listed as"
+  echo "    unavailable); to try again: bash scripts/bootstrap.sh"
 fi
 if [[ -z ${CVODE_BINDING:-} ]]; then
   major=$(sundials_major)
@@ -129,7 +132,8 @@ elif ! binding_needs_build; then
 else
   echo "bootstrap: building scikits.odes $SCIKITS_ODES_VERSION ($CVODE_BINDING) against SUNDIALS (a few minutes, once)"
   if [[ $CVODE_BINDING == pypi ]]; then
-    built() { "$VENV/bin/python" -m pip install --quiet --force-reinstall --no-deps "scikits.odes==$SCIKITS_ODES_VERSION"; }
+    built() { "$VENV/bin/python" -m pip install --quiet --force-reinstall --no-deps \
+      --build-constraint "$SCIKITS_ODES_BUILD_LOCK" "scikits.odes==$SCIKITS_ODES_VERSION"; }
   elif [[ $CVODE_BINDING == newer ]]; then
     # SUNDIALS 7 or later: scikits.odes 3.x builds there; the self-check below decides whether it is used
     built() { "$VENV/bin/python" -m pip install --quiet 'scikits.odes>=3'; }
@@ -153,6 +157,15 @@ if [[ -f $SUNDIALS_HEADER ]]; then
     echo "bootstrap: the CVODE methods must be available in CI" >&2
     exit 1
   fi
+fi
+# every installed package's own requirements are met: a lock that misses a transitive dependency fails here
+if ! unmet=$("$VENV/bin/python" -m pip check); then
+  echo "$unmet" >&2
+  if [[ ${CI:-} == true ]]; then
+    echo "bootstrap: the installed packages' requirements are not met (above): refresh the lock (make lock)" >&2
+    exit 1
+  fi
+  echo "bootstrap: the installed packages' requirements are not met (above); going on"
 fi
 touch "$VENV/.bootstrapped"
 echo "bootstrap: $VENV ready; run 'source $VENV/bin/activate' once per shell for gear-harness and python"
