@@ -359,7 +359,7 @@ def _run_options(args: argparse.Namespace):
                        f"time-limit ≥ {number_text(MIN_TIME_LIMIT)} (seconds)")
     try:
         return RunOptions(repeats=args.repeats, time_budget=args.time_budget, time_limit=args.time_limit,
-                          memory_limit=memory_limit)
+                          memory_limit=memory_limit, rounds=args.rounds)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
 
@@ -387,7 +387,8 @@ def _run(args: argparse.Namespace, problems: Sequence[str], methods: Sequence[st
     tty = sys.stderr.isatty()
     with _executor(args) as executor:
         frame = runner.run_matrix(matrix, db=args.db, options=options, jobs=args.jobs, force=args.force,
-                                  executor=executor, progress=tty, on_progress=None if tty else _progress_lines())
+                                  executor=executor, progress=tty,
+                                  on_progress=None if tty else _progress_lines(_progress_unit([options.rounds])))
     print(_summary(frame, args.db))
     unavailable = _all_unavailable(frame)
     if unavailable:
@@ -395,8 +396,13 @@ def _run(args: argparse.Namespace, problems: Sequence[str], methods: Sequence[st
     return 0
 
 
-def _progress_lines() -> Callable[[int, int], None]:
-    """A progress callback printing ``k/N cells, elapsed`` to stderr at most every :data:`PROGRESS_INTERVAL`
+def _progress_unit(rounds: Sequence[int]) -> str:
+    """What the progress lines count: cells, or cell rounds when a cell is timed in more than one round."""
+    return "cells" if max(rounds) == 1 else "cell rounds"
+
+
+def _progress_lines(unit: str = "cells") -> Callable[[int, int], None]:
+    """A progress callback printing ``k/N <unit>, elapsed`` to stderr at most every :data:`PROGRESS_INTERVAL`
     seconds (for a log file or a pipe, where a progress bar would be noise)."""
     start = time.monotonic()
     last = [start]
@@ -406,7 +412,7 @@ def _progress_lines() -> Callable[[int, int], None]:
         if now - last[0] >= PROGRESS_INTERVAL:
             last[0] = now
             try:
-                print(f"{PROG}: {done}/{total} cells, {now - start:.0f} s elapsed", file=sys.stderr, flush=True)
+                print(f"{PROG}: {done}/{total} {unit}, {now - start:.0f} s elapsed", file=sys.stderr, flush=True)
             except (OSError, ValueError):  # a closed stderr costs the progress lines, not the run
                 pass
 
@@ -573,8 +579,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .runner import use_executor
 
     with _executor(args) as executor, use_executor(executor):
+        lines = None if tty else _progress_lines(_progress_unit([stage.rounds for stage in study.stages]))
         frames = reproduce.run_study(study, db=args.db, jobs=args.jobs, force=args.force, memory_limit=memory_limit,
-                                     progress=tty, on_stage=announce, on_progress=None if tty else _progress_lines())
+                                     progress=tty, on_stage=announce, on_progress=lines)
     for name, frame in frames.items():
         print(f"{name}: {_summary(frame, args.db)}")
     ran = [frame for frame in frames.values() if not frame.empty]
@@ -595,6 +602,10 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
                    help="largest number of timing runs per cell, ≥ 1 (default 5)")
     p.add_argument("--time-budget", type=_number("time-budget", _any_float), default=2.0,
                    help="seconds the timing runs of a cell may take, > 0 (default 2)")
+    p.add_argument("--rounds", type=_number("rounds", parse_int), default=1,
+                   help="timing rounds per cell, ≥ 1: the repeats and the time budget of each cell are shared "
+                        "over them, and each round times every cell once before the next begins, so that a change "
+                        "of load on the machine falls on all the cells alike (default 1: each cell timed at once)")
     p.add_argument("--time-limit", type=_number("time-limit", _any_float), default=120.0,
                    help=f"seconds one solve may take before it times out, ≥ {number_text(MIN_TIME_LIMIT)} "
                         "(default 120)")

@@ -439,20 +439,48 @@ def distribution_table(frame: pd.DataFrame) -> list[str]:
     return lines
 
 
+def lock_text(lock: dict | None) -> str | None:
+    """A run's lock (:func:`gear_harness.provenance.lock_state`) as the report prints it: the first 12 hex digits
+    of the main lock file's sha256, and how many of its pins the environment did not hold; None when the run
+    recorded none (older rows, or an install away from the checkout)."""
+    if not lock or not lock.get("files"):
+        return None
+    digest = lock["files"].get("requirements/lock.txt") or next(iter(lock["files"].values()))
+    differs = lock.get("differs") or []
+    return digest[:12] + (f" ({len(differs)} pin{'s' if len(differs) != 1 else ''} differ)" if differs else "")
+
+
+def _timing_conditions(frame: pd.DataFrame) -> str:
+    """How the rows of ``frame`` were timed, as a clause of the footer: their rounds and BLAS threads (empty for
+    rows from before these columns)."""
+    parts = []
+    if "rounds" in frame:
+        rounds = sorted({int(r) for r in pd.to_numeric(frame["rounds"], errors="coerce").dropna()})
+        if rounds and rounds != [1]:
+            parts.append(f"taken in {'/'.join(map(str, rounds))} interleaved rounds (each round times every cell "
+                         "once)")
+    if "blas_threads" in frame:
+        threads = sorted({int(t) for t in pd.to_numeric(frame["blas_threads"], errors="coerce").dropna()})
+        if threads:
+            parts.append(f"BLAS/OpenMP pools at {'/'.join(map(str, threads))} thread{'s' if threads != [1] else ''}")
+    return "".join(f", {p}" for p in parts)
+
+
 def _provenance_footer(frame: pd.DataFrame, store: Store) -> str:
     prov = store.provenance()
     runs = sorted({int(r) for r in frame["run_id"].dropna()})
     lines = ["## Provenance", "", "| run | started rows | harness | git commit | Python | NumPy | SciPy | "
-             "scikits.odes | SUNDIALS | CPU |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "scikits.odes | SUNDIALS | CPU | lock |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for rid in runs:
         p = prov.get(rid, {})
         n = int((frame["run_id"] == rid).sum())
         cells = [p.get(k) for k in ("harness_version", "git_commit", "python", "numpy", "scipy", "scikits_odes",
                                     "sundials", "cpu")]
-        lines.append(f"| {rid} | {n} | " + " | ".join(escape(c) for c in cells) + " |")
+        lines.append(f"| {rid} | {n} | " + " | ".join(escape(c) for c in [*cells, lock_text(p.get("lock"))]) + " |")
     lines += distribution_table(frame)
     lines += ["", "Timings: wall time by `time.perf_counter`, median of the repeats after one warm-up, "
-              "garbage collector off while timed; errors from a separate accuracy run."]
+              "garbage collector off while timed" + _timing_conditions(frame) + "; errors from a separate accuracy "
+              "run."]
     hosts = frame["host"].dropna().value_counts() if "host" in frame else pd.Series(dtype=int)
     if len(hosts) > 1:  # rows run on several machines (a Dask cluster): their times are not comparable
         listed = ", ".join(f"{escape(host)} ({count} row{'s' if count != 1 else ''})"
@@ -774,10 +802,13 @@ def _glossary(options: ReportOptions) -> list[str]:
         ("nfev, njev, nlu", "right-hand side evaluations (counted by the harness), Jacobian evaluations, LU "
                             "factorizations; empty where the backend does not report one"),
         ("nsteps, nreject", "accepted and rejected steps"),
-        (f"wall_median [{unit}]", "median wall time of one solve over the timing runs, after one warm-up"),
+        (f"wall_median [{unit}]", "median wall time of one solve over the timing runs, after one warm-up; the "
+                                  "runs of a study are taken in rounds, each round timing every cell once before "
+                                  "the next begins, so that a change of load falls on all cells alike, with the "
+                                  "BLAS/OpenMP pools at one thread"),
         (f"IQR [{unit}]", "interquartile range of those wall times (shown only when some cell was timed more "
                           "than once)"),
-        ("repeats", "the number of timing runs"),
+        ("repeats", "the number of timing runs, over all rounds (the rows keep every wall time in wall_samples)"),
         ("cost to reach", "the least cost at which a method's work-precision curve reaches an error target: "
                           "interpolated linearly in log10(cost) against log10(error) between the two neighbouring "
                           "settings whose errors lie on both sides of the target, or a measured setting already at "

@@ -24,6 +24,8 @@ from . import registry
 
 #: the distribution whose methods are "built in" (a study runs only those)
 BUILTIN_DISTRIBUTION = "gear-harness"
+#: the timing rounds of a stage unless it says otherwise: each cell's repeats and budget are shared over them
+STUDY_ROUNDS = 3
 
 
 def builtin_methods() -> list[str]:
@@ -37,7 +39,9 @@ def builtin_methods() -> list[str]:
 class Stage:
     """One run of a study: ``problems`` (specs) × ``methods`` over ``rtols`` (adaptive methods) and
     ``steps`` (fixed-step ones), each cell with ``time_limit`` seconds per solve and ``max_steps`` steps,
-    timed up to ``repeats`` times within ``time_budget`` seconds. ``methods`` None: every built-in method
+    timed up to ``repeats`` times within ``time_budget`` seconds, shared over ``rounds`` interleaved timing
+    rounds (:class:`gear_harness.runner.RunOptions`: every cell of the stage is timed once in a round before the
+    next round begins, so a change of load falls on all of them alike). ``methods`` None: every built-in method
     but those in ``exclude``. ``why`` says in the report what the stage is for."""
 
     name: str
@@ -51,6 +55,7 @@ class Stage:
     max_steps: int = 1_000_000
     repeats: int = 5
     time_budget: float = 1.0
+    rounds: int = STUDY_ROUNDS
 
     def method_names(self) -> list[str]:
         """The methods this stage runs here: its own list, or the built-in ones but ``exclude``."""
@@ -68,7 +73,7 @@ class Stage:
         from .runner import RunOptions
 
         return RunOptions(repeats=self.repeats, time_budget=self.time_budget, time_limit=self.time_limit,
-                          max_steps=self.max_steps, memory_limit=memory_limit)
+                          max_steps=self.max_steps, memory_limit=memory_limit, rounds=self.rounds)
 
     def settings_text(self) -> str:
         """The stage's axes and limits in one line, for the report."""
@@ -78,7 +83,9 @@ class Stage:
                 f"h ∈ {{{steps}}}" if steps else ""]
         return (", ".join(a for a in axes if a) + "; at most "
                 f"{self.time_limit:g} s and {self.max_steps:g} steps per solve; up to {self.repeats} timing runs "
-                f"in {self.time_budget:g} s after one warm-up")
+                f"in {self.time_budget:g} s" + (f", shared over {self.rounds} rounds interleaved over the stage's "
+                                               "cells, each round after one warm-up" if self.rounds > 1 else
+                                               " after one warm-up") + ", BLAS at one thread")
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,18 @@ A *cell* is one (problem with its parameters, method, setting). For each cell th
 2. **timing runs** with error computation off (no grid, no events): one warm-up, then repeats until
    ``repeats`` runs or ``time_budget`` seconds, whichever comes first (at least one); median, minimum
    and interquartile range of the wall time (``time.perf_counter``) and the median CPU time
-   (``time.process_time``) are recorded with the repeat count. The garbage collector is off while a
-   run is timed.
+   (``time.process_time``) are recorded with the repeat count and every sample (``wall_samples``,
+   ``cpu_samples``). The garbage collector is off while a run is timed, and the BLAS and OpenMP pools
+   are held at ``thread_limit`` threads (one by default) in every solve of the cell (:func:`limited_threads`).
+
+With ``rounds`` R > 1 the timing is interleaved over the matrix, as asv does: round 1 is the cell's run
+above with its share of the repeats and the budget (:func:`round_share`); once every cell has had its
+round 1, round 2 times again each cell whose row is ok, in the same order, each in a process of its own
+(a warm-up unless the solve is long, :func:`later_round_warm_up`, then its share), and so on to round R.
+A change of load on the machine then falls on the samples of every cell alike, instead of on the cells
+that happened to run during it. Each round's samples are added to the row (:func:`add_round`), which is
+handed on (stored) after every round, so a finished round is never lost; a later round that fails keeps
+the row with a ``timing_message``.
 
 Every cell is isolated: by default it runs in a forked child process, so an exception, a NaN, a step
 limit, a time limit or even a crash of a C extension becomes a row with a status and a message, and the
@@ -22,6 +32,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import functools
 import gc
 import json
 import math
@@ -34,7 +45,8 @@ import threading
 import time
 import traceback
 import warnings
-from collections.abc import Callable, Iterable, Sequence
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
@@ -64,6 +76,11 @@ MAX_WARNINGS = 5
 MAX_WAIT = min(threading.TIMEOUT_MAX, (2**31 - 1) / 1000.0)
 #: the most timing runs a cell may be asked for (the time budget ends them sooner anyway)
 MAX_REPEATS = 10_000
+#: the most timing rounds a run may be asked for (each is a process per cell)
+MAX_ROUNDS = 100
+#: the environment variables that size the BLAS and OpenMP pools of a library loaded (or a process started) after
+#: they are set; the pools already loaded are limited through threadpoolctl
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 #: the smallest memory limit a cell may be given: Python with NumPy and SciPy loaded needs about this much
 MIN_MEMORY_LIMIT = 2**30
 #: the share of the machine's memory the cells in flight may take together, by default
@@ -94,6 +111,11 @@ def default_memory_limit(jobs: int = 1) -> int | None:
     return None if total is None else max(MIN_MEMORY_LIMIT, int(MEMORY_SHARE * total / max(1, jobs)))
 
 
+def _is_int(value: Any) -> bool:
+    """An integer, not a bool."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """How cells are run. ``time_limit`` bounds each single solve (seconds); ``repeats`` is the largest
@@ -102,6 +124,11 @@ class RunOptions:
     ``memory_limit``: bytes of address space a cell's process may add to what it has when it starts
     (``RLIMIT_AS`` set to the two together; a cell past it fails with "memory limit"); ``None`` takes
     :func:`default_memory_limit`, ``0`` sets no limit. Only an isolated cell is limited.
+
+    ``rounds``: how many interleaved timing rounds the repeats and the budget are shared over (see the module
+    docstring; 1: every cell timed at once after its accuracy run). ``thread_limit``: the threads the BLAS and
+    OpenMP pools may use in a cell's solves (:func:`limited_threads`); ``None`` leaves them as they are (to time
+    threaded BLAS). Each row records it, and the most threads a pool had while it was timed (``blas_threads``).
 
     The limits must fit what the platform can wait for: the hard limit (:attr:`hard_limit`) at most
     :data:`MAX_WAIT` seconds."""
@@ -112,12 +139,19 @@ class RunOptions:
     max_steps: int = 1_000_000
     isolate: bool = True
     memory_limit: int | None = None
+    rounds: int = 1
+    thread_limit: int | None = 1
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.repeats, int) and not isinstance(self.repeats, bool)
-                and 1 <= self.repeats <= MAX_REPEATS):
+        if not (_is_int(self.repeats) and 1 <= self.repeats <= MAX_REPEATS):
             raise ValueError(f"repeats={self.repeats!r} is not allowed: it must be an integer with "
                              f"1 ≤ repeats ≤ {MAX_REPEATS}")
+        if not (_is_int(self.rounds) and 1 <= self.rounds <= MAX_ROUNDS):
+            raise ValueError(f"rounds={self.rounds!r} is not allowed: it must be an integer with "
+                             f"1 ≤ rounds ≤ {MAX_ROUNDS}")
+        if self.thread_limit is not None and not (_is_int(self.thread_limit) and self.thread_limit >= 1):
+            raise ValueError(f"thread_limit={self.thread_limit!r} is not allowed: it must be an integer ≥ 1, or None "
+                             "(the BLAS and OpenMP pools left as they are)")
         for name in ("time_budget", "time_limit"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
@@ -130,18 +164,18 @@ class RunOptions:
                 f"can wait for (2 × time_limit + time_budget + 30 s must be ≤ {MAX_WAIT:.0f} s); "
                 + (f"allowed: time_limit ≤ {most:.0f}" if most > 0 else f"allowed: time_budget < {MAX_WAIT - 30:.0f}")
             )
-        if not (isinstance(self.max_steps, int) and not isinstance(self.max_steps, bool) and self.max_steps >= 1):
+        if not (_is_int(self.max_steps) and self.max_steps >= 1):
             raise ValueError(f"max_steps={self.max_steps!r} must be an integer ≥ 1")
         if self.memory_limit is not None and not (
-            isinstance(self.memory_limit, int) and not isinstance(self.memory_limit, bool)
-            and (self.memory_limit == 0 or self.memory_limit >= MIN_MEMORY_LIMIT)
+            _is_int(self.memory_limit) and (self.memory_limit == 0 or self.memory_limit >= MIN_MEMORY_LIMIT)
         ):
             raise ValueError(f"memory_limit={self.memory_limit!r} must be 0 (no limit) or an integer number of "
                              f"bytes ≥ {MIN_MEMORY_LIMIT} ({MIN_MEMORY_LIMIT / 2**30:g} GiB)")
 
     @property
     def hard_limit(self) -> float:
-        """Seconds after which a cell's child process is killed: accuracy run, warm-up and timing."""
+        """Seconds after which a cell's child process is killed: accuracy run, warm-up and timing (a later timing
+        round: its warm-up and its timing)."""
         return 2.0 * self.time_limit + self.time_budget + 30.0
 
 
@@ -449,16 +483,84 @@ def _events_without_method(problem: Problem, solution: Solution, grid: np.ndarra
     return dataclasses.replace(solution, t_events=t_events, y_events=y_events), source
 
 
-def _timings(method: Method, problem: Problem, counter: CallCounter, request: Request, options: RunOptions,
-             first: float) -> dict[str, Any]:
+def round_share(options: RunOptions, planned: int, number: int) -> tuple[int, float]:
+    """``(repeats, seconds)`` for timing round ``number`` (1-based) of ``planned``: ``options.repeats`` shared as
+    evenly as the rounds allow (the first rounds take the remainder; at least one run each) and an equal share
+    of ``options.time_budget``."""
+    base, extra = divmod(options.repeats, planned)
+    return max(1, base + (1 if number <= extra else 0)), options.time_budget / planned
+
+
+@functools.cache
+def _pools():
+    """This process's ``threadpoolctl.ThreadpoolController``: the BLAS and OpenMP pools loaded, found once
+    (finding them reads every loaded library, tens of milliseconds) by the process that forks the cells
+    (:func:`run_cell_isolated`), so that each child inherits it. A pool loaded later is not in it: the
+    environment variables of :func:`limited_threads` size it as it loads."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+@contextlib.contextmanager
+def limited_threads(limit: int | None):
+    """The block with the BLAS and OpenMP pools of this process held at ``limit`` threads (threadpoolctl, on
+    the pools of :func:`_pools`) and :data:`THREAD_ENV` set to ``limit`` for the libraries loaded, and the
+    processes started, within it; all restored on leaving it. ``None``: nothing is changed."""
+    if limit is None:
+        yield
+        return
+    saved = {name: os.environ.get(name) for name in THREAD_ENV}
+    os.environ.update({name: str(limit) for name in THREAD_ENV})
+    try:
+        with _pools().limit(limits=limit):
+            yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def pool_threads() -> int | None:
+    """The most threads a BLAS or OpenMP pool of :func:`_pools` may use now; ``None`` when there is none, or
+    threadpoolctl cannot tell."""
+    try:
+        return max((int(pool["num_threads"]) for pool in _pools().info()), default=None)
+    except Exception:  # noqa: BLE001 - provenance is never a reason to lose a row
+        return None
+
+
+@dataclass(frozen=True)
+class TimingRound:
+    """What one timing round of a cell gave: the wall and CPU seconds of each timed solve in the order taken,
+    the most threads a BLAS/OpenMP pool had after them (:func:`pool_threads`) and the machine that took them;
+    or, with no samples, ``message``: why the round gave none (``interrupted``: it was killed from outside or
+    its executor lost it, and a resumed run runs it again)."""
+
+    walls: tuple[float, ...] = ()
+    cpus: tuple[float, ...] = ()
+    blas_threads: int | None = None
+    host: str = ""
+    message: str = ""
+    interrupted: bool = False
+
+
+def _timed_runs(method: Method, problem: Problem, counter: CallCounter, request: Request, options: RunOptions,
+                share: tuple[int, float], warm_up: bool) -> TimingRound:
+    """One round of timing runs: a warm-up when ``warm_up``, then timed solves until ``share`` (``(repeats,
+    seconds)``, :func:`round_share`) is used (at least one); the first that does not end ok ends the round
+    without samples."""
+    repeats, budget = share
     walls: list[float] = []
     cpus: list[float] = []
-    if first < options.time_budget / 2:
-        _guarded_solve(method, problem, counter, request, options.time_limit)  # warm-up
+    if warm_up:
+        _guarded_solve(method, problem, counter, request, options.time_limit)
     started = time.perf_counter()
     gc_was_enabled = gc.isenabled()
     try:
-        while len(walls) < options.repeats and (not walls or time.perf_counter() - started < options.time_budget):
+        while len(walls) < repeats and (not walls or time.perf_counter() - started < budget):
             gc.collect()
             gc.disable()
             c0, w0 = time.process_time(), time.perf_counter()
@@ -467,13 +569,20 @@ def _timings(method: Method, problem: Problem, counter: CallCounter, request: Re
             if gc_was_enabled:
                 gc.enable()
             if solution.status is not Status.OK:
-                return {"timing_message": _short(f"a timing run ended with {solution.status}: {solution.message}")}
+                return TimingRound(blas_threads=pool_threads(), host=socket.gethostname(),
+                                   message=_short(f"a timing run ended with {solution.status}: {solution.message}"))
             walls.append(w1 - w0)
             cpus.append(c1 - c0)
     finally:
         if gc_was_enabled:
             gc.enable()
-    q1, _, q3 = np.percentile(walls, [25, 50, 75])
+    return TimingRound(tuple(walls), tuple(cpus), pool_threads(), socket.gethostname())
+
+
+def timing_columns(walls: Sequence[float], cpus: Sequence[float]) -> dict[str, Any]:
+    """The timing columns of a row from every sample it holds: median, minimum and interquartile range of the
+    wall seconds, median CPU seconds, their count (``repeats``), and the samples themselves as JSON lists."""
+    q1, q3 = np.percentile(walls, [25, 75])
     return {
         "wall_median": statistics.median(walls),
         "wall_min": min(walls),
@@ -481,7 +590,47 @@ def _timings(method: Method, problem: Problem, counter: CallCounter, request: Re
         "cpu_median": statistics.median(cpus),
         "repeats": len(walls),
         "timer": "perf_counter",
+        "wall_samples": json.dumps([float(w) for w in walls]),
+        "cpu_samples": json.dumps([float(c) for c in cpus]),
     }
+
+
+def _first_round_columns(timing: TimingRound, options: RunOptions) -> dict[str, Any]:
+    """The columns round 1 gives a row: its samples as :func:`timing_columns`, ``rounds`` 1 of ``rounds_planned``
+    (``options.rounds``), ``blas_threads``; or the ``timing_message`` of a round that gave none."""
+    if timing.message:
+        return {"timing_message": timing.message, "blas_threads": timing.blas_threads}
+    return {**timing_columns(timing.walls, timing.cpus), "rounds": 1, "rounds_planned": options.rounds,
+            "blas_threads": timing.blas_threads}
+
+
+def rounds_left(row: dict[str, Any]) -> int:
+    """How many timing rounds ``row`` has still to run: its ``rounds_planned`` less the ``rounds`` it holds, for
+    an ok row with samples and no ``timing_message``; 0 for any other (a row made before rounds included)."""
+    rounds, planned = row.get("rounds"), row.get("rounds_planned")
+    if row.get("status") != str(Status.OK) or row.get("timing_message") or not rounds or not planned:
+        return 0
+    return max(0, int(planned) - int(rounds))
+
+
+def add_round(row: dict[str, Any], timing: TimingRound, number: int) -> dict[str, Any]:
+    """``row`` (ok, holding rounds 1 to ``number`` - 1) with round ``number``'s samples added and its timing
+    columns computed over all of them, ``blas_threads`` the most of every round's. A round without samples, or
+    one timed on another machine than the row's (timings of two machines are never mixed), leaves the samples
+    as they are and says why in ``timing_message``, which ends the row's rounds. An interrupted round is
+    :func:`execute`'s to handle (the row is left as it is, for a resumed run to go on)."""
+    where = f"timing round {number} of {row['rounds_planned']}"
+    kept = f"the samples of round{'s 1 to' if number > 2 else ''} {number - 1} are kept"
+    if timing.message:
+        return {**row, "timing_message": _short(f"{where}: {timing.message}; {kept}")}
+    if timing.host != row.get("host"):
+        return {**row, "timing_message": _short(f"{where} ran on {timing.host!r}, the earlier rounds on "
+                                                f"{row.get('host')!r}: its samples are left out (the timings of "
+                                                f"two machines are not mixed); {kept}")}
+    walls = json.loads(row["wall_samples"]) + list(timing.walls)
+    cpus = json.loads(row["cpu_samples"]) + list(timing.cpus)
+    threads = [t for t in (row.get("blas_threads"), timing.blas_threads) if t is not None]
+    return {**row, **timing_columns(walls, cpus), "rounds": number, "blas_threads": max(threads, default=None)}
 
 
 @dataclass(frozen=True)
@@ -509,11 +658,31 @@ def problem_key(problem: str, params: Iterable[tuple[str, Any]] | dict) -> str:
 
 
 def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailure | None = None) -> dict[str, Any]:
-    """Run one cell in this process and return its row (never raises for a method's or a problem's failure).
+    """Run one cell in this process and return its row (never raises for a method's or a problem's failure):
+    its accuracy run and its first timing round (:func:`round_share`), with the BLAS and OpenMP pools held at
+    ``options.thread_limit`` threads (:func:`limited_threads`).
 
     ``reference_failure``: the reference of the cell's problem could not be computed (by
     :func:`prepare_references`): the cell is solved and timed, its errors are not measured, and the row
     says why (``reference_status``, ``reference_message``)."""
+    with limited_threads(options.thread_limit):
+        return _run_cell(cell, options, reference_failure)
+
+
+def _cell_atol(problem: Problem, setting: Setting):
+    """The atol a cell's solves use: the setting's own, else the problem's suggestion at its rtol."""
+    return setting.atol if setting.atol is not None or setting.rtol is None else problem.suggested_atol(setting.rtol)
+
+
+def _timing_target(problem: Problem, options: RunOptions) -> tuple[Problem, CallCounter]:
+    """What the timing runs solve, and the counter their deadline is kept by: in a cell's own process the problem
+    itself (the counting wrapper's overhead would favour methods with few calls; the alarm stops a solve); in
+    this process, counted, so that the deadline stops a solve off the main thread, where there is no alarm."""
+    counter = CallCounter()
+    return (problem if options.isolate else instrument(problem, counter)), counter
+
+
+def _run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailure | None) -> dict[str, Any]:
     row = _row_base(cell)
     try:
         method = get_method(cell.method)
@@ -559,8 +728,9 @@ def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailur
                              else reference_identity_of(problem))
     if isinstance(reference, ReferenceFailure):
         row.update(reference_status=reference.status, reference_message=_short(reference.message))
-    atol = setting.atol if setting.atol is not None or setting.rtol is None else problem.suggested_atol(setting.rtol)
+    atol = _cell_atol(problem, setting)
     row["atol_used"] = json.dumps(np.asarray(atol).tolist()) if atol is not None else None
+    row["thread_limit"] = options.thread_limit
     counter = CallCounter()
     counted = instrument(problem, counter)
     grid = metrics.trajectory_grid(problem)
@@ -588,12 +758,49 @@ def run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailur
         row["metrics_message"] = _short(f"metrics not computed: {type(exc).__name__}: {exc}")
     if solution.status is Status.OK:
         timing_request = Request(rtol=setting.rtol, atol=atol, h=setting.h, max_steps=options.max_steps)
-        # timed on the problem itself: the counting wrapper's overhead would favour methods with few calls
-        timed, timed_counter = (problem, CallCounter()) if options.isolate else (counted, counter)
+        timed, timed_counter = _timing_target(problem, options)
+        # a solve that takes half the budget or more is its own warm-up: the accuracy run has just made it
+        warm_up = _needs_warm_up(row["wall_accuracy"], options)
         with warnings.catch_warnings():  # the accuracy run has recorded them already
             warnings.simplefilter("ignore")
-            row.update(_timings(method, timed, timed_counter, timing_request, options, row["wall_accuracy"]))
+            timing = _timed_runs(method, timed, timed_counter, timing_request, options,
+                                 round_share(options, options.rounds, 1), warm_up)
+        row.update(_first_round_columns(timing, options))
     return row
+
+
+def _needs_warm_up(seconds: float, options: RunOptions) -> bool:
+    """Whether a solve that took ``seconds`` is timed after a warm-up: one that takes half the time budget or
+    more is not (a warm-up would double its cost, and what it warms is small beside it)."""
+    return seconds < options.time_budget / 2
+
+
+def later_round_warm_up(row: dict[str, Any], options: RunOptions) -> bool:
+    """Whether a later timing round of ``row`` begins with a warm-up: in a fresh process, when its solve is short
+    (:func:`_needs_warm_up`, on its median so far) or its method has a set-up of its own (``setup_s``: a compiled
+    integrator, kept per process, which the first solve would otherwise pay)."""
+    return _needs_warm_up(row["wall_median"], options) or row.get("setup_s") is not None
+
+
+def run_round(cell: Cell, options: RunOptions, planned: int, number: int, warm_up: bool = True) -> TimingRound:
+    """Timing round ``number`` (2 to ``planned``) of a cell whose earlier rounds gave an ok row, in this process:
+    a warm-up when ``warm_up`` (:func:`later_round_warm_up`), then the round's share of the timing runs
+    (:func:`round_share`), with the pools held at ``options.thread_limit`` threads. Never raises for a method's
+    or a problem's failure: the round then has a message and no samples."""
+    with limited_threads(options.thread_limit):
+        try:
+            method = get_method(cell.method)
+            problem = get_problem(cell.problem, **dict(cell.params))
+            setting = cell.setting
+            request = Request(rtol=setting.rtol, atol=_cell_atol(problem, setting), h=setting.h,
+                              max_steps=options.max_steps)
+        except Exception as exc:  # noqa: BLE001 - a round that cannot start is a message in the row
+            return TimingRound(host=socket.gethostname(), message=_short(f"{type(exc).__name__}: {exc}"))
+        timed, counter = _timing_target(problem, options)
+        with warnings.catch_warnings():  # round 1's accuracy run has recorded them
+            warnings.simplefilter("ignore")
+            return _timed_runs(method, timed, counter, request, options, round_share(options, planned, number),
+                               warm_up)
 
 
 def _accuracy(problem: Problem, reference: Reference | None, method: Method, solution: Solution, grid: np.ndarray,
@@ -792,31 +999,55 @@ def _in_child(target: Callable, args: tuple, hard_limit: float) -> tuple[str, An
             _LIVE.discard(process)
 
 
-def _death_row(cell: Cell, exitcode: int | None, options: RunOptions) -> dict[str, Any]:
-    """The row of a cell whose process ended without giving a row: killed from outside (interrupted, run
-    again on resume), crashed on a signal, or exited."""
+def _death(exitcode: int | None, options: RunOptions) -> tuple[Status, str]:
+    """Why a cell's process ended without giving its result: killed from outside (*interrupted*, run again on
+    resume), crashed on a signal, or exited."""
     if exitcode is not None and exitcode < 0:
         name = _signal_name(-exitcode)
         if -exitcode in EXTERNAL_SIGNALS:
-            return _fallback_row(cell, Status.INTERRUPTED,
-                                 f"interrupted: the cell's process was killed by {name} from outside the harness "
-                                 "(a kill, the OOM killer, an interrupt); a resumed run runs it again")
+            return Status.INTERRUPTED, (f"interrupted: the cell's process was killed by {name} from outside the "
+                                        "harness (a kill, the OOM killer, an interrupt); a resumed run runs it again")
         note = ""
         if options.memory_limit and -exitcode in (signal.SIGABRT, signal.SIGSEGV, signal.SIGBUS):
             note = f" (with a memory limit of {_memory_text(options.memory_limit)}, a failed allocation can do this)"
-        return _fallback_row(cell, Status.FAILED, f"the cell's process crashed with {name}{note}")
-    return _fallback_row(cell, Status.FAILED, f"the cell's process died (exit code {exitcode}) without giving a result")
+        return Status.FAILED, f"the cell's process crashed with {name}{note}"
+    return Status.FAILED, f"the cell's process died (exit code {exitcode}) without giving a result"
 
 
 def run_cell_isolated(cell: Cell, options: RunOptions,
                       reference_failure: ReferenceFailure | None = None) -> dict[str, Any]:
     """Run one cell in a forked child process; a crash, a kill or a hang past the hard limit becomes a row."""
+    _pools()  # found here, once, for the children to inherit
     kind, payload = _in_child(_child, (cell, options, reference_failure), options.hard_limit)
     if kind == "result":
         return json.loads(payload)
     if kind == "timeout":
         return _fallback_row(cell, Status.TIMEOUT, f"killed after {options.hard_limit:g} s (hard limit)")
-    return _death_row(cell, payload, options)
+    return _fallback_row(cell, *_death(payload, options))
+
+
+def _round_child(conn, cell: Cell, options: RunOptions, planned: int, number: int, warm_up: bool) -> None:
+    _enter_child(options)
+    try:
+        timing = run_round(cell, options, planned, number, warm_up)
+    except BaseException as exc:  # noqa: BLE001 - SystemExit, KeyboardInterrupt … raised by a plugin
+        timing = TimingRound(host=socket.gethostname(), message=_short(f"{type(exc).__name__} raised: {exc}"))
+    conn.send(timing)
+    conn.close()
+
+
+def run_round_isolated(cell: Cell, options: RunOptions, planned: int, number: int,
+                       warm_up: bool = True) -> TimingRound:
+    """:func:`run_round` in a forked child process; a crash or a hang past the hard limit is a round with a
+    message, a kill from outside an interrupted round."""
+    _pools()  # found here, once, for the children to inherit
+    kind, payload = _in_child(_round_child, (cell, options, planned, number, warm_up), options.hard_limit)
+    if kind == "result":
+        return payload
+    if kind == "timeout":
+        return TimingRound(message=f"killed after {options.hard_limit:g} s (hard limit)")
+    status, message = _death(payload, options)
+    return TimingRound(message=message, interrupted=status is Status.INTERRUPTED)
 
 
 def _kill_live_children() -> None:
@@ -884,15 +1115,25 @@ def execute(
     progress: bool = True,
     claim: Callable[[Cell], bool] | None = None,
     reference_failures: dict[str, ReferenceFailure] | None = None,
+    partial: Mapping[str, dict[str, Any]] | None = None,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> None:
-    """Run ``cells`` and hand each finished row to ``on_row`` as soon as it is done.
+    """Run ``cells`` round by round and hand a cell's row to ``on_row`` as soon as each of its rounds is done.
 
-    At most ``jobs`` cells are in flight at once; ``executor`` defaults to the one of :func:`use_executor`,
+    Round 1 of a cell is its run (:func:`run_cell`); rounds 2 to ``options.rounds`` time again each cell whose
+    row is ok (:func:`run_round`, :func:`add_round`), and every round goes through the cells in their order before
+    the next begins (a cell's next round waits for its last). ``on_row`` is called after every round with the
+    whole row so far (a store replaces the older one). ``partial``: the rows, by key, of cells whose first rounds
+    were done by an earlier run (:func:`rounds_left`): they take only the rounds they still have to run, their
+    own ``rounds_planned``. A later round that is interrupted leaves the row as it was (a resumed run goes on).
+
+    At most ``jobs`` cell rounds are in flight at once; ``executor`` defaults to the one of :func:`use_executor`,
     else :class:`SerialExecutor` for one job and a thread pool (each thread waiting on its cell's child
     process) for more. A cell the executor lost (:class:`CellLost`) gets an *interrupted* row. ``claim(cell)``,
-    when given, is asked just before a cell starts; a cell it refuses (another run holds it, or has
-    finished it) is skipped. ``reference_failures``: :func:`prepare_references`' failures, by
-    :func:`problem_key`.
+    when given, is asked just before each round of a cell starts; a cell it refuses (another run holds it, or has
+    finished it) is skipped from there on. ``reference_failures``: :func:`prepare_references`' failures, by
+    :func:`problem_key`. ``on_progress(done, total)`` is called as each cell round ends or is passed over,
+    ``total`` the cell rounds planned.
     """
     from tqdm import tqdm
 
@@ -902,39 +1143,85 @@ def execute(
     _begin_run()
     options = with_memory_limit(options, jobs)
     failures = reference_failures or {}
+    rows: dict[str, dict[str, Any]] = dict(partial or {})
     executor = executor if executor is not None else _EXECUTOR.get()
     own = executor is None
     executor = executor or (SerialExecutor() if jobs == 1 else ThreadPoolExecutor(max_workers=jobs))
-    work = run_cell_isolated if options.isolate else run_cell
-    bar = tqdm(total=len(cells), unit="cell", delay=1.0, disable=not progress or None, dynamic_ncols=True)
-    pending: dict[Future, Cell] = {}
-    queue = list(reversed(cells))
+    work, timing_work = (run_cell_isolated, run_round_isolated) if options.isolate else (run_cell, run_round)
+    span = {cell.key: (range(1, options.rounds + 1) if cell.key not in rows else
+                       range(rows[cell.key]["rounds"] + 1, rows[cell.key]["rounds_planned"] + 1)) for cell in cells}
+    last = max((numbers.stop - 1 for numbers in span.values()), default=0)
+    queue = deque((cell, number) for number in range(1, last + 1) for cell in cells if number in span[cell.key])
+    total = len(queue)
+    bar = tqdm(total=total, unit="cell" if options.rounds == 1 and not rows else "round", delay=1.0,
+               disable=not progress or None, dynamic_ncols=True)
+    pending: dict[Future, tuple[Cell, int]] = {}
+    busy: set[str] = set()
+    ended = 0
+
+    def passed() -> None:
+        nonlocal ended
+        ended += 1
+        bar.update()
+        if on_progress is not None:
+            on_progress(ended, total)
+
     try:
         while queue or pending:
-            while queue and len(pending) < jobs:
-                cell = queue.pop()
-                if claim is not None and not claim(cell):
-                    bar.update()
+            while queue and len(pending) < jobs and queue[0][0].key not in busy:
+                cell, number = queue.popleft()
+                row = rows.get(cell.key)
+                due = row is None if number == 1 else row is not None and row.get("rounds") == number - 1 \
+                    and rounds_left(row) > 0
+                if not due or (claim is not None and not claim(cell)):
+                    passed()
                     continue
-                bar.set_postfix_str(f"{cell.problem} {cell.method} {cell.setting.label}", refresh=False)
-                failure = failures.get(problem_key(cell.problem, cell.params))
-                pending[executor.submit(work, cell, options, failure)] = cell
+                bar.set_postfix_str(f"{cell.problem} {cell.method} {cell.setting.label}"
+                                    + (f" round {number}" if number > 1 else ""), refresh=False)
+                if number == 1:
+                    failure = failures.get(problem_key(cell.problem, cell.params))
+                    future = executor.submit(work, cell, options, failure)
+                else:
+                    future = executor.submit(timing_work, cell, options, row["rounds_planned"], number,
+                                             later_round_warm_up(row, options))
+                pending[future] = (cell, number)
+                busy.add(cell.key)
             if not pending:
                 break
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                cell = pending.pop(future)
-                try:
-                    row = future.result()
-                except CellLost as exc:
-                    row = _fallback_row(cell, Status.INTERRUPTED, f"interrupted: {exc}; a resumed run runs it again")
-                except Exception as exc:  # noqa: BLE001 - an executor failure is still a row
-                    row = _fallback_row(cell, Status.FAILED, f"the executor failed: {type(exc).__name__}: {exc}")
-                on_row(row)
-                bar.update()
+                cell, number = pending.pop(future)
+                busy.discard(cell.key)
+                row = _first_round(cell, future) if number == 1 else _later_round(rows[cell.key], future, number)
+                if row is not None:
+                    rows[cell.key] = row
+                    on_row(row)
+                passed()
     finally:
         bar.close()
         end_dispatch(pending, executor, own)
+
+
+def _first_round(cell: Cell, future: Future) -> dict[str, Any]:
+    """The row of a cell's round 1 (its run), however the executor ended it."""
+    try:
+        return future.result()
+    except CellLost as exc:
+        return _fallback_row(cell, Status.INTERRUPTED, f"interrupted: {exc}; a resumed run runs it again")
+    except Exception as exc:  # noqa: BLE001 - an executor failure is still a row
+        return _fallback_row(cell, Status.FAILED, f"the executor failed: {type(exc).__name__}: {exc}")
+
+
+def _later_round(row: dict[str, Any], future: Future, number: int) -> dict[str, Any] | None:
+    """``row`` with the timing round ``number`` the executor ended added (:func:`add_round`); ``None`` when the
+    round was interrupted (the row stays as it was, with the rounds it holds)."""
+    try:
+        timing = future.result()
+    except CellLost:
+        return None
+    except Exception as exc:  # noqa: BLE001 - an executor failure is a message in the row
+        timing = TimingRound(message=f"the executor failed: {type(exc).__name__}: {exc}")
+    return None if timing.interrupted else add_round(row, timing, number)
 
 
 def end_dispatch(pending: Iterable[Future], executor: Executor, own: bool) -> None:
@@ -1036,17 +1323,19 @@ def run_matrix(
     on_progress: Callable[[int, int], None] | None = None,
 ):
     """Run every cell of ``matrix`` not yet finished in the store at ``db`` and return the DataFrame of
-    all the matrix's rows (old and new). Each row is committed as its cell ends; ``force`` reruns
+    all the matrix's rows (old and new). Each row is committed as each of its rounds ends; ``force`` reruns
     finished cells. A finished cell that is stale (its problem, method or reference changed since, see
     :mod:`gear_harness.fingerprint`) is rerun, and so is one whose status is retried (unavailable, interrupted).
+    A current ok row whose timing rounds were cut short (an interrupted run, :func:`rounds_left`) takes only
+    the rounds it has left, interleaved with the cells run now: its earlier samples are kept, never taken again.
 
-    What the run did is in the frame's ``attrs``: ``"ran"`` the keys of the cells run now, ``"skipped"``
-    those already finished (not rerun), ``"held"`` those another run held or finished meanwhile (a
-    refused claim). ``on_progress(done, total)``, when given, is called as each cell to run ends (or is
-    refused), ``total`` the number of cells to run.
+    What the run did is in the frame's ``attrs``: ``"ran"`` the keys of the cells run now (or timed again),
+    ``"skipped"`` those already finished (not rerun), ``"held"`` those another run held or finished meanwhile
+    (a refused claim). ``on_progress(done, total)``, when given, is called as each cell round to run ends (or
+    is refused), ``total`` the number of cell rounds planned (the number of cells with one round).
 
     Computed references missing from the cache are computed first, each in its own process
-    (:func:`prepare_references`). Each cell is claimed in the store just before it starts
+    (:func:`prepare_references`). Each cell is claimed in the store just before each of its rounds starts
     (:meth:`gear_harness.store.Store.claim`): a concurrent run on the same database skips the cells this one
     holds or has finished, and takes over those whose owner died."""
     from .provenance import provenance
@@ -1065,30 +1354,29 @@ def run_matrix(
             stored = done.get(cell.key)
             if force or stored is None or stored[1] in RETRY_STATUSES or _is_stale(stored[0], current[cell.key]):
                 todo.append(cell)
+        todo_keys = {c.key for c in todo}
+        kept_ok = [c.key for c in cells if c.key not in todo_keys and done[c.key][1] == str(Status.OK)]
+        partial = {key: row for key, row in store.rows(kept_ok).items() if rounds_left(row) > 0}
         since = store.last_run_id()
         run_id = store.start_run(provenance())
-        ran: list[str] = []
+        ran: dict[str, None] = {}
         held: list[str] = []
-
-        def advanced() -> None:
-            if on_progress is not None:
-                on_progress(len(ran) + len(held), len(todo))
 
         def put(row: dict[str, Any]) -> None:
             store.put(row, run_id)
-            ran.append(row.get("key"))
-            advanced()
+            ran[row.get("key")] = None
 
         def claim(cell: Cell) -> bool:
             if store.claim(cell.key, run_id, since):
                 return True
-            held.append(cell.key)
-            advanced()
+            if cell.key not in ran:  # a later round refused: the cell ran here all the same
+                held.append(cell.key)
             return False
 
         try:
-            execute(todo, options, put, jobs=jobs, executor=executor, progress=progress, claim=claim,
-                    reference_failures=failures)
+            execute([c for c in cells if c.key in todo_keys or c.key in partial], options, put, jobs=jobs,
+                    executor=executor, progress=progress, claim=claim, reference_failures=failures,
+                    partial=partial, on_progress=on_progress)
         except BaseException:
             try:  # a claim left behind is taken over later anyway: never mask the first error
                 store.release(run_id)
@@ -1097,10 +1385,10 @@ def run_matrix(
             raise
         store.release(run_id)
         frame = store.frame(keys=[c.key for c in cells])
-        todo_keys = {c.key for c in todo}
-        frame.attrs["ran"] = ran
+        frame.attrs["ran"] = list(ran)
         frame.attrs["held"] = held
-        frame.attrs["skipped"] = [c.key for c in cells if c.key not in todo_keys]
+        frame.attrs["skipped"] = [c.key for c in cells if c.key not in todo_keys and c.key not in ran
+                                  and c.key not in held]
         return frame
 
 

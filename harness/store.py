@@ -616,22 +616,30 @@ class Store:
         rows = self._fetchall("read its runs", "SELECT run_id, provenance FROM runs")
         return {rid: clean_value(json.loads(p)) for rid, p in rows}
 
-    def frame(self, keys: Iterable[str] | None = None) -> pd.DataFrame:
-        """The stored rows as a tidy DataFrame (one row per cell), with run provenance columns; text cleaned
-        (:func:`gear_harness.text.clean_value`), rows stored before cleaning included."""
-        rows = []
+    def _stored(self, keys: Iterable[str] | None) -> Iterator[tuple[str, int, str, dict[str, Any]]]:
+        """``(key, run_id, finished, row)`` of each stored row (of ``keys`` only, when given): the row as
+        :meth:`put` stored it, text cleaned (:func:`gear_harness.text.clean_value`), its fingerprints from the
+        columns, not the JSON (a migration sets them for old rows)."""
         wanted = None if keys is None else set(keys)
         query = (f"SELECT key, run_id, finished, problem_hash, method_hash, {self._reference_column()}, row "
                  "FROM results")
-        stored = self._fetchall("read its results", query)
-        for key, run_id, finished, problem_hash, method_hash, reference_hash, text in stored:
+        for key, run_id, finished, problem_hash, method_hash, reference_hash, text in self._fetchall(
+                "read its results", query):
             if wanted is not None and key not in wanted:
                 continue
             data = clean_value({k: _unclean(v) for k, v in json.loads(text).items()})
-            # the columns, not the JSON, hold the fingerprints: a migration sets them for old rows
-            data.update(run_id=run_id, finished=finished, problem_hash=problem_hash, method_hash=method_hash,
-                        reference_hash=reference_hash)
-            rows.append(data)
+            data.update(problem_hash=problem_hash, method_hash=method_hash, reference_hash=reference_hash)
+            yield key, run_id, finished, data
+
+    def rows(self, keys: Iterable[str]) -> dict[str, dict[str, Any]]:
+        """The stored rows of ``keys`` (those stored), by key, as the runner made them: what :meth:`put` stored,
+        to be extended and put again (a resumed run's later timing rounds)."""
+        return {key: data for key, _, _, data in self._stored(keys)}
+
+    def frame(self, keys: Iterable[str] | None = None) -> pd.DataFrame:
+        """The stored rows as a tidy DataFrame (one row per cell), with run provenance columns; text cleaned
+        (:func:`gear_harness.text.clean_value`), rows stored before cleaning included."""
+        rows = [{**data, "run_id": run_id, "finished": finished} for _, run_id, finished, data in self._stored(keys)]
         frame = pd.DataFrame(rows)
         if frame.empty:
             return frame

@@ -1,5 +1,6 @@
 """The command line: listings, exit codes, messages that name the bad input."""
 
+import json
 import subprocess
 import sys
 
@@ -38,6 +39,8 @@ def test_list_problems_shows_tags_and_citations():
         (["run", "--h", "-0.1", "-m", "rk4"], "h=-0.1"),
         (["run", "--h", "20", "-m", "rk4"], "longer than the span"),
         (["run", "--repeats", "0"], "repeats=0"),
+        (["run", "--rounds", "0"], "rounds=0 is not allowed: it must be an integer with 1 ≤ rounds ≤ 100"),
+        (["run", "--rounds", "2.5"], "rounds='2.5' is not an integer"),
         (["run", "-p", "pendulum:rate=fast"], "rate='fast' is not a float"),
         (["run", "-p", "pendulum:colour=red"], "allowed: g, length, rate, t_end"),
         (["report", "--name", "../escape"], "report name '../escape' is not allowed"),
@@ -56,6 +59,16 @@ def test_run_and_report_from_the_command_line(tmp_path, monkeypatch):
     assert main(["report", "--name", "cli-test", "--db", db]) == 0
     text = (tmp_path / "results" / "cli-test" / "report.md").read_text()
     assert "| rk4 " in text and "| scipy-rk45 " in text and "Provenance" in text
+
+
+def test_rounds_from_the_command_line_time_each_cell_in_that_many_rounds(db):
+    from gear_harness.store import Store
+
+    assert main(["run", "-p", "dahlquist", "-m", "rk4", "--h", "0.1", "--repeats", "4", "--time-budget", "0.05",
+                 "--rounds", "2", "--db", db]) == 0
+    with Store(db, readonly=True) as store:
+        row = store.frame().iloc[0]
+    assert row["rounds"] == row["rounds_planned"] == 2 and row["repeats"] == len(json.loads(row["wall_samples"]))
 
 
 def test_report_of_an_empty_store_is_an_error_not_a_crash(tmp_path, capsys):

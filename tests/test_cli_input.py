@@ -106,7 +106,7 @@ def test_memory_limit_message_says_what_is_allowed(capsys, recorded):
 #: what float() and int() take that is not an ASCII decimal literal
 NOT_ASCII_NUMBERS = ["1_0e-5", "١e-4", "１", "\u20031e-4", "1e-4\u00a0", "1e-4\n", "\u30001", "1e-4\u2028"]
 FLOAT_OPTIONS = ["--rtol", "--h", "--atol", "--time-limit", "--time-budget", "--memory-limit"]
-INT_OPTIONS = ["--repeats", "--jobs"]
+INT_OPTIONS = ["--repeats", "--rounds", "--jobs"]
 
 
 @pytest.mark.parametrize("option", FLOAT_OPTIONS + INT_OPTIONS)

@@ -6,7 +6,8 @@ import pytest
 
 import gear_harness
 from gear_harness.core import Capabilities, Method
-from gear_harness.report import check_name, escape, write_report
+from gear_harness.provenance import lock_state
+from gear_harness.report import check_name, escape, lock_text, write_report
 from gear_harness.testing import registered
 
 
@@ -32,6 +33,11 @@ def test_report_has_tables_figures_failures_and_provenance(tmp_path, db):
     path = write_report("t1", db=db, results_dir=tmp_path)
     text = path.read_text()
     assert "## pendulum" in text and "| scipy-dop853 " in text and "## Provenance" in text
+    assert "BLAS/OpenMP pools at 1 thread" in text  # the runner pins the pools in every timed solve
+    # the run's lock is named by the first digits of its sha256 (the lock this checkout holds)
+    lock = lock_state()
+    if lock is not None:
+        assert lock_text(lock).split()[0] in text
     assert "The paper's Table 1 beside our measurement" in text and "GEAR method" in text
     # the failure is listed, escaped: one table row, no raw pipe, newline or HTML
     line = next(l for l in text.splitlines() if l.startswith("| shouty ") and "RuntimeError" in l)
@@ -51,3 +57,12 @@ def test_report_names_cannot_leave_results(name):
 def test_escape_keeps_table_cells_on_one_line():
     assert escape("a|b\r\nc") == "a\\|b c"
     assert escape(None) == "" and escape(float("nan")) == ""
+
+
+def test_the_lock_is_named_by_its_hash_and_its_differing_pins():
+    digest = "ab" * 32
+    files = {"requirements/lock.txt": digest}
+    assert lock_text({"files": files, "differs": []}) == digest[:12]
+    assert lock_text({"files": files, "differs": ["numpy"]}) == f"{digest[:12]} (1 pin differ)"
+    assert lock_text({"files": files, "differs": ["a", "b"]}).endswith("(2 pins differ)")
+    assert lock_text(None) is None and lock_text({"files": {}}) is None

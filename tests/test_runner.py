@@ -4,6 +4,7 @@ import json
 import os
 import signal
 import sqlite3
+import statistics
 import subprocess
 import sys
 import textwrap
@@ -101,6 +102,9 @@ def test_timing_records_median_min_iqr_and_repeats(db):
     row = frame.iloc[0]
     assert row["repeats"] == 4 and row["timer"] == "perf_counter"
     assert 0 < row["wall_min"] <= row["wall_median"] and row["wall_iqr"] >= 0 and row["cpu_median"] > 0
+    walls = json.loads(row["wall_samples"])  # every sample, in the order taken: the statistics are theirs
+    assert len(walls) == 4 and row["wall_median"] == statistics.median(walls) and row["wall_min"] == min(walls)
+    assert row["rounds"] == row["rounds_planned"] == 1 and row["thread_limit"] == row["blas_threads"] == 1
 
 
 def test_harness_counts_nfev_and_compares_with_the_backend(db):
