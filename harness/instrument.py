@@ -8,8 +8,8 @@ their calls and check a deadline. Every method sees only the instrumented proble
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass
+from time import perf_counter
 
 from .core import Problem
 
@@ -42,29 +42,60 @@ class CallCounter:
 
 def instrument(problem: Problem, counter: CallCounter) -> Problem:
     """``problem`` with its functions wrapped to count calls in ``counter`` and to raise
-    :class:`CellTimeout` once ``counter.deadline`` (a ``time.perf_counter`` value) has passed."""
+    :class:`CellTimeout` once ``counter.deadline`` (a ``time.perf_counter`` value) has passed.
+
+    This is the one counting wrapper of the harness; no method wraps the problem's functions again. Its cost
+    per call is one Python frame, an attribute increment and a comparison: the clock is read at every
+    :data:`CLOCK_EVERY`-th call of ``rhs`` and ``accel`` (at every call of ``jac``, which is rare and costly),
+    and each wrapper has its function's arity (``*args`` costs a tuple per call)."""
     rhs, jac = problem.rhs, problem.jac
 
-    def guarded(fn, count: str, every: int):
-        """``fn`` counting its calls in ``counter.<count>``, checking the clock every ``every`` calls."""
+    def time_up() -> None:
+        counter.error = counter.error or CellTimeout("time limit reached")
+        raise counter.error
 
-        def call(*args):
-            n = getattr(counter, count) + 1
-            setattr(counter, count, n)
-            if n % every == 0 and time.perf_counter() > counter.deadline:
-                counter.error = counter.error or CellTimeout("time limit reached")
-                raise counter.error
+    def record(exc: BaseException) -> None:
+        counter.error = counter.error or exc
+
+    def counted_rhs(t, y):
+        counter.nfev += 1
+        if counter.nfev % CLOCK_EVERY == 0 and perf_counter() > counter.deadline:
+            time_up()
+        try:
+            return rhs(t, y)
+        except Exception as exc:
+            record(exc)
+            raise
+
+    def counted_jac(t, y):
+        counter.njev += 1
+        if perf_counter() > counter.deadline:
+            time_up()
+        try:
+            return jac(t, y)
+        except Exception as exc:
+            record(exc)
+            raise
+
+    changes = {"rhs": _looks_through(counted_rhs, rhs),
+               "jac": _looks_through(counted_jac, jac) if jac is not None else None}
+    if problem.second_order is not None:
+        accel = problem.second_order.accel
+
+        def counted_accel(t, x, v):
+            counter.nfev += 1
+            if counter.nfev % CLOCK_EVERY == 0 and perf_counter() > counter.deadline:
+                time_up()
             try:
-                return fn(*args)
+                return accel(t, x, v)
             except Exception as exc:
-                counter.error = counter.error or exc
+                record(exc)
                 raise
 
-        call.__wrapped__ = fn  # the definition hash looks through the wrapper
-        return call
-
-    changes = {"rhs": guarded(rhs, "nfev", CLOCK_EVERY), "jac": guarded(jac, "njev", 1) if jac is not None else None}
-    if problem.second_order is not None:
-        accel = guarded(problem.second_order.accel, "nfev", CLOCK_EVERY)
-        changes["second_order"] = dataclasses.replace(problem.second_order, accel=accel)
+        changes["second_order"] = dataclasses.replace(problem.second_order, accel=_looks_through(counted_accel, accel))
     return dataclasses.replace(problem, **changes)
+
+
+def _looks_through(wrapper, fn):
+    wrapper.__wrapped__ = fn  # the definition hash looks through the wrapper
+    return wrapper

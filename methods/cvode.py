@@ -67,6 +67,8 @@ function has the root is judged from |g| as for the other events.
 from __future__ import annotations
 
 import functools
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -112,6 +114,9 @@ KRYLOV_MAXL = 20
 #: SuperLU's column ordering for I − γJ: its minimum degree on the pattern of A + Aᵀ suits the structurally
 #: symmetric Jacobians of diffusion problems (on brusselator-2d N = 64 its factors are half COLAMD's)
 SPARSE_ORDERING = "MMD_AT_PLUS_A"
+#: the right-hand side callback tests the last slope for NaN and Inf at every this many calls (and after CVODE
+#: failed: see :func:`slope_callback`), not at every call
+FINITE_CHECK_EVERY = 64
 
 # The self-check (see the module docstring): y' = A y on [0, 1] with A and the tolerances exact in float32,
 # each perturbed by a relative 2^-30, below float32's resolution (2^-24) and far above double's (2^-53).
@@ -197,6 +202,56 @@ def _probe_solve(ode, jac_scale: float = 1.0, rtol: float = PROBE_RTOL, atol: fl
 def binding_check(ode) -> BindingCheck:
     """:func:`check_binding` of ``ode``, run once per process (and per binding)."""
     return check_binding(ode)
+
+
+# ---------------------------------------------------------------------------------------------
+# The right-hand side callback
+# ---------------------------------------------------------------------------------------------
+
+
+def slope_callback(rhs, raised: list[BaseException]) -> tuple[Callable[[float, np.ndarray, np.ndarray], int],
+                                                               Callable[[], bool]]:
+    """scikits.odes' right-hand side callback for ``rhs`` (``rhs_inplace(t, y, ydot)``, returning 0 when it
+    succeeded, -1 to stop CVODE), and ``check_last_slope()``, to call once when CVODE has failed.
+
+    Per call the callback only writes ``rhs(t, y)`` into ``ydot``; an exception of ``rhs`` is kept in
+    ``raised`` and stops the solve. A non-finite slope stops it too, as a :class:`NonFiniteSlope` in
+    ``raised`` (the run is *diverged*): CVODE copes with NaN and Inf only by failing the step (they fail its
+    convergence and error tests), so it shrinks the step to creep along the edge of where the slope is finite,
+    up to its step limit (y' = NaN for t > 0.5: all of max_steps = 500 steps, 3559 calls, "too much work").
+    The slopes are not all tested: a NumPy test costs about what a small problem's right-hand side does
+    (vdpolm: testing every slope made CVODE 2.4 times slower, testing at each retried step as well 1.27 times).
+    The slope of the previous call is tested at every :data:`FINITE_CHECK_EVERY`-th call, which stops a run
+    creeping along such an edge within some hundred calls, and, by ``check_last_slope``, after CVODE failed.
+    A non-finite slope that CVODE recovers from between two tests (it retried the step with a smaller h, or
+    with a fresh Jacobian, and the step passed) is let be: the step CVODE accepts is finite.
+    """
+    last_t, last_f, calls = -math.inf, None, 0
+
+    def check_last_slope() -> bool:
+        """``False`` (and a :class:`NonFiniteSlope` in ``raised``) when the last slope is not finite."""
+        if last_f is None or np.isfinite(last_f).all():
+            return True
+        raised.append(NonFiniteSlope(f"the right-hand side is not finite at t={last_t:.6g}"))
+        return False
+
+    def rhs_inplace(t, y, ydot):
+        nonlocal last_t, last_f, calls
+        if raised:
+            return -1  # CVODE may call again after a fatal error; do no more work
+        calls += 1
+        if calls % FINITE_CHECK_EVERY == 0 and not check_last_slope():
+            return -1
+        try:
+            last_f = rhs(t, y)
+            ydot[:] = last_f
+        except Exception as exc:  # noqa: BLE001 - reported with the solution
+            raised.append(exc)
+            return -1
+        last_t = t
+        return 0
+
+    return rhs_inplace, check_last_slope
 
 
 # ---------------------------------------------------------------------------------------------
@@ -359,24 +414,8 @@ class CVODE(Method):
         refusal = self.availability()  # cached: a binding that rounds to float32 is never used, even directly
         if refusal is not None:
             return Solution.failure(Status.UNAVAILABLE, refusal), {}
-        rhs = problem.rhs
         raised: list[BaseException] = []
-
-        def rhs_inplace(t, y, ydot):
-            # CVODE's convention: 0 ok, < 0 fatal. A non-finite slope is fatal too: CVODE's error norm
-            # does not reject NaN reliably, and a run would go on to its step limit.
-            if raised:
-                return -1  # CVODE may call again after a fatal error; do no more work
-            try:
-                ydot[:] = rhs(t, y)
-            except Exception as exc:  # noqa: BLE001 - reported with the solution
-                raised.append(exc)
-                return -1
-            if not np.all(np.isfinite(ydot)):
-                raised.append(NonFiniteSlope(f"the right-hand side is not finite at t={t:.6g}"))
-                return -1
-            return 0
-
+        rhs_inplace, check_last_slope = slope_callback(problem.rhs, raised)
         t_eval = None if request.t_eval is None else np.asarray(request.t_eval, dtype=float)
         tspan = np.array([problem.t0, problem.t_end]) if t_eval is None else _with_start(t_eval, problem.t0)
         options = self._options(problem, request, raised)
@@ -387,6 +426,8 @@ class CVODE(Method):
         counters = self._counters(info, self._preconditioned(problem))
         ts, ys = np.asarray(out.values.t, dtype=float), np.asarray(out.values.y, dtype=float)
         failed = out.flag < 0
+        if failed and not raised:
+            check_last_slope()  # did a non-finite slope make CVODE fail? (see slope_callback)
         t_final = float(out.errors.t) if failed and out.errors.t is not None else float(ts[-1])
         y_final = np.asarray(out.errors.y, dtype=float) if failed and out.errors.y is not None else ys[-1]
         if roots is not None and roots.stopped and not failed:  # returned at the root onroot stopped it at

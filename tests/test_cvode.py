@@ -9,7 +9,7 @@ from conftest import IN_CI, method_or_skip, usable_or_skip
 
 import gear_harness.methods.cvode as cvode
 import gear_harness.runner as runner_module
-from gear_harness.core import Event, Request, Setting
+from gear_harness.core import Event, Problem, Request, Setting, Status
 from gear_harness.instrument import CallCounter, instrument
 from gear_harness.metrics import err_final, trajectory_grid
 from gear_harness.problems.brusselator import brusselator_2d
@@ -285,3 +285,100 @@ def test_an_exception_in_the_jacobian_stops_the_preconditioned_solve_with_its_me
                                    rtol=1e-6, atol=1e-8)
     assert solution.status == "failed" and "deliberate failure in jac" in solution.message
     assert 1.0 < solution.t_final < problem.t_end
+
+
+# ---------------------------------------------------------------------------------------------
+# Non-finite slopes: a diverged row after bounded work, tested off the hot path
+# ---------------------------------------------------------------------------------------------
+
+
+def decay_until(t_bad: float, value: float) -> Problem:
+    """y' = −y, whose slope is ``value`` (NaN or Inf) for t > ``t_bad``."""
+    return Problem(name="bad-slope", rhs=lambda t, y: np.full(1, value) if t > t_bad else -y, y0=[1.0],
+                   t_span=(0.0, 2.0))
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf], ids=["nan", "inf"])
+def test_a_non_finite_slope_is_diverged_after_bounded_work(any_cvode, value):
+    """Without a test of the slopes CVODE creeps up to t = 0.5 until its step limit (10^6 here)."""
+    solution, counter, _ = solve_counted(any_cvode, decay_until(0.5, value), rtol=1e-6, atol=1e-8,
+                                         t_eval=np.linspace(0.0, 2.0, 21))
+    assert solution.status is Status.DIVERGED and "NonFiniteSlope" in solution.message
+    t_named = float(solution.message.rsplit("t=", 1)[1])
+    assert solution.t_final <= 0.5 < t_named < 1.0 and counter.nfev < 1000
+
+
+def test_a_slope_that_overflows_where_the_steps_no_longer_move_t_is_diverged(any_cvode):
+    """y' = y², y(0) = 1 blows up at t = 1: CVODE's steps shrink until t stalls, and the slope overflows."""
+    problem = Problem(name="blow-up", rhs=lambda t, y: y**2, y0=[1.0], t_span=(0.0, 2.0))
+    with np.errstate(over="ignore", invalid="ignore"):
+        solution, counter, _ = solve_counted(any_cvode, problem, rtol=1e-6, atol=1e-8)
+    assert solution.status is Status.DIVERGED and "NonFiniteSlope" in solution.message
+    assert 0.999 < solution.t_final < 1.0 and counter.nfev < 100_000
+
+
+@pytest.mark.parametrize("which", ["pendulum", "nan-slope"])
+def test_nfev_is_exactly_the_number_of_rhs_calls_also_when_the_slope_fails(any_cvode, which):
+    problem = get_problem("pendulum") if which == "pendulum" else decay_until(0.5, np.nan)
+    calls = []
+    rhs = problem.rhs
+    plain = dataclasses.replace(problem, rhs=lambda t, y: calls.append(t) or rhs(t, y))
+    solution, counter, _ = solve_counted(any_cvode, plain, rtol=1e-8, atol=1e-10)
+    assert solution.status is (Status.OK if which == "pendulum" else Status.DIVERGED)
+    assert counter.nfev == len(calls) > 20
+
+
+def test_the_slopes_are_tested_for_finiteness_a_few_times_per_solve_not_at_every_call(monkeypatch):
+    method = method_or_skip("cvode-bdf")
+    tests = []
+    isfinite = np.isfinite
+    monkeypatch.setattr(np, "isfinite", lambda x: tests.append(1) or isfinite(x))
+    solution, counter, _ = solve_counted(method, get_problem("pendulum"), rtol=1e-8, atol=1e-10)
+    assert solution.status is Status.OK and counter.nfev > 500
+    assert len(tests) < counter.nfev / 4  # one every FINITE_CHECK_EVERY calls, and one per retried step
+
+
+def test_the_callback_tests_the_slopes_every_finite_check_every_calls_and_then_does_no_more_work():
+    calls = []
+    raised = []
+
+    def rhs(t, y):
+        calls.append(t)
+        return np.full(1, np.nan) if t > 0.5 else -y
+
+    rhs_inplace, _ = cvode.slope_callback(rhs, raised)
+    every = cvode.FINITE_CHECK_EVERY
+    times = np.linspace(0.0, 1.0, every)
+    flags = [rhs_inplace(t, np.ones(1), np.zeros(1)) for t in times]
+    assert flags == [0] * (every - 1) + [-1] and len(calls) == every - 1  # the slope at times[-2] is tested
+    assert isinstance(raised[0], cvode.NonFiniteSlope) and f"t={times[-2]:.6g}" in str(raised[0])
+    assert rhs_inplace(0.1, np.ones(1), np.zeros(1)) == -1 and len(calls) == every - 1 and len(raised) == 1
+
+
+def test_the_callback_stops_a_run_whose_t_stalls_on_a_non_finite_slope_within_finite_check_every_calls():
+    raised = []
+    rhs_inplace, _ = cvode.slope_callback(lambda t, y: np.full(1, np.inf), raised)
+    flags = [rhs_inplace(1.0, np.ones(1), np.zeros(1)) for _ in range(cvode.FINITE_CHECK_EVERY)]
+    assert flags == [0] * (cvode.FINITE_CHECK_EVERY - 1) + [-1] and "t=1" in str(raised[0])
+
+
+def test_after_a_failure_the_last_slope_says_whether_it_was_non_finite():
+    raised = []
+    rhs_inplace, check_last_slope = cvode.slope_callback(lambda t, y: np.log(y), raised)
+    assert check_last_slope() is True  # no call yet
+    rhs_inplace(0.0, np.ones(1), np.zeros(1))
+    assert check_last_slope() is True and not raised
+    with np.errstate(divide="ignore"):
+        assert rhs_inplace(0.25, np.zeros(1), np.zeros(1)) == 0  # log 0 = -inf, not tested at this call
+    assert check_last_slope() is False and isinstance(raised[0], cvode.NonFiniteSlope) and "t=0.25" in str(raised[0])
+
+
+def test_an_exception_in_the_rhs_stops_the_solve_with_its_message(any_cvode):
+    def rhs(t, y):
+        if t > 1.0:
+            raise ValueError("deliberate failure in rhs")
+        return -y
+
+    problem = Problem(name="raises", rhs=rhs, y0=[1.0], t_span=(0.0, 2.0))
+    solution, _, _ = solve_counted(any_cvode, problem, rtol=1e-6, atol=1e-8)
+    assert solution.status is Status.FAILED and "ValueError: deliberate failure in rhs" in solution.message
