@@ -11,9 +11,9 @@ paper's four rows among them, every k of the k-step Gear formula); the gear pair
 models; two stiff problems of the IVP Test Set; and a large sparse problem. :func:`write` turns their
 stored rows into ``results/wang-wen-2006/report.md``: Table 1 beside ours, the work-precision diagrams
 and cost-to-accuracy tables, Figure 3, the step and order of Gear along two solutions, the large
-problem's time and memory, and the verdict table. Every verdict is computed here from the rows by the
-rules stated beside it (:func:`verdicts`); nothing in the report is written by hand, so another machine
-changes its times, not its reasoning.
+problem's time and memory, and the verdict table. Every verdict is computed from the rows by the rules of
+:mod:`gear_harness.verdicts`, stated beside it, and those that rest on times are recomputed on resampled
+timings; nothing in the report is written by hand, so another machine changes its times, not its reasoning.
 
 Symbols: θ the pendulum's angle (rad), θmax its peak, h a fixed step (s of the problem's time), rtol a
 relative tolerance, k the step number of eq. 18 (its order), q the current order of the variable-order
@@ -45,8 +45,35 @@ from .report import (
     summary_table,
 )
 from .reproduce import Stage, Study, stage_summary
-from .tables import observed_order, time_unit
+from .tables import INTERVAL, fmt, observed_order, ratio_spread, time_unit
 from .text import clean_text
+from .verdicts import (
+    EPS,
+    GEAR_K,
+    PEAK_TARGETS,
+    READINGS,
+    TABLE_STEP,
+    TIE_FACTOR,
+    at_step,
+    number,
+    ok_rows,
+    peak_floor,
+    pendulum_constants,
+    robust,
+    row_of,
+    tie_ranks,
+    verdict_adaptivity,
+    verdict_efficiency,
+    verdict_experiment,
+    verdict_large,
+    verdict_order,
+    verdict_poly7,
+    verdict_precision,
+    verdict_stiff,
+    verdict_table,
+    verdict_universal,
+    verdict_work_per_step,
+)
 
 # ---------------------------------------------------------------------------------------------
 # What the paper prints
@@ -54,24 +81,6 @@ from .text import clean_text
 
 #: the paper's exact peak angle of the pendulum (sec. 4.1), printed to 14 digits
 PAPER_EXACT_ANGLE = 0.09586819289916
-#: Table 1's rows: the paper's name and the registered method that stands for it
-TABLE_1_METHODS = {
-    "Instantaneous linear algorithm": "instantaneous-linear",
-    "Taylor method": "taylor",
-    "State space method": "state-space",
-    "GEAR method": "gear-k",
-}
-#: the step of Table 1 (s)
-TABLE_STEP = 0.001
-#: the k-step Gear formula (eq. 18) for k = 1 … 6, by k (``gear-k`` is Table 1's, k = 4)
-GEAR_K = {1: "gear-k1", 2: "gear-k2", 3: "gear-k3", 4: "gear-k", 5: "gear-k5", 6: "gear-k6"}
-#: the methods the paper names besides its Table 1 (sec. 1: "Euler method, fourth order Runge-Kutta method,
-#: ADAMS method, state-space method"): with Table 1's other rows, the "other methods" of its claims
-PAPER_OTHERS = ("euler", "rk4", "adams", "instantaneous-linear", "state-space", "taylor")
-#: the two Gear methods of the harness: the paper's fixed-step eq. 18 and the variable-step, variable-order code
-GEAR_METHODS = ("gear-k", "gear")
-#: peak-angle error targets of the cost-to-accuracy table (%)
-PEAK_TARGETS = (1e-4, 1e-7, 1e-10)
 #: "comparable accuracy" for an adaptive method's row in Table 1: the paper's GEAR row as printed (%)
 COMPARABLE_PCT = 1e-8
 
@@ -86,6 +95,10 @@ GEAR_PAIR_SETTLE = 10
 #: (or the time limit) instead of running for minutes; either is a row with its status
 STIFF_MAX_STEPS = 20_000
 STIFF_TIME_LIMIT = 10.0
+#: the large stage's methods of other families than BDF ("suits large systems especially" is a comparison with
+#: them): each solves n = 2048 within the stage's 30 s per solve here, or is a row with its status (LSODA, which
+#: factors a dense 2048 × 2048 Jacobian, times out)
+LARGE_OTHER_FAMILIES = ("scipy-radau", "scipy-lsoda", "scipy-rk45", "scipy-dop853")
 
 STAGES = (
     Stage("pendulum", ("pendulum",), rtols=(1e-4, 1e-6, 1e-8, 1e-10, 1e-12), steps=(0.02, 0.01, 0.005, 0.002, 0.001),
@@ -105,9 +118,11 @@ STAGES = (
           time_budget=0.5, time_limit=STIFF_TIME_LIMIT, max_steps=STIFF_MAX_STEPS,
           why="stiff: van der Pol's oscillator with ε = 1e-6 on [0, 2]"),
     Stage("large", ("brusselator-2d:N=32",), rtols=(1e-6,), steps=(),
-          methods=("gear", "scipy-bdf", "cvode-bdf", "cvode-bdf-spgmr", "cvode-bdf-spgmr-lu"), repeats=3,
-          time_budget=2.0, time_limit=30.0,
-          why="large (sec. 5: \"especially for large differential equations\"): the 2-D Brusselator, n = 2048, sparse"),
+          methods=("gear", "scipy-bdf", "cvode-bdf", "cvode-bdf-spgmr", "cvode-bdf-spgmr-lu", *LARGE_OTHER_FAMILIES),
+          repeats=3, time_budget=2.0, time_limit=30.0,
+          why="large (sec. 5: \"especially for large differential equations\"): the 2-D Brusselator, n = 2048, sparse; "
+              "the BDF codes and methods of other families that can take it: Radau IIA with the sparse Jacobian, "
+              "LSODA (dense Jacobians only), two explicit Runge-Kutta pairs"),
 )
 
 
@@ -121,34 +136,10 @@ def angle_error_pct(angle: float, exact: float = PAPER_EXACT_ANGLE) -> float:
     return abs(angle - exact) / exact * 100.0
 
 
-def _ok(frame: pd.DataFrame) -> pd.DataFrame:
-    return frame[frame["status"] == "ok"]
-
-
-def _at_step(frame: pd.DataFrame, h: float) -> pd.DataFrame:
-    return frame[(numeric(frame, "h") - h).abs() < 1e-12 * max(1.0, h)]
-
-
-def _row_of(frame: pd.DataFrame, method: str, h: float | None = None, rtol: float | None = None) -> pd.Series | None:
-    rows = frame[frame["method"] == method]
-    if h is not None:
-        rows = _at_step(rows, h)
-    if rtol is not None:
-        rows = rows[(numeric(rows, "rtol") - rtol).abs() < 1e-6 * rtol]
-    return None if rows.empty else rows.iloc[0]
-
-
-def _num(row: pd.Series | None, column: str) -> float:
-    if row is None:
-        return math.nan
-    value = pd.to_numeric(pd.Series([row.get(column)]), errors="coerce").iloc[0]
-    return float(value) if pd.notna(value) else math.nan
-
-
 def comparable_row(rows: pd.DataFrame, target: float = COMPARABLE_PCT) -> tuple[pd.Series | None, bool]:
     """The row of one adaptive method for Table 1: the loosest rtol whose peak-angle error is at most
     ``target`` %, and True; else its most accurate ok row, and False (``None`` when none is ok)."""
-    ok = _ok(rows).assign(_rtol=numeric(rows, "rtol"), _err=numeric(rows, "peak_angle_pct_err"))
+    ok = ok_rows(rows).assign(_rtol=numeric(rows, "rtol"), _err=numeric(rows, "peak_angle_pct_err"))
     ok = ok[np.isfinite(ok["_err"])]
     if ok.empty:
         return None, False
@@ -158,48 +149,117 @@ def comparable_row(rows: pd.DataFrame, target: float = COMPARABLE_PCT) -> tuple[
     return ok.sort_values("_err").iloc[0], False
 
 
+def precision_ranks(pendulum: pd.DataFrame) -> dict[str, str]:
+    """Each fixed-step method's rank on the peak-angle error at Table 1's step, by method: errors within
+    :data:`~gear_harness.verdicts.TIE_FACTOR` of each other, or below the measurement's floor
+    (:func:`~gear_harness.verdicts.peak_floor`, counted as the floor), share a rank, marked "=" ("1=")."""
+    rows = ok_rows(at_step(pendulum, TABLE_STEP))
+    rows = rows[np.isfinite(numeric(rows, "peak_angle_pct_err"))]
+    if rows.empty:
+        return {}
+    constants = pendulum_constants(pendulum)
+    effective = [max(number(row, "peak_angle_pct_err"), peak_floor(row, constants)) for _, row in rows.iterrows()]
+    ranks = tie_ranks(effective)
+    shared = {r for r in ranks if ranks.count(r) > 1}
+    return {m: f"{r}{'=' if r in shared else ''}" for m, r in zip(rows["method"], ranks)}
+
+
+def _paper_rows() -> list[tuple[str, str, str]]:
+    """Table 1's rows at both readings: (paper's row, reading, method), a row the readings share once."""
+    rows = []
+    for paper_name, *_ in PAPER_TABLE_1:
+        methods = {r.name: r.methods[paper_name] for r in READINGS}
+        if len(set(methods.values())) == 1:
+            rows.append((paper_name, "both", next(iter(methods.values()))))
+        else:
+            rows += [(paper_name, reading, method) for reading, method in methods.items()]
+    return rows
+
+
 def table_1(pendulum: pd.DataFrame, unit: tuple[str, float]) -> list[str]:
-    """The paper's four rows beside ours, then every other method (fixed-step at h = 0.001, adaptive at
-    the tolerance that reaches comparable accuracy); times as ratios to the Gear row too."""
+    """The paper's four rows at both readings beside ours (:data:`~gear_harness.verdicts.READINGS`), a precision
+    verdict at each reading and the floor of the peak-angle measurement, then every other method (fixed-step at
+    h = 0.001, adaptive at the tolerance that reaches comparable accuracy); times as ratios to the Gear row too,
+    each with its bootstrap interval."""
     name, seconds = unit
-    gear_row = _row_of(pendulum, "gear-k", h=TABLE_STEP)
-    gear_wall = _num(gear_row, "wall_median")
+    gear_row = row_of(pendulum, "gear-k", h=TABLE_STEP)
+    paper = {row[0]: row for row in PAPER_TABLE_1}
     paper_gear = PAPER_TABLE_1[-1][2]
-    lines = [f"| paper's row | our method | step | paper time [s] | paper time / GEAR | our time [{name}] | "
+    ranks = precision_ranks(pendulum)
+    lines = [f"| paper's row | reading | our method | step | paper time [s] | paper time / GEAR | our time [{name}] | "
              "our time / gear-k | paper θmax [rad] | our θmax [rad] | paper error [%] as printed | paper error "
-             "[%] from its θmax | our error [%] |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for paper_name, step, paper_s, paper_angle, paper_pct in PAPER_TABLE_1:
-        method = TABLE_1_METHODS[paper_name]
-        row = _row_of(pendulum, method, h=step)
-        wall = _num(row, "wall_median")
-        status = "" if row is None or row["status"] == "ok" else f" ({row['status']})"
+             "[%] from its θmax | our error [%] | precision rank |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for paper_name, reading, method in _paper_rows():
+        _, step, paper_s, paper_angle, paper_pct = paper[paper_name]
+        row = row_of(pendulum, method, h=step)
+        status = " (not run)" if row is None else "" if row["status"] == "ok" else f" ({row['status']})"
+        ratio = "1" if method == "gear-k" else ratio_spread(row, gear_row).text()
         lines.append(
-            f"| {paper_name} | `{method}`{status} | {step:g} | {paper_s:g} | {paper_s / paper_gear:.3g} | "
-            f"{_fmt(wall / seconds)} | {_fmt(wall / gear_wall)} | {paper_angle:.10f} | "
-            f"{_fmt(_num(row, 'peak_angle_value'), '.13f')} | {paper_pct:.2g} | {angle_error_pct(paper_angle):.3g} | "
-            f"{_fmt(_num(row, 'peak_angle_pct_err'), '.3g')} |")
-    lines += ["", f"Every other method of the registry: fixed-step ones at h = {TABLE_STEP:g}; adaptive ones at the "
+            f"| {paper_name} | {reading} | `{method}`{status} | {step:g} | {paper_s:g} | {paper_s / paper_gear:.3g} | "
+            f"{fmt(number(row, 'wall_median') / seconds)} | {ratio} | {paper_angle:.10f} | "
+            f"{fmt(number(row, 'peak_angle_value'), '.13f')} | {paper_pct:.2g} | {angle_error_pct(paper_angle):.3g} | "
+            f"{fmt(number(row, 'peak_angle_pct_err'), '.3g')} | {ranks.get(method, '–')} |")
+    lines += ["", "**More precise at each reading** (the rule is in \"Verdict on each claim\"): "
+              + "; ".join(f"{r.name} ({', '.join(r.rivals)}): **{verdict_precision(pendulum, r).verdict}**"
+                          for r in READINGS) + ".", "", *_floor_text(pendulum, ranks), "",
+              f"Time ratios carry their {INTERVAL:.0%} bootstrap interval [low–high] over resamples of the rows' "
+              "timing samples; a ratio without one rests on rows that hold one timing sample each (no spread "
+              "measured). The paper's times are single figures.", ""]
+    lines += [f"Every other method of the registry: fixed-step ones at h = {TABLE_STEP:g}; adaptive ones at the "
               f"loosest tolerance whose peak-angle error is at most {COMPARABLE_PCT:g} % (the paper's GEAR row as "
               "printed), or, when none reaches it, at their most accurate tolerance (marked \"not reached\").", "",
-              f"| method | kind | setting | status | time [{name}] | time / gear-k | nfev | θmax [rad] | error [%] |",
-              "|---|---|---|---|---|---|---|---|---|"]
-    shown = set(TABLE_1_METHODS.values())
+              f"| method | kind | setting | status | time [{name}] | time / gear-k | nfev | θmax [rad] | error [%] | "
+              "precision rank |", "|---|---|---|---|---|---|---|---|---|---|"]
+    shown = {m for r in READINGS for m in r.methods.values()}
     for method, rows in pendulum.groupby("method", sort=True):
         if method in shown:
             continue
         if numeric(rows, "h").notna().any():
-            row, kind = _row_of(rows, method, h=TABLE_STEP), "fixed step"
+            row, kind = row_of(rows, method, h=TABLE_STEP), "fixed step"
         else:
             row, reached = comparable_row(rows)
             kind = "adaptive" + ("" if reached else ", not reached")
         if row is None:
             continue
-        wall = _num(row, "wall_median")
         lines.append(f"| `{method}` | {kind} | {escape(row['setting'])} | {escape(row['status'])} | "
-                     f"{_fmt(wall / seconds)} | {_fmt(wall / gear_wall)} | {_fmt(_num(row, 'nfev'), '.0f')} | "
-                     f"{_fmt(_num(row, 'peak_angle_value'), '.13f')} | "
-                     f"{_fmt(_num(row, 'peak_angle_pct_err'), '.3g')} |")
+                     f"{fmt(number(row, 'wall_median') / seconds)} | {ratio_spread(row, gear_row).text()} | "
+                     f"{fmt(number(row, 'nfev'), '.0f')} | {fmt(number(row, 'peak_angle_value'), '.13f')} | "
+                     f"{fmt(number(row, 'peak_angle_pct_err'), '.3g')} | {ranks.get(method, '')} |")
     return lines
+
+
+def _floor_text(pendulum: pd.DataFrame, ranks: dict[str, str]) -> list[str]:
+    """What the peak-angle measurement resolves at Table 1's step, derived as
+    :func:`~gear_harness.verdicts.peak_floor` does, and the rows at its floor."""
+    gear = row_of(pendulum, "gear-k", h=TABLE_STEP)
+    if gear is None:
+        return []
+    c = pendulum_constants(pendulum)
+    peak_time = c["period"] / 4.0
+    s = peak_time / TABLE_STEP - math.floor(peak_time / TABLE_STEP)
+    fourth = c["w0"] ** 4 * math.sin(c["exact"]) * math.cos(c["exact"])
+    interpolation = fourth / 24.0 * (s * (1.0 - s) * TABLE_STEP**2) ** 2
+    round_off = math.sqrt(peak_time / TABLE_STEP) * EPS * c["exact"]
+    floor = peak_floor(gear, c)
+    rows = ok_rows(at_step(pendulum, TABLE_STEP))
+    near = sorted(((m, e) for m, e in zip(rows["method"], numeric(rows, "peak_angle_pct_err"))
+                   if e <= TIE_FACTOR * floor), key=lambda pair: pair[1])
+    text = ("**The floor of the peak-angle measurement.** θmax is read where θ' falls through 0 on the cubic "
+            "Hermite interpolant of a fixed-step method's steps, at the first peak t* = T/4 = "
+            f"{peak_time:.6f} s, s = {s:.3f} of the way into its step of h = {TABLE_STEP:g}. That interpolant is "
+            f"off by |θ''''(t*)| / 24 · (s (1 − s) h²)² = {interpolation:.2g} rad there (θ''''(t*) = ω0⁴ sin θmax "
+            f"cos θmax = {fourth:.4g} rad/s⁴); round-off over the N = {peak_time / TABLE_STEP:.0f} steps to the peak "
+            f"adds up to about √N · eps · θmax = {round_off:.2g} rad. The larger, {floor * c['exact'] / 100:.2g} rad "
+            f"= {floor:.2g} %, is the floor: an error below it is the measurement's, not the method's, so it counts "
+            f"as the floor, and errors within {TIE_FACTOR:g}× of each other share a rank.")
+    if near:
+        text += (f" Within {TIE_FACTOR:g}× of the floor: "
+                 + ", ".join(f"`{m}` {e:.2g} % (rank {ranks.get(m, '–')})" for m, e in near)
+                 + ". Their two-digit errors are set by where the peak falls in its step and how it is located, not "
+                 "by the method: located another way they change by up to 5×, and their order with them; they are "
+                 "ranked as tied.")
+    return [text]
 
 
 #: errors (relative) below which a fixed-step error is left out of the order fit: the Newton corrector of eq. 18
@@ -219,27 +279,15 @@ def gear_k_table(pendulum: pd.DataFrame, unit: tuple[str, float]) -> tuple[list[
         rows = pendulum[pendulum["method"] == method]
         if rows.empty:
             continue
-        row = _row_of(rows, method, h=TABLE_STEP)
+        row = row_of(rows, method, h=TABLE_STEP)
         traj = observed_order(rows[numeric(rows, "err_traj") >= ORDER_FLOOR], "err_traj")
         peak = observed_order(rows[numeric(rows, "peak_angle_pct_err") >= 100 * ORDER_FLOOR], "peak_angle_pct_err")
         orders[k] = traj.order
-        lines.append(f"| {k} | `{method}` | {_fmt(_num(row, 'peak_angle_pct_err'), '.3g')} | "
-                     f"{_fmt(_num(row, 'err_traj'), '.3g')} | {_fmt(_num(row, 'wall_median') / seconds)} | "
-                     f"{_fmt(traj.order, '.2f')} | {traj.h_from:g} … {traj.h_to:g} ({traj.points} points) | "
-                     f"{_fmt(peak.order, '.2f')} | {k} |")
+        lines.append(f"| {k} | `{method}` | {fmt(number(row, 'peak_angle_pct_err'), '.3g')} | "
+                     f"{fmt(number(row, 'err_traj'), '.3g')} | {fmt(number(row, 'wall_median') / seconds)} | "
+                     f"{fmt(traj.order, '.2f')} | {traj.h_from:g} … {traj.h_to:g} ({traj.points} points) | "
+                     f"{fmt(peak.order, '.2f')} | {k} |")
     return lines, orders
-
-
-def pendulum_constants(frame: pd.DataFrame) -> dict[str, float]:
-    """g, l, θ'(0), t_end of the rows' pendulum, its ω0, k = θ'(0) / (2 ω0), period 4 K(k²) / ω0 (s) and
-    exact peak angle 2 arcsin k (rad), from the rows' parameters."""
-    from scipy.special import ellipk
-
-    g, length, rate, t_end = (_param(frame, n) for n in ("g", "length", "rate", "t_end"))
-    w0 = math.sqrt(g / length)
-    k = rate / (2.0 * w0)
-    return {"g": g, "length": length, "rate": rate, "t_end": t_end, "w0": w0, "k": k,
-            "period": 4.0 * float(ellipk(k * k)) / w0, "exact": 2.0 * math.asin(k)}
 
 
 def _pendulum_text(pendulum: pd.DataFrame) -> list[str]:
@@ -267,322 +315,6 @@ def _paper_table_note() -> str:
             + ". The GEAR row's angle is the exact value cut to 10 decimals, so its printed error is below what "
               "its printed angle can show.")
     return text
-
-
-def _param(frame: pd.DataFrame, name: str) -> float:
-    """A numeric problem parameter of the first row of ``frame`` (NaN when absent)."""
-    try:
-        return float(json.loads(frame.iloc[0]["params"])[name])
-    except (KeyError, ValueError, TypeError, IndexError):
-        return math.nan
-
-
-def _fmt(value: float, spec: str = ".3g") -> str:
-    return format(value, spec) if isinstance(value, (int, float)) and math.isfinite(value) else "–"
-
-
-# ---------------------------------------------------------------------------------------------
-# Verdicts
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """One claim of the paper (``claim``, quoted short, and ``where`` in the paper), the ``evidence``
-    measured (which table or figure of the report, with the numbers) and the ``verdict`` (holds, does not
-    hold, partly, cannot be tested) with ``why`` (the rule that decided it)."""
-
-    claim: str
-    where: str
-    evidence: str
-    verdict: str
-    why: str
-
-
-HOLDS, FAILS, PARTLY, UNTESTABLE = "holds", "does not hold", "partly", "cannot be tested"
-#: a fixed-step or explicit method "cannot" solve a stiff problem when it never reaches two correct digits
-#: (err_final ≤ SOLVED_ERROR) or only at this many times Gear's rhs calls
-SOLVED_ERROR = 1e-2
-HOPELESS_FACTOR = 10.0
-#: the observed order of eq. 18 "is" k when within this of k
-ORDER_SLACK = 0.3
-#: poly7 is an adequate backlash model when its steady response lies within this fraction of the exact
-#: dead zone's peak-to-peak (and a poor one beyond four times it)
-POLY7_ADEQUATE = 0.05
-#: Gear "handles" the large problem when it solves it within this factor of the fastest method's time
-LARGE_FACTOR = 3.0
-#: two errors or costs within this factor of each other are a tie (measurement and round-off noise)
-TIE_FACTOR = 2.0
-#: statuses of rows that never ran (the method is not installed here, or does not take the problem)
-NOT_RUN = ("unavailable", "unsupported")
-
-
-def _best_solve(rows: pd.DataFrame) -> pd.Series | None:
-    """The cheapest (by nfev) ok row with err_final ≤ :data:`SOLVED_ERROR`, or None."""
-    ok = _ok(rows).assign(_e=numeric(rows, "err_final"), _n=numeric(rows, "nfev"))
-    ok = ok[ok["_e"] <= SOLVED_ERROR]
-    return None if ok.empty else ok.sort_values("_n").iloc[0]
-
-
-def verdict_precision(pendulum: pd.DataFrame) -> Verdict:
-    rows = _ok(_at_step(pendulum, TABLE_STEP)).assign(_e=lambda f: numeric(f, "peak_angle_pct_err"))
-    rivals = set(GEAR_K.values()) - {"gear-k"}  # eq. 18 with another k is Gear's method too, not a rival
-    rows = rows[np.isfinite(rows["_e"]) & ~rows["method"].isin(rivals)].sort_values("_e")
-    paper_rows = rows[rows["method"].isin(TABLE_1_METHODS.values())]
-    gear = _row_of(rows, "gear-k")
-    if gear is None or len(paper_rows) < 2:
-        return Verdict(*_PRECISION, "gear-k or the paper's other rows have no ok row at h = 0.001", UNTESTABLE,
-                       "no measurement")
-    better_all = [(m, e) for m, e in zip(rows["method"], rows["_e"]) if e * TIE_FACTOR < gear["_e"]]
-    better_paper = [(m, e) for m, e in better_all if m in TABLE_1_METHODS.values()]
-    better = ", ".join(f"`{m}` {e:.2g} %" for m, e in better_all)
-    evidence = (f"Table 1 reproduced, h = {TABLE_STEP:g}: gear-k's peak-angle error is {gear['_e']:.2g} %; "
-                f"more precise by more than {TIE_FACTOR:g}×: "
-                + (better if better else f"none of the {len(rows) - 1} other fixed-step methods"))
-    verdict = HOLDS if not better_all else PARTLY if not better_paper else FAILS
-    why = (f"holds if no other fixed-step method at the paper's step is more precise than gear-k by more than "
-           f"{TIE_FACTOR:g}× (closer is a tie), partly if only methods outside the paper's Table 1 are; the other k "
-           "of eq. 18 are Gear's method too and not counted; the paper does not define its other rows: ours are the "
-           "classic methods the names stand for (see \"The methods\")"
-           + (f"; the more precise paper rows and their nominal orders (gear-k: {_order_of('gear-k')}): "
-              + ", ".join(f"`{m}` {_order_of(m)}" for m, _ in better_paper) if better_paper else ""))
-    return Verdict(*_PRECISION, evidence, verdict, why)
-
-
-_PRECISION = ("Gear is more precise than the other methods at the same step", "Table 1, sec. 4.1; abstract; sec. 5")
-_EFFICIENCY = ("Gear is more efficient (less time)", "Table 1, sec. 4.1; abstract; sec. 5")
-
-
-def verdict_efficiency(pendulum: pd.DataFrame, costs: pd.DataFrame) -> Verdict:
-    at_step = _ok(_at_step(pendulum, TABLE_STEP))
-    paper_rows = at_step[at_step["method"].isin(TABLE_1_METHODS.values())].assign(
-        _t=lambda f: numeric(f, "wall_median")).sort_values("_t")
-    gear = _row_of(paper_rows, "gear-k")
-    if gear is None:
-        return Verdict(*_EFFICIENCY, "gear-k has no ok row at h = 0.001", UNTESTABLE, "no measurement")
-    fastest_paper = paper_rows.iloc[0]["method"] == "gear-k" and len(paper_rows) > 1
-    ratios = ", ".join(f"`{m}` {t / gear['_t']:.2g}×" for m, t in zip(paper_rows["method"], paper_rows["_t"])
-                       if m != "gear-k")
-    firsts = costs[costs["rank"] == 1]
-    gear_first = [f"{t:g} %" for t, m in zip(firsts["target"], firsts["method"]) if m in GEAR_METHODS]
-    winners = ", ".join(f"{t:g} %: `{m}`" for t, m in zip(firsts["target"], firsts["method"]))
-    evidence = (f"time at h = {TABLE_STEP:g} relative to gear-k: {ratios}; least time to reach a peak-angle error "
-                f"(cost-to-accuracy table, every method): {winners or 'no method reached a target'}")
-    every_target = bool(len(firsts)) and len(gear_first) == len(firsts)
-    verdict = HOLDS if fastest_paper and every_target else PARTLY if fastest_paper or every_target else FAILS
-    why = ("holds if gear-k is the fastest of the paper's rows at its step and a Gear method (gear-k or gear) "
-           "reaches every error target at the least time; partly if only one of the two; the question the table "
-           "is meant to answer is the second: the cost of a given precision, not of a given step")
-    return Verdict(*_EFFICIENCY, evidence, verdict, why)
-
-
-def verdict_stiff(stiff: dict[str, pd.DataFrame]) -> Verdict:
-    claim = ("Gear solves stiff equations the other methods cannot",
-             "sec. 1 (\"All these methods are not validated for stiff differential equations\"); abstract; sec. 5")
-    if not stiff:
-        return Verdict(*claim, "no stiff problem was run", UNTESTABLE, "no measurement")
-    parts, solved_all, beaten, tried = [], True, [], 0
-    for problem, frame in stiff.items():
-        gear = _best_solve(frame[frame["method"].isin(GEAR_METHODS)])
-        if gear is None:
-            solved_all = False
-            parts.append(f"{problem}: no Gear method solved it")
-            continue
-        gear_nfev = _num(gear, "nfev")
-        others = []
-        for method in PAPER_OTHERS:
-            rows = frame[(frame["method"] == method) & ~frame["status"].isin(NOT_RUN)]
-            if rows.empty:
-                continue
-            tried += 1
-            best = _best_solve(rows)
-            if best is None:
-                statuses = ", ".join(sorted(set(rows["status"])))
-                others.append(f"`{method}` never ({statuses})")
-            else:
-                factor = _num(best, "nfev") / gear_nfev
-                others.append(f"`{method}` at {factor:.2g}× the rhs calls")
-                if factor < HOPELESS_FACTOR:
-                    beaten.append(f"`{method}` on {problem}")
-        parts.append(f"{problem}: `{gear['method']}` solves it ({escape(gear['setting'])}, err_final "
-                     f"{_num(gear, 'err_final'):.2g}, {gear_nfev:.0f} rhs calls); the paper's others: "
-                     + "; ".join(others))
-    implicit = sorted({m for f in stiff.values() for m in f["method"].unique()
-                       if m not in GEAR_METHODS and m not in PAPER_OTHERS and _is_implicit(m)
-                       and _best_solve(f[f["method"] == m]) is not None})
-    evidence = "stiff problems section: " + " — ".join(parts)
-    if implicit:
-        evidence += f". Other implicit codes solve them too: {', '.join(f'`{m}`' for m in implicit)}"
-    if not solved_all:
-        verdict = FAILS
-    elif not tried:
-        return Verdict(*claim, evidence + "; none of the paper's other methods ran here", UNTESTABLE,
-                       "nothing to compare with")
-    elif beaten:
-        verdict = PARTLY
-        evidence += f". Solved at less than {HOPELESS_FACTOR:g}× Gear's cost: {', '.join(beaten)}"
-    else:
-        verdict = HOLDS
-    why = (f"a method solves a problem when some row reaches err_final ≤ {SOLVED_ERROR:g}; the claim holds if a "
-           f"Gear method solves both problems and each of the paper's other methods ({', '.join(PAPER_OTHERS)}) "
-           f"never does, or only at ≥ {HOPELESS_FACTOR:g}× the rhs calls (rows that never ran, unavailable or "
-           "unsupported, are not counted)"
-           + ("; the other implicit codes that solve them pass the same test: it is a property of implicit methods, "
-              "not of Gear's" if implicit else ""))
-    return Verdict(*claim, evidence, verdict, why)
-
-
-def verdict_order(orders: dict[int, float]) -> Verdict:
-    claim = ("the k-step formula's truncation error is O(h^{k+1})", "sec. 3, eq. 19")
-    if not orders:
-        return Verdict(*claim, "no gear-k rows", UNTESTABLE, "no measurement")
-    text = ", ".join(f"k={k}: {o:.2f}" for k, o in orders.items())
-    off = [k for k in GEAR_K if not (math.isfinite(orders.get(k, math.nan)) and abs(orders[k] - k) <= ORDER_SLACK)]
-    verdict = HOLDS if not off else PARTLY if len(off) < len(orders) else FAILS
-    evidence = f"every k section: observed global order on the pendulum (err_traj) {text}"
-    if off:
-        evidence += f"; off by more than {ORDER_SLACK:g} or not measured: k = {', '.join(map(str, off))}"
-    why = ("a local error O(h^{k+1}) gives a global error O(h^k): the claim holds when the observed global order "
-           f"is within {ORDER_SLACK:g} of k for every k = 1…6 (fit above the Newton floor, see \"Every k of eq. 18\")")
-    return Verdict(*claim, evidence, verdict, why)
-
-
-def verdict_poly7(distance: float | None, evidence: str) -> Verdict:
-    claim = ("the degree-7 polynomial is an adequate model of the backlash", "sec. 2, eq. 9; abstract")
-    if distance is None or not math.isfinite(distance):
-        return Verdict(*claim, evidence or "Figure 3 was not computed", UNTESTABLE, "no measurement")
-    verdict = HOLDS if distance <= POLY7_ADEQUATE else PARTLY if distance <= 4 * POLY7_ADEQUATE else FAILS
-    why = (f"holds when the poly7 steady response lies within {POLY7_ADEQUATE:.0%} of the exact dead zone's "
-           f"peak-to-peak DTE, partly up to {4 * POLY7_ADEQUATE:.0%}; the paper gives no coefficients: the fit is ours "
-           "(least squares on x = −3 … 3), so the verdict is on the polynomial the paper describes, not on its numbers")
-    return Verdict(*claim, evidence, verdict, why)
-
-
-def verdict_large(large: pd.DataFrame, memory: dict[str, dict]) -> Verdict:
-    claim = ("Gear suits large systems", "abstract (\"especially for large differential equations\"); sec. 5")
-    if large.empty:
-        return Verdict(*claim, "no large problem was run", UNTESTABLE, "no measurement")
-    ok = _ok(large).assign(_t=lambda f: numeric(f, "wall_median"))
-    gear = _row_of(ok, "gear")
-    if gear is None:
-        status = _row_of(large, "gear")
-        return Verdict(*claim, f"gear did not solve it ({status['status'] if status is not None else 'no row'})",
-                       FAILS, "Gear must solve the large problem")
-    if len(ok) < 2 or not math.isfinite(gear["_t"]):
-        return Verdict(*claim, "gear solved it but no other method did, or it was not timed", UNTESTABLE,
-                       "nothing to compare with")
-    fastest = ok.sort_values("_t").iloc[0]
-    factor = gear["_t"] / fastest["_t"]
-    mem = memory.get("gear", {})
-    evidence = (f"large problem section: gear solves n = {_n_of(large)} in {gear['_t']:.3g} s (err_final "
-                f"{_num(gear, 'err_final'):.2g}), {factor:.2g}× the fastest (`{fastest['method']}`, "
-                f"{fastest['_t']:.3g} s)"
-                + (f"; its solve adds {mem['added_mb']:.0f} MB to the process" if "added_mb" in mem else ""))
-    verdict = HOLDS if factor <= LARGE_FACTOR else PARTLY
-    why = (f"holds when gear solves it within {LARGE_FACTOR:g}× the fastest method's time (gear is given the "
-           "problem's sparse Jacobian and factors it with sparse LU, which the paper does not mention)")
-    return Verdict(*claim, evidence, verdict, why)
-
-
-def _order_of(method: str) -> str:
-    """The nominal order the registered ``method`` states, as text ("?" when not known here)."""
-    from .registry import get_method
-
-    try:
-        order = get_method(method).capabilities.order
-    except Exception:  # noqa: BLE001 - not loadable here
-        return "?"
-    return str(order) if order else "?"
-
-
-def _is_implicit(method: str) -> bool:
-    """Whether the registered ``method`` states the implicit trait (False when it is not loadable here)."""
-    from .registry import get_method
-
-    try:
-        return bool(get_method(method).capabilities.implicit)
-    except Exception:  # noqa: BLE001 - unregistered or unavailable: not counted as implicit
-        return False
-
-
-def _n_of(frame: pd.DataFrame) -> str:
-    try:
-        return str(int(json.loads(frame.iloc[0]["params"])["N"]) ** 2 * 2)
-    except (KeyError, ValueError, TypeError):
-        return "?"
-
-
-def verdict_adaptivity(summaries: Sequence) -> Verdict:
-    claim = ("Gear changes step size and order automatically", "sec. 1; sec. 5 (\"auto-adaptive algorithm\")")
-    if not summaries:
-        return Verdict(*claim, "no trace was computed", UNTESTABLE, "no measurement")
-    parts, good = [], True
-    for s in summaries:
-        h = np.asarray(s.h[:-1] if len(s.h) > 1 else s.h, dtype=float)  # the last step is cut to end at t_end
-        h_min, h_max = (float(h.min()), float(h.max())) if h.size else (math.nan, math.nan)
-        ratio = h_max / h_min if h_min > 0 else math.nan
-        parts.append(f"{s.problem} ({s.status}): h from {h_min:.2g} to {h_max:.2g} ({ratio:.2g}×), orders "
-                     f"{', '.join(map(str, s.orders))}, {s.order_changes} order changes in {s.nsteps} steps")
-        good &= s.status == "ok" and ratio >= 10 and len(s.orders) >= 2
-    verdict = HOLDS if good else PARTLY
-    why = ("holds when each traced solution of the variable-step, variable-order code (`gear`) ends ok and its h "
-           "varies by at least 10× (the last step, cut to end at t_end, left out) with more than one order used; "
-           "the paper's eq. 18 (`gear-k`) keeps its k and h fixed by construction")
-    return Verdict(*claim, "step and order figure: " + "; ".join(parts), verdict, why)
-
-
-def verdict_work_per_step(stiff: dict[str, pd.DataFrame]) -> Verdict:
-    claim = ("Gear takes fewer calculations per step for the implicit equations than most other methods",
-             "sec. 5")
-    per_step: dict[str, list[float]] = {}
-    for frame in stiff.values():
-        ok = _ok(frame)
-        implicit = ok[ok["method"].isin(IMPLICIT_COMPARED)]
-        for method, rows in implicit.groupby("method"):
-            ratio = numeric(rows, "nfev") / numeric(rows, "nsteps")
-            per_step.setdefault(method, []).extend(float(r) for r in ratio if math.isfinite(r))
-    medians = {m: float(np.median(v)) for m, v in per_step.items() if v}
-    if "gear" not in medians or len(medians) < 3:
-        return Verdict(*claim, "too few implicit methods solved the stiff problems", UNTESTABLE, "no measurement")
-    ranked = sorted(medians, key=medians.get)
-    position = ranked.index("gear") + 1
-    text = ", ".join(f"`{m}` {medians[m]:.3g}" for m in ranked)
-    verdict = HOLDS if position <= len(ranked) / 2 else FAILS
-    why = ("rhs calls per accepted step (Newton iterations and finite-difference Jacobians included), median over "
-           "the stiff problems' ok rows; holds when gear is in the cheaper half of the implicit methods")
-    return Verdict(*claim, f"stiff problems section: median rhs calls per step {text}", verdict, why)
-
-
-#: the implicit methods compared on work per step
-IMPLICIT_COMPARED = ("gear", "gear-k", "scipy-bdf", "scipy-radau", "scipy-lsoda", "cvode-bdf")
-
-
-def verdict_experiment() -> Verdict:
-    return Verdict("the computed response agrees with experimental measurements", "sec. 4.2 (ref. [5])",
-                   "none: the paper shows no measured curve and gives too few of the gear's parameters to compare "
-                   "with Blankenship & Kahraman (1996), whose data we do not have", UNTESTABLE,
-                   "no experimental data; Figure 3 rests on our assumptions for what the paper omits")
-
-
-def verdict_universal(frames: dict[str, pd.DataFrame]) -> Verdict:
-    solved, total = [], 0
-    for frame in frames.values():
-        for spec, rows in frame.groupby(["problem", "params"]):
-            total += 1
-            gear = rows[rows["method"] == "gear"]
-            if not gear.empty and (gear["status"] == "ok").all():
-                solved.append(spec[0])
-    return Verdict("Gear is valid for all kinds of differential equations", "abstract; sec. 5",
-                   f"`gear` solved {len(solved)} of the {total} problem settings of this study at every tolerance",
-                   UNTESTABLE, "a universal claim; the study's problems are a sample, which it passes or not as shown")
-
-
-def verdict_table(verdicts: Sequence[Verdict]) -> list[str]:
-    lines = ["| claim | where | evidence (this report) | verdict | rule |", "|---|---|---|---|---|"]
-    for v in verdicts:
-        cells = [escape(text.replace("`", ""), None) for text in (v.claim, v.where, v.evidence, v.why)]
-        lines.append(f"| {cells[0]} | {cells[1]} | {cells[2]} | **{v.verdict}** | {cells[3]} |")
-    return lines
 
 
 # ---------------------------------------------------------------------------------------------
@@ -679,7 +411,6 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
         parts += _setup_part(everything, unit)
 
         # --- work-precision on the pendulum
-        peak_costs = _cost_table(pendulum, "peak_angle_pct_err", PEAK_TARGETS)
         parts += ["## Which method reaches a given precision at the least cost?", "",
                   "Table 1 compares methods at one step; the question it is meant to answer is the cost of a given "
                   "precision. Every method on the pendulum: fixed-step ones over h, adaptive ones over rtol; cost "
@@ -731,12 +462,12 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
 
         # --- verdicts
         verdicts = [
-            verdict_precision(pendulum),
-            verdict_efficiency(pendulum, peak_costs),
+            *(verdict_precision(pendulum, reading) for reading in READINGS),
+            robust(verdict_efficiency, pendulum),
             verdict_stiff(stiff),
             verdict_order(orders),
             verdict_poly7(figure3.poly7_distance, figure3.poly7_evidence),
-            verdict_large(large, memory),
+            robust(lambda rows: verdict_large(rows, memory), large),
             verdict_adaptivity(trace.summaries),
             verdict_work_per_step(stiff),
             verdict_experiment(),
@@ -758,7 +489,7 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
         staged.write("report.md", lambda target: target.write_text(text, encoding="utf-8"))
         record = {"study": study.name, "harness_version": _version("gear-harness"),
                   "files": [*staged.names, "report.json"],
-                  "verdicts": [v.__dict__ for v in verdicts]}
+                  "verdicts": [v.record() for v in verdicts]}
         staged.write("report.json", lambda target: target.write_text(json.dumps(record, indent=2) + "\n"))
         staged.commit()
     return out_dir / "report.md"
@@ -781,15 +512,9 @@ def _setup_part(frame: pd.DataFrame, unit: tuple[str, float]) -> list[str]:
              "|---|---|---|---|---|---|---|"]
     for _, row in rows.iterrows():
         lines.append(f"| `{row['method']}` | {escape(row['problem'])} | {escape(row['setting'])} | "
-                     f"{escape(row['status'])} | {_fmt(_num(row, 'setup_s') / seconds)} | "
-                     f"{_fmt(_num(row, 'wall_median') / seconds)} | {_fmt(_num(row, 'nsteps'), '.0f')} |")
+                     f"{escape(row['status'])} | {fmt(number(row, 'setup_s') / seconds)} | "
+                     f"{fmt(number(row, 'wall_median') / seconds)} | {fmt(number(row, 'nsteps'), '.0f')} |")
     return lines + [""]
-
-
-def _cost_table(frame: pd.DataFrame, error: str, targets: Sequence[float]) -> pd.DataFrame:
-    from .tables import cost_to_accuracy
-
-    return cost_to_accuracy(frame, error, ["wall_median", "nfev"], targets)
 
 
 @dataclass(frozen=True)
@@ -934,8 +659,8 @@ def _memory(large: pd.DataFrame, spec: str) -> dict[str, dict]:
     from .memory import peak_memory
 
     readings = {}
-    for _, row in _ok(large).iterrows():
-        readings[row["method"]] = peak_memory(spec, row["method"], rtol=_num(row, "rtol"))
+    for _, row in ok_rows(large).iterrows():
+        readings[row["method"]] = peak_memory(spec, row["method"], rtol=number(row, "rtol"))
     return readings
 
 
@@ -957,11 +682,12 @@ def _large_part(large: pd.DataFrame, memory: dict[str, dict], spec: str) -> list
         m = memory.get(row["method"], {})
         lines.append(
             f"| `{row['method']}` | {escape(row['setting'])} | {escape(row['status'])} | "
-            f"{_fmt(_num(row, 'wall_median'))} | {_fmt(_num(row, 'nfev'), '.0f')} | {_fmt(_num(row, 'njev'), '.0f')} | "
-            f"{_fmt(_num(row, 'nlu'), '.0f')} | {_fmt(_num(row, 'nsteps'), '.0f')} | "
-            f"{_fmt(_num(row, 'err_final'), '.2e')} | "
-            f"{_fmt(_num(row, 'err_traj'), '.2e')} | {_fmt(m.get('baseline_mb', math.nan), '.0f')} | "
-            f"{_fmt(m.get('peak_mb', math.nan), '.0f')} | {_fmt(m.get('added_mb', math.nan), '.0f')} | "
+            f"{fmt(number(row, 'wall_median'))} | {fmt(number(row, 'nfev'), '.0f')} | "
+            f"{fmt(number(row, 'njev'), '.0f')} | {fmt(number(row, 'nlu'), '.0f')} | "
+            f"{fmt(number(row, 'nsteps'), '.0f')} | "
+            f"{fmt(number(row, 'err_final'), '.2e')} | "
+            f"{fmt(number(row, 'err_traj'), '.2e')} | {fmt(m.get('baseline_mb', math.nan), '.0f')} | "
+            f"{fmt(m.get('peak_mb', math.nan), '.0f')} | {fmt(m.get('added_mb', math.nan), '.0f')} | "
             f"{escape(m.get('status', ''))} |")
     errors = {k: v["error"] for k, v in memory.items() if "error" in v}
     if errors:

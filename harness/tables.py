@@ -15,10 +15,19 @@ Observed order (:func:`observed_order`): the least-squares slope of log10(error)
 ok rows of a fixed-step method with a finite positive error, from the largest step down; the fit stops at
 the first step whose error is not smaller than the error of the previous (larger) step: that point and
 every smaller step are on the round-off floor (or past it) and are left out.
+
+Spread of a time ratio (:func:`ratio_spread`): every timed wall second of a row (its ``wall_samples``, taken
+over interleaved rounds) is resampled with replacement :data:`BOOTSTRAP_DRAWS` times with a fixed seed
+(:func:`bootstrap_medians`); the ratio of the two rows' resampled medians gives a bootstrap distribution, and
+its central :data:`INTERVAL` share is the interval printed beside the ratio. The two rows are resampled
+independently (a round's samples of two cells are not paired one to one), which makes the interval wider, not
+narrower, than a paired one. A row without stored samples (made before they were recorded) counts as its
+wall_median alone: one sample cannot be resampled, and a ratio with such a row on both sides has no interval.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -89,9 +98,12 @@ def least_cost(points: pd.DataFrame, cost: str, target: float) -> Reach:
     """The least ``cost`` at which the curve ``points`` (rows ordered along the setting axis, error in
     ``_err``) reaches ``target``: interpolated log-log between two neighbours on both sides of the target, or
     a measured point at or below it; never extrapolated (see the module docstring)."""
-    err = points["_err"].to_numpy(float)
-    work = numeric(points, cost).to_numpy(float)
-    settings = [str(s) for s in points["setting"]]
+    return _reach(points["_err"].to_numpy(float), numeric(points, cost).to_numpy(float),
+                  [str(s) for s in points["setting"]], cost, target)
+
+
+def _reach(err: np.ndarray, work: np.ndarray, settings: list[str], cost: str, target: float) -> Reach:
+    """:func:`least_cost` on a curve's errors, costs and settings along its axis."""
     usable = np.isfinite(work) & (work >= 0)  # a count of 0 (no Jacobian at all) is a cost too
     if not usable.any():
         return Reach(math.nan, f"n/a (no {cost} recorded)")
@@ -122,12 +134,20 @@ def cost_to_accuracy(frame: pd.DataFrame, error: str, costs: Sequence[str],
     reached), ``method``, each cost, ``how`` (for the first cost) and ``unknown`` (the costs the method
     has no value of at all: "n/a", not "not reached"). Within a target, rows are ordered by
     the first cost, the methods that do not reach it last (by name)."""
+    points = _curve_points(frame, error)  # one pass over the rows, then each method's in their order
+    err = points["_err"].to_numpy(float)
+    work = {c: numeric(points, c).to_numpy(float) for c in costs}
+    settings = [str(s) for s in points["setting"]]
+    where: dict[str, list[int]] = {method: [] for method in sorted(set(frame["method"]))}
+    for i, method in enumerate(points["method"]):
+        where[method].append(i)
+    curves = {method: (err[at], {c: w[at] for c, w in work.items()}, [settings[i] for i in at])
+              for method, at in where.items()}
     rows = []
     for target in targets:
         block = []
-        for method, group in frame.groupby("method", sort=True):
-            points = _curve_points(group, error)
-            reaches = [least_cost(points, cost, target) for cost in costs]
+        for method, (err, work, settings) in curves.items():
+            reaches = [_reach(err, work[cost], settings, cost, target) for cost in costs]
             block.append({"target": target, "method": method, **{c: r.cost for c, r in zip(costs, reaches)},
                           "how": reaches[0].how, "unknown": [c for c, r in zip(costs, reaches)
                                                              if r.how.startswith("n/a")]})
@@ -195,6 +215,94 @@ def time_unit(frame: pd.DataFrame) -> tuple[str, float]:
     return TIME_UNITS[0] if median < 1e-3 else TIME_UNITS[1] if median < 1.0 else TIME_UNITS[2]
 
 
+def fmt(value: float, spec: str = ".3g") -> str:
+    """A number for a table cell in ``spec``; ``–`` when it is not a finite number."""
+    return format(value, spec) if isinstance(value, (int, float)) and math.isfinite(value) else "–"
+
+
 def has_repeats(frame: pd.DataFrame) -> bool:
     """Whether any row of ``frame`` was timed more than once (only then does an IQR say anything)."""
     return bool((numeric(frame, "repeats") > 1).any())
+
+
+#: resamples of a row's timing samples drawn for a bootstrap, and their seed (fixed: a report written twice from
+#: the same rows reads the same)
+BOOTSTRAP_DRAWS = 200
+BOOTSTRAP_SEED = 2006
+#: the central share of the bootstrap distribution of a time ratio that its printed interval covers
+INTERVAL = 0.95
+
+
+def timing_samples(row: pd.Series) -> np.ndarray:
+    """Every timed wall second of ``row``: its ``wall_samples`` (a JSON list) when it holds any, else its
+    ``wall_median`` alone (a row made before samples were stored: one sample); empty when it was not timed.
+    ``ValueError`` naming the row's method when ``wall_samples`` is not a JSON list of numbers."""
+    stored = row.get("wall_samples")
+    if isinstance(stored, str) and stored.strip():
+        try:
+            samples = np.asarray(json.loads(stored), dtype=float).reshape(-1)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"wall_samples={stored[:40]!r} of method {row.get('method')!r} is not a JSON list of "
+                             "seconds") from exc
+        samples = samples[np.isfinite(samples)]
+        if samples.size:
+            return samples
+    median = pd.to_numeric(pd.Series([row.get("wall_median")]), errors="coerce").iloc[0]
+    return np.array([float(median)]) if pd.notna(median) and math.isfinite(median) else np.array([])
+
+
+def bootstrap_medians(samples: np.ndarray, rng: np.random.Generator, draws: int = BOOTSTRAP_DRAWS) -> np.ndarray:
+    """The medians of ``draws`` resamples (with replacement, of the same size) of ``samples``: shape
+    ``(draws,)``; every entry the one sample when there is one, NaN when there is none."""
+    samples = np.asarray(samples, dtype=float)
+    if samples.size < 2:
+        return np.full(draws, samples[0] if samples.size else math.nan)
+    return np.median(rng.choice(samples, size=(draws, samples.size), replace=True), axis=1)
+
+
+@dataclass(frozen=True)
+class Spread:
+    """A time ratio ``value`` (of the rows' medians) with the bounds ``low`` … ``high`` of its bootstrap
+    interval (NaN when no side of it could be resampled: no spread measured)."""
+
+    value: float
+    low: float = math.nan
+    high: float = math.nan
+
+    @property
+    def measured(self) -> bool:
+        return math.isfinite(self.low) and math.isfinite(self.high)
+
+    def text(self, spec: str = ".3g") -> str:
+        """``1.12 [0.95–1.31]``; ``1.12`` alone when no spread was measured; ``–`` when there is no ratio."""
+        if not math.isfinite(self.value):
+            return "–"
+        return format(self.value, spec) + (f" [{self.low:{spec}}–{self.high:{spec}}]" if self.measured else "")
+
+
+def interval(values: np.ndarray, value: float) -> Spread:
+    """``value`` with the central :data:`INTERVAL` share of the bootstrap ``values`` (NaN bounds when they are
+    all alike, which a resample of single samples gives, or when fewer than two are finite)."""
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size < 2 or np.all(values == values[0]):
+        return Spread(value)
+    tail = 50.0 * (1.0 - INTERVAL)
+    low, high = np.percentile(values, [tail, 100.0 - tail])
+    return Spread(value, float(low), float(high))
+
+
+def ratio_spread(numerator: pd.Series | None, denominator: pd.Series | None, draws: int = BOOTSTRAP_DRAWS,
+                 seed: int = BOOTSTRAP_SEED) -> Spread:
+    """The ratio of two rows' wall_median with its bootstrap interval (see the module docstring); NaN when a row
+    is missing or was not timed."""
+    if numerator is None or denominator is None:
+        return Spread(math.nan)
+    top, bottom = timing_samples(numerator), timing_samples(denominator)
+    if not top.size or not bottom.size:
+        return Spread(math.nan)
+    value = float(np.median(top) / np.median(bottom))
+    if top.size < 2 and bottom.size < 2:
+        return Spread(value)
+    rng = np.random.default_rng(seed)
+    return interval(bootstrap_medians(top, rng, draws) / bootstrap_medians(bottom, rng, draws), value)

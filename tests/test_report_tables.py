@@ -297,3 +297,44 @@ def test_a_cell_whose_timing_runs_failed_says_so_in_its_status_and_why():
     part = "\n".join(_untimed_part(rows, "##"))
     assert "### Not timed" in part and "CVODE flag -3" in part and "rtol=0.0001" in part
     assert _untimed_part(rows.assign(timing_message=None), "##") == []
+
+
+# --- timing samples and the spread of a time ratio ----------------------------------------------
+
+
+def test_timing_samples_are_the_stored_list_or_the_median_alone():
+    from gear_harness.tables import timing_samples
+
+    assert list(timing_samples(pd.Series({"wall_samples": "[0.1, 0.3, 0.2]", "wall_median": 0.2}))) == [0.1, 0.3, 0.2]
+    assert list(timing_samples(pd.Series({"wall_samples": None, "wall_median": 0.2}))) == [0.2]  # a row made before
+    assert timing_samples(pd.Series({"wall_samples": None, "wall_median": np.nan})).size == 0  # not timed
+    with pytest.raises(ValueError, match="wall_samples=.*method 'rk4'"):
+        timing_samples(pd.Series({"wall_samples": "[0.1,", "method": "rk4"}))
+
+
+def test_a_ratio_carries_a_bootstrap_interval_only_when_its_rows_hold_samples():
+    from gear_harness.tables import ratio_spread
+
+    fast = pd.Series({"wall_samples": json.dumps([1.0, 1.1, 0.9, 1.05, 0.95]), "wall_median": 1.0})
+    slow = pd.Series({"wall_samples": json.dumps([2.0, 2.4, 1.6, 2.2, 1.8]), "wall_median": 2.0})
+    spread = ratio_spread(slow, fast)
+    assert spread.value == pytest.approx(2.0)
+    assert 1.6 / 1.1 <= spread.low < 2.0 < spread.high <= 2.4 / 0.9  # inside the extreme ratios of the samples
+    assert ratio_spread(slow, fast) == spread  # a fixed seed: the same every time
+    assert spread.text().startswith("2 [") and "–" in spread.text()
+    single = ratio_spread(pd.Series({"wall_median": 2.0}), pd.Series({"wall_median": 1.0}))
+    assert single.value == 2.0 and not single.measured and single.text() == "2"
+    assert ratio_spread(None, fast).text() == "–"
+
+
+def test_the_interval_widens_with_the_spread_of_the_samples():
+    from gear_harness.tables import ratio_spread
+
+    base = pd.Series({"wall_samples": json.dumps([1.0] * 5), "wall_median": 1.0})
+
+    def width(scatter):
+        walls = [2.0 * (1 + scatter * k) for k in (-2, -1, 0, 1, 2)]
+        spread = ratio_spread(pd.Series({"wall_samples": json.dumps(walls), "wall_median": 2.0}), base)
+        return spread.high - spread.low
+
+    assert 0 < width(0.02) < width(0.1)

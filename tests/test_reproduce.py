@@ -1,7 +1,7 @@
-"""The study machinery (harness/reproduce.py) and the paper's verdict rules (harness/paper.py).
+"""The study machinery (harness/reproduce.py) and the paper's report (harness/paper.py).
 
 The whole study takes minutes (`make reproduce`); here a small study of the same shape runs end to end on
-a short pendulum span, and each verdict rule is checked on rows made to hold, fail or half-hold it.
+a short pendulum span. The verdict rules themselves are tested in tests/test_verdicts.py.
 """
 
 from __future__ import annotations
@@ -9,11 +9,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 
 import pandas as pd
 import pytest
 
-from gear_harness import paper, reproduce
+from gear_harness import paper, reproduce, verdicts
 from gear_harness.cli import main
 from gear_harness.methods.fixed_step import Euler
 from gear_harness.testing import registered
@@ -49,7 +50,7 @@ def test_every_stage_runs_only_built_in_methods():
             assert "my-plugin-euler" not in names
             assert names == sorted(names) or stage.methods is not None
     pendulum = paper.WANG_WEN_2006.stage("pendulum").method_names()
-    assert {*paper.TABLE_1_METHODS.values(), *paper.GEAR_K.values(), "gear", "cvode-bdf"} <= set(pendulum)
+    assert {*verdicts.TABLE_1_METHODS.values(), *paper.GEAR_K.values(), "gear", "cvode-bdf"} <= set(pendulum)
     gear_pair = paper.WANG_WEN_2006.stage("gear-pair").method_names()
     assert "gear-k" in gear_pair and "gear-k2" not in gear_pair
 
@@ -64,14 +65,14 @@ def test_unknown_study_is_bad_input(capsys):
 # a small study, end to end
 # ---------------------------------------------------------------------------------------------
 
-SHORT = "pendulum:t_end=2.0"
+SHORT = "pendulum:t_end=1.0"
 
 
 def _small_study():
     stages = (
-        reproduce.Stage("pendulum", (SHORT,), rtols=(1e-5, 1e-8), steps=(0.01, 0.005),
+        reproduce.Stage("pendulum", (SHORT,), rtols=(1e-5, 1e-8), steps=(0.01, 0.001),
                         methods=("gear-k", "gear-k1", "gear-k2", "rk4", "instantaneous-linear", "state-space",
-                                 "taylor", "euler", "gear", "scipy-rk45"),
+                                 "taylor", "taylor-2", "state-space-etd2", "euler", "gear", "scipy-rk45"),
                         why="a short pendulum", repeats=1, time_budget=0.05),
         reproduce.Stage("rober", ("rober",), rtols=(1e-4,), steps=(1e9,), methods=("gear", "euler", "scipy-radau"),
                         why="stiff", repeats=1, time_budget=0.05, max_steps=2000, time_limit=5.0),
@@ -104,7 +105,7 @@ def small(tmp_path_factory):
 
 def test_the_report_has_table_1_every_k_and_the_verdicts(small):
     text = small["text"]
-    for paper_name in paper.TABLE_1_METHODS:
+    for paper_name in verdicts.TABLE_1_METHODS:
         assert f"| {paper_name} |" in text
     assert "### Every k of eq. 18" in text and "| 1 | `gear-k1` |" in text
     assert "## Verdict on each claim" in text
@@ -112,9 +113,26 @@ def test_the_report_has_table_1_every_k_and_the_verdicts(small):
     claims = [v["claim"] for v in small["record"]["verdicts"]]
     assert any("more precise" in c for c in claims) and any("stiff" in c for c in claims)
     for v in small["record"]["verdicts"]:
-        assert v["verdict"] in (paper.HOLDS, paper.FAILS, paper.PARTLY, paper.UNTESTABLE)
+        assert v["verdict"] in (verdicts.HOLDS, verdicts.FAILS, verdicts.PARTLY, verdicts.UNTESTABLE, verdicts.UNSTABLE)
+        assert v["robustness"]
     assert "wp-pendulum-peak.png" in small["record"]["files"]
     assert (small["tmp"] / "results" / "small-study" / "wp-pendulum-peak.png").stat().st_size > 1000
+
+
+def test_table_1_shows_both_readings_a_verdict_at_each_and_the_floor(small):
+    """Each reading of the paper's Taylor and State space rows is a row of its own; the ratios to gear-k carry
+    their bootstrap interval (the stages time each cell in interleaved rounds, so every row holds samples)."""
+    text = small["text"]
+    table = text[text.index("## Table 1, reproduced"):text.index("### Every k of eq. 18")]
+    for reading in verdicts.READINGS:
+        for paper_name, method in reading.methods.items():
+            assert any(line.startswith(f"| {paper_name} |") and f"`{method}`" in line for line in table.splitlines())
+        assert f"{reading.name} (" in table
+    assert "**More precise at each reading**" in table and "**The floor of the peak-angle measurement.**" in table
+    taylor = next(line for line in table.splitlines() if line.startswith("| Taylor method | order 4 |"))
+    ratio = taylor.split(" | ")[7]
+    assert re.fullmatch(r"[0-9.e+-]+ \[[0-9.e+-]+–[0-9.e+-]+\]", ratio), ratio
+    assert "precision rank" in table
 
 
 def test_failed_stiff_rows_are_shown_with_their_status(small):
@@ -145,7 +163,7 @@ def test_the_report_needs_the_rows(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# the verdict rules, on rows made for them
+# Table 1, on rows made for it
 # ---------------------------------------------------------------------------------------------
 
 
@@ -154,66 +172,6 @@ def _rows(*rows):
     frame = pd.DataFrame([{**base, **r} for r in rows])
     frame["setting"] = [f"h={h:g}" if math.isfinite(h) else f"rtol={r:g}" for h, r in zip(frame["h"], frame["rtol"])]
     return frame
-
-
-def _table(errors: dict[str, float], walls: dict[str, float] | None = None):
-    walls = walls or {}
-    return _rows(*({"method": m, "h": 0.001, "peak_angle_pct_err": e, "wall_median": walls.get(m, 1.0)}
-                   for m, e in errors.items()))
-
-
-def test_precision_holds_only_when_gear_k_beats_every_fixed_step_method():
-    four = {"gear-k": 1e-9, "taylor": 1e-7, "state-space": 1e-7, "instantaneous-linear": 1e-6}
-    assert paper.verdict_precision(_table({**four, "rk4": 1e-8})).verdict == paper.HOLDS
-    assert paper.verdict_precision(_table({**four, "rk4": 0.7e-9})).verdict == paper.HOLDS  # within 2×: a tie
-    assert paper.verdict_precision(_table({**four, "gear-k5": 1e-12})).verdict == paper.HOLDS  # Gear's own
-    assert paper.verdict_precision(_table({**four, "rk4": 1e-10})).verdict == paper.PARTLY
-    worse = {**four, "taylor": 1e-12}
-    verdict = paper.verdict_precision(_table(worse))
-    assert verdict.verdict == paper.FAILS and "`taylor`" in verdict.evidence
-
-
-def test_efficiency_needs_the_fastest_paper_row_and_the_cheapest_precision():
-    errors = {"gear-k": 1e-9, "taylor": 1e-7, "state-space": 1e-7, "instantaneous-linear": 1e-6}
-    fast = _table(errors, {"gear-k": 0.1, "taylor": 1.0, "state-space": 0.5, "instantaneous-linear": 2.0})
-    slow = _table(errors, {"gear-k": 3.0, "taylor": 1.0, "state-space": 0.5, "instantaneous-linear": 2.0})
-    gear_wins = pd.DataFrame({"target": [1e-4], "rank": [1], "method": ["gear"]})
-    rk4_wins = pd.DataFrame({"target": [1e-4], "rank": [1], "method": ["rk4"]})
-    assert paper.verdict_efficiency(fast, gear_wins).verdict == paper.HOLDS
-    assert paper.verdict_efficiency(fast, rk4_wins).verdict == paper.PARTLY
-    assert paper.verdict_efficiency(slow, rk4_wins).verdict == paper.FAILS
-
-
-def test_stiff_claim_fails_when_an_other_method_solves_it_cheaply():
-    def stiff(rk4_status, rk4_nfev):
-        return _rows({"method": "gear", "rtol": 1e-4, "err_final": 1e-5, "nfev": 1000, "problem": "rober"},
-                     {"method": "rk4", "h": 1e7, "err_final": 1e-3, "nfev": rk4_nfev, "status": rk4_status,
-                      "problem": "rober"})
-    assert paper.verdict_stiff({"rober": stiff("diverged", 10)}).verdict == paper.HOLDS
-    assert paper.verdict_stiff({"rober": stiff("ok", 1e6)}).verdict == paper.HOLDS  # hopelessly expensive
-    assert paper.verdict_stiff({"rober": stiff("ok", 2000)}).verdict == paper.PARTLY
-    no_gear = _rows({"method": "gear", "rtol": 1e-4, "err_final": 1.0, "nfev": 10, "problem": "rober"})
-    assert paper.verdict_stiff({"rober": no_gear}).verdict == paper.FAILS
-    # the others never ran (not installed, or the problem not taken): nothing was compared
-    assert paper.verdict_stiff({"rober": stiff("unavailable", 10)}).verdict == paper.UNTESTABLE
-    assert paper.verdict_stiff({}).verdict == paper.UNTESTABLE
-
-
-def test_order_holds_within_the_slack_of_every_k():
-    measured = {1: 1.02, 2: 2.1, 3: 2.95, 4: 3.85, 5: 5.1, 6: 5.8}
-    assert paper.verdict_order(measured).verdict == paper.HOLDS
-    half = paper.verdict_order({**measured, 2: 2.6})
-    assert half.verdict == paper.PARTLY and "k = 2" in half.evidence
-    missing = paper.verdict_order({k: o for k, o in measured.items() if k != 5})
-    assert missing.verdict == paper.PARTLY and "k = 5" in missing.evidence
-    assert paper.verdict_order({}).verdict == paper.UNTESTABLE
-
-
-def test_poly7_verdict_follows_the_distance():
-    assert paper.verdict_poly7(0.01, "x").verdict == paper.HOLDS
-    assert paper.verdict_poly7(0.1, "x").verdict == paper.PARTLY
-    assert paper.verdict_poly7(0.5, "x").verdict == paper.FAILS
-    assert paper.verdict_poly7(None, "").verdict == paper.UNTESTABLE
 
 
 def test_comparable_row_is_the_loosest_tolerance_that_reaches_the_target():
