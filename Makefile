@@ -54,7 +54,8 @@ lock:
 	$(call lock_header,requirements/scikits-odes-build.txt,the build environment of the patched scikits.odes \
 	(its build requirements; NumPy at the version of lock.txt))
 
-## reproduce Wang & Wen (2006) whole -> results/wang-wen-2006/report.md (Table 1, Figure 3, a verdict per claim)
+## reproduce Wang & Wen (2006) whole -> results/wang-wen-2006/report.md (Table 1, Figure 3, a verdict per claim;
+## 29 minutes on 2 cores from an empty store, every timing in three interleaved rounds; resumes)
 reproduce: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness reproduce wang-wen-2006
 
@@ -72,7 +73,7 @@ test: $(VENV)/.bootstrapped
 bench: $(VENV)/.bootstrapped
 	$(PY) benchmarks/gear_bench.py
 
-## regenerate every committed report under results/ (about an hour on 2 cores; resumes where it stopped)
+## regenerate every committed report under results/ (about an hour and a half on 2 cores; resumes where it stopped)
 reports: $(VENV)/.bootstrapped
 	bash scripts/reports.sh
 

@@ -2,7 +2,7 @@
 # Regenerates every committed report under results/ (`make reports`): the paper reproduced (`make reproduce`), the
 # stiff test set, the gear pair, the three benchmarks and the fault campaign. Cells are stored in results/harness.sqlite as
 # they finish, so an interrupted run resumes where it stopped (`make clean` empties the store first).
-# About an hour on 2 cores (the reproduction 8 min, the frequency response 25 min); commit from a clean work tree, so that the reports' provenance names the commit.
+# About an hour and a half on 2 cores (the reproduction 29 min, the frequency response 25 min); commit from a clean work tree, so that the reports' provenance names the commit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 GH=.venv/bin/gear-harness
