@@ -458,7 +458,14 @@ def verdict_efficiency(pendulum: pd.DataFrame) -> Verdict:
     gear = at_table.get("gear-k")
     if gear is None:
         return Verdict(*claim, f"gear-k has no ok row at h = {TABLE_STEP:g}", UNTESTABLE, "no measurement")
-    rivals = [m for m in dict.fromkeys(m for r in READINGS for m in r.rivals) if m in at_table]
+    rivals = list(dict.fromkeys(m for r in READINGS for m in r.rivals))
+    absent = [m for m in rivals if m not in at_table]
+    untimed = [m for m in ("gear-k", *rivals) if m in at_table and not number(at_table[m], "wall_median") > 0]
+    if absent or untimed:
+        return Verdict(*claim, f"at h = {TABLE_STEP:g}, "
+                       + "; ".join(part for part in (f"no ok row: {', '.join(absent)}" if absent else "",
+                                                    f"not timed: {', '.join(untimed)}" if untimed else "") if part),
+                       UNTESTABLE, "no measurement")
     contests = {m: contest(gear, at_table[m]) for m in rivals}
     ratios = [TimeRatio(f"{m} / gear-k at h = {TABLE_STEP:g}",
                         Spread(number(at_table[m], "wall_median") / number(gear, "wall_median"))) for m in rivals]
@@ -593,7 +600,7 @@ def verdict_order(orders: Mapping[int, float]) -> Verdict:
         return Verdict(*claim, "no gear-k rows", UNTESTABLE, "no measurement")
     text = ", ".join(f"k={k}: {o:.2f}" for k, o in orders.items())
     off = [k for k in GEAR_K if not (math.isfinite(orders.get(k, math.nan)) and abs(orders[k] - k) <= ORDER_SLACK)]
-    verdict = HOLDS if not off else PARTLY if len(off) < len(orders) else FAILS
+    verdict = HOLDS if not off else PARTLY if len(off) < len(GEAR_K) else FAILS
     evidence = f"every k section: observed global order on the pendulum (err_traj) {text}"
     if off:
         evidence += f"; off by more than {ORDER_SLACK:g} or not measured: k = {', '.join(map(str, off))}"
@@ -671,15 +678,15 @@ def verdict_adaptivity(summaries: Sequence) -> Verdict:
     claim = ("Gear changes step size and order automatically", "sec. 1; sec. 5 (\"auto-adaptive algorithm\")")
     if not summaries:
         return Verdict(*claim, "no trace was computed", UNTESTABLE, "no measurement")
-    parts, good = [], True
+    parts, passed = [], []
     for s in summaries:
         h = np.asarray(s.h[:-1] if len(s.h) > 1 else s.h, dtype=float)  # the last step is cut to end at t_end
         h_min, h_max = (float(h.min()), float(h.max())) if h.size else (math.nan, math.nan)
         ratio = h_max / h_min if h_min > 0 else math.nan
         parts.append(f"{s.problem} ({s.status}): h from {h_min:.2g} to {h_max:.2g} ({ratio:.2g}×), orders "
                      f"{', '.join(map(str, s.orders))}, {s.order_changes} order changes in {s.nsteps} steps")
-        good &= s.status == "ok" and ratio >= 10 and len(s.orders) >= 2
-    verdict = HOLDS if good else PARTLY
+        passed.append(s.status == "ok" and ratio >= 10 and len(s.orders) >= 2)
+    verdict = HOLDS if all(passed) else PARTLY if any(passed) else FAILS
     why = ("holds when each traced solution of the variable-step, variable-order code (`gear`) ends ok and its h "
            "varies by at least 10× (the last step, cut to end at t_end, left out) with more than one order used; "
            "the paper's eq. 18 (`gear-k`) keeps its k and h fixed by construction")

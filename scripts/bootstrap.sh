@@ -110,9 +110,13 @@ echo "bootstrap: installing gear-harness into $VENV (editable; its dependencies 
 # no build isolation: the locked setuptools builds it, rather than whichever one the registry serves today
 "$VENV/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e .
 # The heyoka method's library, the extra gear-harness[heyoka], from its wheel (heyoka's newest releases are sdists
-# that would need LLVM to build). Without it the method is listed as unavailable (its tests fail in CI).
+# that would need LLVM to build). Without it the method is listed as unavailable; in CI (CI=true), where its tests
+# must run, that is an error here rather than a puzzle in the test log.
 if install_locked "$HEYOKA_LOCK"; then
   echo "bootstrap: heyoka $(installed_version heyoka) installed from $HEYOKA_LOCK (the heyoka method)"
+elif [[ ${CI:-} == true ]]; then
+  echo "bootstrap: CI=true but heyoka could not be installed from $HEYOKA_LOCK: the heyoka tests must run in CI" >&2
+  exit 1
 else
   echo "bootstrap: heyoka could not be installed from $HEYOKA_LOCK, skipped (the heyoka method is listed as"
   echo "    unavailable); to try again: bash scripts/bootstrap.sh"

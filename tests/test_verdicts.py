@@ -61,7 +61,7 @@ def table(rival_wall: float, gear_nfev: float = 10000.0) -> pd.DataFrame:
     ``rival_wall`` s (reaching only 1e-4 %)."""
     gear = {"method": "gear-k", "h": 0.001, "peak_angle_pct_err": 1e-11, "wall_median": 1.0, "nfev": gear_nfev}
     others = ({"method": m, "h": 0.001, "peak_angle_pct_err": 1e-6, "wall_median": rival_wall, "nfev": 20000.0}
-              for m in ("instantaneous-linear", "taylor", "state-space"))
+              for m in ("instantaneous-linear", "taylor", "state-space", "taylor-2", "state-space-etd2"))
     return rows(gear, *others)
 
 
@@ -77,6 +77,18 @@ def test_efficiency_changes_when_the_lead_leaves_the_band():
     assert v.verdict_efficiency(table(2.5)).verdict == v.HOLDS
     # the same lead with gear-k needing more than twice the rhs calls of each rival: not more efficient
     assert v.verdict_efficiency(table(2.5, gear_nfev=50000.0)).verdict == v.FAILS
+
+
+def test_efficiency_cannot_be_tested_without_every_paper_row_timed():
+    """A missing rival or an untimed row is no win for gear-k and no loss either."""
+    without = table(2.5)
+    without = without[without["method"] != "taylor-2"]
+    verdict = v.verdict_efficiency(without)
+    assert verdict.verdict == v.UNTESTABLE and "no ok row: taylor-2" in verdict.evidence
+    untimed = table(2.5)
+    untimed.loc[untimed["method"] == "gear-k", "wall_median"] = math.nan
+    verdict = v.verdict_efficiency(untimed)
+    assert verdict.verdict == v.UNTESTABLE and "not timed: gear-k" in verdict.evidence
 
 
 def test_efficiency_is_partly_when_gear_wins_the_table_but_another_method_reaches_a_target_faster():
@@ -150,6 +162,9 @@ def test_order_holds_within_the_slack_of_every_k_and_poly7_follows_the_distance(
     missing = v.verdict_order({k: o for k, o in measured.items() if k != 5})
     assert missing.verdict == v.PARTLY and "k = 5" in missing.evidence
     assert v.verdict_order({}).verdict == v.UNTESTABLE
+    # one k measured and right, the others not measured: partly, not "does not hold"
+    assert v.verdict_order({4: 4.0}).verdict == v.PARTLY
+    assert v.verdict_order({k: 0.5 for k in measured}).verdict == v.FAILS
     assert [v.verdict_poly7(d, "x").verdict for d in (0.01, 0.1, 0.5, None)] == [v.HOLDS, v.PARTLY, v.FAILS,
                                                                                  v.UNTESTABLE]
 
@@ -314,3 +329,16 @@ def test_precision_is_judged_at_each_reading():
     without = {m: e for m, e in errors.items() if m != "taylor-2"}
     missing = v.verdict_precision(pendulum_at_table_step(without), v.READINGS[1])
     assert missing.verdict == v.UNTESTABLE and "taylor-2" in missing.evidence
+
+
+def test_adaptivity_follows_how_many_traces_adapt():
+    from types import SimpleNamespace
+
+    def trace(adapts: bool):
+        h = [1e-3, 1e-1, 1.0] if adapts else [0.1, 0.1, 0.1]
+        return SimpleNamespace(problem="p", status="ok", h=h, orders=(1, 2) if adapts else (1,), order_changes=1,
+                               nsteps=3)
+
+    assert v.verdict_adaptivity([trace(True), trace(True)]).verdict == v.HOLDS
+    assert v.verdict_adaptivity([trace(True), trace(False)]).verdict == v.PARTLY
+    assert v.verdict_adaptivity([trace(False), trace(False)]).verdict == v.FAILS
