@@ -2,8 +2,8 @@
 
 The gear pair of the paper's example, Ω from 0.4 to 1.2 in steps of 0.002, up and down, with the exact dead
 zone and with poly7: 4 sweeps of 401 points, 150 settling and 64 measured forcing periods a point, cvode-bdf
-at rtol 1e-6 (the defaults of :class:`gear_harness.sweep.SweepSpec`). The four sweeps run side by side through
-the harness's own path, :func:`gear_harness.sweep.run_sweeps` with ``jobs=2`` (what ``gear-harness sweep
+at rtol 1e-6 (the defaults of :class:`gear_harness.studies.sweep.SweepSpec`). The four sweeps run side by side through
+the harness's own path, :func:`gear_harness.studies.sweep.run_sweeps` with ``jobs=2`` (what ``gear-harness sweep
 --jobs 2`` does): two points in flight, each in a child process of its own, each sweep's points in order
 (continuation), into a fresh sweep database; the target is under 10 minutes on 2 cores.
 
@@ -27,7 +27,7 @@ JOBS = 2
 
 def main() -> int:
     from gear_harness.provenance import provenance
-    from gear_harness.sweep import SweepSpec, detect_jumps, run_sweeps
+    from gear_harness.studies.sweep import SweepSpec, detect_jumps, run_sweeps
 
     specs = []
     for model in MODELS:

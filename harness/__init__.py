@@ -155,8 +155,8 @@ def reproduce_study(study: str = "wang-wen-2006", *, db: str | None = None, jobs
                     results_dir: str | os.PathLike = "results"):
     """Run a study's stages (finished cells are kept unless ``force``) and write
     ``<results_dir>/<study>/report.md``, as ``gear-harness reproduce STUDY`` does; returns its path.
-    ``ValueError`` for an unknown study (naming the known ones). See :mod:`gear_harness.reproduce`."""
-    from . import reproduce
+    ``ValueError`` for an unknown study (naming the known ones). See :mod:`gear_harness.studies.reproduce`."""
+    from .studies import reproduce
 
     chosen = reproduce.get_study(study)
     reproduce.run_study(chosen, db=db, jobs=jobs, force=force)

@@ -514,8 +514,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    """``gear-harness sweep``: see :func:`gear_harness.dynamics.cmd_sweep` (bad input: exit 2, one line)."""
-    from . import dynamics
+    """``gear-harness sweep``: see :func:`gear_harness.studies.dynamics.cmd_sweep` (bad input: exit 2, one line)."""
+    from .studies import dynamics
 
     _check_names([], [args.method])  # an unknown name is bad input, with the closest names
     _check_jobs(args.jobs)
@@ -528,8 +528,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_dynamics(args: argparse.Namespace) -> int:
-    """``gear-harness dynamics``: see :func:`gear_harness.dynamics.cmd_dynamics`."""
-    from . import dynamics
+    """``gear-harness dynamics``: see :func:`gear_harness.studies.dynamics.cmd_dynamics`."""
+    from .studies import dynamics
 
     _check_jobs(args.jobs)
     _check_executor(args)
@@ -559,7 +559,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     """A study in one command (default: the paper's, wang-wen-2006): run its stages with the built-in methods
     (an installed plugin neither runs here nor enters the report), then write results/<study>/report.md.
     Finished cells are kept, so a second run only writes the report again (``--force`` reruns them)."""
-    from . import reproduce
+    from .studies import reproduce
 
     try:
         study = reproduce.get_study(args.study)

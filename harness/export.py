@@ -66,7 +66,7 @@ def export(frame: pd.DataFrame, path: str | os.PathLike, fmt: str = "csv") -> Pa
     it, then renamed over it, so that a reader never sees half a file. Returns the path."""
     if fmt not in FORMATS:
         raise ValueError(f"format={fmt!r} is not one of {', '.join(FORMATS)}")
-    from .report import write_atomic
+    from .atomic import write_atomic
 
     engine = parquet_engine() if fmt == "parquet" else None
     path = Path(path)

@@ -27,14 +27,15 @@ _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;\\]+)", re.MULTILINE)
 POOL_KEYS = ("user_api", "internal_api", "num_threads", "version", "library", "architecture")
 
 
-def _version(dist: str) -> str | None:
+def distribution_version(dist: str) -> str | None:
+    """The installed version of the distribution ``dist`` (``"numpy"``, ``"gear-harness"``); None when absent."""
     try:
         return version(dist)
     except PackageNotFoundError:
         return None
 
 
-def _git_commit(root: Path = Path(__file__).resolve().parent.parent) -> str | None:
+def git_commit(root: Path = Path(__file__).resolve().parent.parent) -> str | None:
     """The commit of the work tree at ``root``, with ``+dirty`` when tracked code (anything outside results/)
     differs from it."""
     try:
@@ -96,7 +97,7 @@ def scikits_odes_realtype() -> str | None:
 
 def scikits_odes_build() -> str | None:
     """scikits.odes' version with the precision it was built for, for instance ``2.7.0 (sunrealtype double)``."""
-    installed = _version("scikits.odes")
+    installed = distribution_version("scikits.odes")
     if installed is None:
         return None
     realtype = scikits_odes_realtype()
@@ -166,12 +167,12 @@ def provenance() -> dict[str, Any]:
     """A dict of versions and machine facts, recorded with every run: ``lock`` is :func:`lock_state`,
     ``threadpools`` :func:`thread_pools` in the process that records it (the one that starts the run)."""
     return {
-        "harness_version": _version("gear-harness"),
-        "git_commit": _git_commit(),
+        "harness_version": distribution_version("gear-harness"),
+        "git_commit": git_commit(),
         "python": platform.python_version(),
-        "numpy": _version("numpy"),
-        "scipy": _version("scipy"),
-        "pandas": _version("pandas"),
+        "numpy": distribution_version("numpy"),
+        "scipy": distribution_version("scipy"),
+        "pandas": distribution_version("pandas"),
         "scikits_odes": scikits_odes_build(),
         "sundials": sundials_version(),
         "cpu": _cpu(),

@@ -33,17 +33,16 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import re
-import secrets
 import shlex
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from .atomic import Staged, write_atomic
 from .export import select
 from .figures import closing, error_column, numeric, save_png, short_number, work_precision_plot
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
@@ -128,68 +127,6 @@ def _fmt(value: object, kind: str = "g") -> str:
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     return escape(value)
-
-
-class _Staged:
-    """Files written under temporary names in one folder, put in place together.
-
-    :meth:`write` writes one file to a new temporary name beside its own (``.<name>.<random>.tmp``,
-    created with the usual permissions); :meth:`commit` puts each onto its name with ``os.replace``, in
-    the order written. Leaving the ``with`` block removes every temporary file not yet put in place: a
-    failure before or during the commit leaves the folder's other files as they were, and no temporary
-    file."""
-
-    def __init__(self, folder: Path):
-        self.folder = Path(folder)
-        self._pending: list[tuple[Path, Path]] = []
-        #: the names of the files written so far, in order
-        self.names: list[str] = []
-
-    def __enter__(self) -> _Staged:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for temp, _ in self._pending:
-            temp.unlink(missing_ok=True)
-        self._pending = []
-
-    def write(self, name: str, write: Callable[[Path], object]) -> None:
-        """Call ``write(temporary_path)`` to make the file ``name`` (flushed to disk afterwards)."""
-        temp = self._new_temp(name)
-        self._pending.append((temp, self.folder / name))
-        self.names.append(name)
-        write(temp)
-        fd = os.open(temp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-    def commit(self) -> None:
-        """Put every file written in place, in the order written."""
-        while self._pending:
-            temp, final = self._pending[0]
-            os.replace(temp, final)
-            self._pending.pop(0)
-
-    def _new_temp(self, name: str) -> Path:
-        while True:
-            temp = self.folder / f".{name}.{secrets.token_hex(4)}.tmp"
-            try:
-                os.close(os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-            except FileExistsError:
-                continue
-            return temp
-
-
-def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
-    """Make the file ``path`` with ``write(temporary_path)``, then put it in place with ``os.replace``: a
-    failure leaves an older file at ``path`` untouched, and no temporary file. Returns ``path``."""
-    path = Path(path)
-    with _Staged(path.parent) as staged:
-        staged.write(path.name, write)
-        staged.commit()
-    return path
 
 
 def work_precision_figure(frame: pd.DataFrame, problem: str, path: Path, **options) -> Path | None:
@@ -677,7 +614,7 @@ def write_report(
     ``ValueError`` when the folder holds a report made by another query (problems, methods, database,
     error, cost or targets; or an unknown one: a report.md with no ``report.json``), unless ``replace``:
     then the figures the old ``report.json`` lists that this report does not write are removed."""
-    from .provenance import _version
+    from .provenance import distribution_version
 
     check_name(name)
     check_options(error, cost, targets)
@@ -693,7 +630,7 @@ def write_report(
         _check_columns(frame, options.error, options.cost)
         options = ReportOptions(options.error, options.cost, options.targets, time_unit(frame))
         out_dir.mkdir(parents=True, exist_ok=True)
-        with _Staged(out_dir) as staged:
+        with Staged(out_dir) as staged:
             parts = [f"# {plain(query['title'] or 'gear-harness report: ' + name)}", "",
                      f"Made by: {_code_span(report_command(query))}", "", _headline(frame), "",
                      f"Times are in {options.unit[0]} throughout this report's tables (the figures' axes say "
@@ -707,7 +644,7 @@ def write_report(
             text = clean_text("\n".join(parts) + "\n")  # a last guard: every part is clean already
             staged.write("report.md", lambda target: target.write_text(text, encoding="utf-8"))
             written = [*staged.names, QUERY_FILE]
-            record = {"query": query, "harness_version": _version("gear-harness"), "files": written}
+            record = {"query": query, "harness_version": distribution_version("gear-harness"), "files": written}
             record_text = json.dumps(record, indent=2) + "\n"  # ASCII: a lone surrogate is escaped, not an error
             staged.write(QUERY_FILE, lambda target: target.write_text(record_text, encoding="utf-8"))
             staged.commit()  # the figures, then report.md, then report.json
@@ -824,7 +761,7 @@ def _glossary(options: ReportOptions) -> list[str]:
             + [f"- **{name}**: {text}" for name, text in entries] + [""])
 
 
-def _problem_section(problem: str, group: pd.DataFrame, staged: _Staged,
+def _problem_section(problem: str, group: pd.DataFrame, staged: Staged,
                      options: ReportOptions = ReportOptions()) -> list[str]:
     """The markdown of one problem: per parameter set its description, work-precision figure (written to
     ``staged``), summary table, cost-to-accuracy and observed-order tables, the paper's table (the
@@ -943,7 +880,7 @@ def _order_part(sub: pd.DataFrame, error: str, level: str) -> list[str]:
     return lines + [""]
 
 
-def _figure(sub: pd.DataFrame, problem: str, name: str, staged: _Staged, *, error: str | None = None,
+def _figure(sub: pd.DataFrame, problem: str, name: str, staged: Staged, *, error: str | None = None,
             costs: Sequence[str] = DEFAULT_COSTS) -> list[str]:
     """The work-precision figure of ``sub`` on ``error`` against ``costs`` written to ``staged`` as
     ``name``, and the markdown showing it (nothing when it has no point to plot)."""

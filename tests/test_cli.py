@@ -151,7 +151,7 @@ def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch, tmp_p
     import pandas as pd
 
     import gear_harness.cli as cli
-    import gear_harness.reproduce as reproduce
+    import gear_harness.studies.reproduce as reproduce
     from gear_harness.methods.fixed_step import Euler
     from gear_harness.registry import distribution, methods
     from gear_harness.testing import registered

@@ -6,9 +6,9 @@ import dataclasses
 
 import pytest
 
-from gear_harness import dynamics
 from gear_harness.cli import main
-from gear_harness.sweep import SweepPoint, SweepStore
+from gear_harness.studies import dynamics
+from gear_harness.studies.sweep import SweepPoint, SweepStore
 
 
 def _branch(values, amplitudes, regime="no impact"):
@@ -84,7 +84,7 @@ def test_bad_sweep_input_is_one_line_naming_the_value(argv, named, tmp_path, cap
 
 
 def test_every_report_sweep_is_a_valid_spec_of_the_registered_problem():
-    from gear_harness.sweep import sweep_values
+    from gear_harness.studies.sweep import sweep_values
 
     for label, up, down in dynamics.DYNAMICS_SWEEPS:
         assert sweep_values(up) == tuple(reversed(sweep_values(down))), label
@@ -105,7 +105,7 @@ def test_the_comparison_finds_a_missed_jump_a_wrong_regime_and_an_amplitude_erro
 
 
 def test_the_comparison_covers_the_reference_and_every_method_over_the_same_values():
-    from gear_harness.sweep import sweep_values
+    from gear_harness.studies.sweep import sweep_values
 
     pairs = dynamics.comparison_pairs()
     assert pairs[0][0] == dynamics.REFERENCE_LABEL and pairs[0][1].restart_at_switches
@@ -132,7 +132,7 @@ def test_the_restart_table_pairs_each_method_with_its_restarted_form():
 
 
 def test_the_report_says_where_its_points_were_computed_and_warns_when_hosts_differ():
-    from gear_harness.sweep import SweepPoint
+    from gear_harness.studies.sweep import SweepPoint
 
     def point(host, commit="abc"):
         return SweepPoint(index=0, value=0.5, status="ok", host=host, commit=commit)

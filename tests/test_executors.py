@@ -206,7 +206,7 @@ def test_a_report_says_when_its_timings_come_from_several_hosts(tmp_path):
 
 def test_reproduce_runs_its_stages_on_the_dask_executor():
     _distributed_or_skip()
-    from gear_harness import reproduce
+    from gear_harness.studies import reproduce
 
     seen = []
 
@@ -222,14 +222,14 @@ def test_reproduce_runs_its_stages_on_the_dask_executor():
     assert runner._EXECUTOR.get() is None  # and only within the command
 
 
-# -- sweeps side by side (gear_harness.sweep.run_sweeps) ---------------------------------------------
+# -- sweeps side by side (gear_harness.studies.sweep.run_sweeps) ---------------------------------------------
 
 #: two continued sweeps (both directions of one range) and one without continuation, short and deterministic
 SWEEP_COMMON = {"settle_periods": 10, "measured_periods": 4, "method": "scipy-dop853", "rtol": 1e-6}
 
 
 def _sweep_specs():
-    from gear_harness.sweep import SweepSpec
+    from gear_harness.studies.sweep import SweepSpec
 
     up = SweepSpec(0.7, 0.74, 0.02, "up", fixed={"backlash": "exact"}, **SWEEP_COMMON)
     return [up, up.reversed(), SweepSpec(0.7, 0.74, 0.02, "up", fixed={"backlash": "poly7"}, continuation=False,
@@ -244,7 +244,7 @@ def _same_points(points):
 
 
 def test_sweeps_give_the_same_points_serially_on_the_local_pool_and_on_a_local_cluster(tmp_path, dask):
-    from gear_harness.sweep import SweepStore, run_sweeps
+    from gear_harness.studies.sweep import SweepStore, run_sweeps
 
     specs = _sweep_specs()
     serial = run_sweeps(specs, db=tmp_path / "serial.sqlite")
@@ -262,7 +262,7 @@ def test_sweeps_give_the_same_points_serially_on_the_local_pool_and_on_a_local_c
 
 
 def test_a_sweep_without_continuation_starts_every_point_from_rest_and_runs_them_side_by_side(tmp_path):
-    from gear_harness.sweep import run_sweeps, solve_point
+    from gear_harness.studies.sweep import run_sweeps, solve_point
 
     spec = _sweep_specs()[2]
     started = []
@@ -291,7 +291,7 @@ class _LosingExecutor(concurrent.futures.Executor):
 
 
 def test_a_lost_point_stops_only_its_sweep_and_a_rerun_resumes_it(tmp_path):
-    from gear_harness.sweep import SweepStore, run_sweeps
+    from gear_harness.studies.sweep import SweepStore, run_sweeps
 
     specs = _sweep_specs()[:2]
     db = tmp_path / "s.sqlite"
@@ -311,7 +311,7 @@ def test_a_point_whose_process_is_killed_from_outside_is_not_stored(tmp_path):
     sweep stops with a warning, and the next run solves it."""
     from gear_harness import registry
     from gear_harness.core import Capabilities, Method
-    from gear_harness.sweep import SweepSpec, SweepStore, run_sweeps
+    from gear_harness.studies.sweep import SweepSpec, SweepStore, run_sweeps
 
     class Killed(Method):
         name = "killed-in-its-process"
@@ -357,7 +357,7 @@ class _FailingExecutor(_LosingExecutor):
 
 
 def test_an_executor_failure_stops_its_sweep_without_storing_a_point(tmp_path):
-    from gear_harness.sweep import SweepStore, run_sweeps
+    from gear_harness.studies.sweep import SweepStore, run_sweeps
 
     specs = _sweep_specs()[:2]
     db = tmp_path / "s.sqlite"
@@ -373,7 +373,7 @@ def test_a_point_that_hangs_is_a_stored_timeout_that_a_rerun_keeps(tmp_path):
     would have: a rerun keeps it (and the point continued after it) instead of hanging on it again."""
     from gear_harness import registry
     from gear_harness.core import Capabilities, Method
-    from gear_harness.sweep import SweepSpec, current_fingerprint, run_sweeps
+    from gear_harness.studies.sweep import SweepSpec, current_fingerprint, run_sweeps
 
     class Hangs(Method):
         name = "hangs-in-its-process"

@@ -24,8 +24,9 @@ import pandas as pd
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from gear_harness import cli, metrics, registry, report, reproduce, runner
+from gear_harness import cli, metrics, registry, report, runner
 from gear_harness.report import check_name
+from gear_harness.studies import reproduce
 from gear_harness.validate import MIN_RTOL
 
 #: derandomized: the same examples on every run (until hypothesis, Python or the test changes); no example database

@@ -13,7 +13,7 @@ from gear_harness.provenance import (
     CHECKOUT,
     INSTALLED_LOCKS,
     POOL_KEYS,
-    _git_commit,
+    git_commit,
     lock_pins,
     lock_state,
     provenance,
@@ -33,12 +33,12 @@ def test_rewritten_reports_do_not_make_the_code_dirty(tmp_path):
     (tmp_path / "results" / "report.md").write_text("old\n")
     git("add", ".")
     git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
-    clean = _git_commit(tmp_path)
+    clean = git_commit(tmp_path)
     assert clean and not clean.endswith("+dirty")
     (tmp_path / "results" / "report.md").write_text("regenerated\n")  # what `make reports` does as it goes
-    assert _git_commit(tmp_path) == clean
+    assert git_commit(tmp_path) == clean
     (tmp_path / "code.py").write_text("x = 2\n")
-    assert _git_commit(tmp_path) == clean + "+dirty"
+    assert git_commit(tmp_path) == clean + "+dirty"
 
 
 def test_the_provenance_names_each_lock_file_by_the_sha256_of_its_bytes():

@@ -14,9 +14,9 @@ import re
 import pandas as pd
 import pytest
 
-from gear_harness import paper, reproduce, verdicts
 from gear_harness.cli import main
 from gear_harness.methods.fixed_step import Euler
+from gear_harness.studies import paper, reproduce, verdicts
 from gear_harness.testing import registered
 
 # ---------------------------------------------------------------------------------------------
@@ -83,7 +83,7 @@ def _small_study():
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     """The small study run once through the command line into a fresh store and results folder."""
-    import gear_harness.reproduce as module
+    import gear_harness.studies.reproduce as module
 
     tmp = tmp_path_factory.mktemp("study")
     study = _small_study()

@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gear_harness import reproduce
 from gear_harness.core import Capabilities, Method, Solution, Status
 from gear_harness.registry import get_method, register_method, unregister
 from gear_harness.runner import (
@@ -31,6 +30,7 @@ from gear_harness.runner import (
     run_round_isolated,
 )
 from gear_harness.store import Store
+from gear_harness.studies import reproduce
 
 RTOLS = (1e-3, 1e-4)
 #: 3 rounds of 1 timing run each
@@ -238,7 +238,7 @@ def test_a_round_timed_on_another_machine_is_not_mixed_in():
 
 
 def test_the_study_stages_are_timed_in_three_rounds(db):
-    from gear_harness import paper
+    from gear_harness.studies import paper
 
     assert {stage.options().rounds for stage in paper.STAGES} == {reproduce.STUDY_ROUNDS} == {3}
     assert "shared over 3 rounds" in paper.STAGES[0].settings_text()

@@ -12,7 +12,7 @@ import pytest
 from gear_harness.core import Request
 from gear_harness.problems.gear_pair import PAPER, PAPER_GEAR
 from gear_harness.registry import get_problem
-from gear_harness.steady_state import (
+from gear_harness.studies.steady_state import (
     BACKLASH_MODELS,
     DEFAULT_RTOL,
     POINTS_PER_PERIOD,

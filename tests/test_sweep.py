@@ -1,4 +1,4 @@
-"""Frequency-response sweeps (gear_harness.sweep): classification kernels on synthetic signals, continuation,
+"""Frequency-response sweeps (gear_harness.studies.sweep): classification kernels on synthetic signals, continuation,
 a short real sweep that resumes from its store, bad input, and jump detection on synthetic branches."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import sqlite3
 import numpy as np
 import pytest
 
-from gear_harness import sweep
-from gear_harness.sweep import (
+from gear_harness.studies import sweep
+from gear_harness.studies.sweep import (
     DOUBLE_SIDED,
     NO_IMPACT,
     SINGLE_SIDED,
@@ -231,7 +231,7 @@ def test_identical_branches_have_no_jump():
 def test_restarting_at_the_switches_agrees_with_stepping_across_them_at_tight_tolerance():
     """On the exact dead zone, DOP853 restarted at every x = ±1 crossing and the same method stepping across
     the kinks at rtol 1e-10 give the same steady amplitude (the restart only removes the kinks' cost)."""
-    from gear_harness.sweep import solve_point
+    from gear_harness.studies.sweep import solve_point
 
     common = dict(fixed={"backlash": "exact", "harmonics": 0, "Fah": 0.2}, settle_periods=20, measured_periods=4,
                   method="scipy-dop853", rtol=1e-10)
@@ -244,7 +244,7 @@ def test_restarting_at_the_switches_agrees_with_stepping_across_them_at_tight_to
 
 
 def test_restart_at_switches_needs_a_method_that_stops_at_events_and_stays_out_of_the_key_when_off():
-    from gear_harness.sweep import solve_point
+    from gear_harness.studies.sweep import solve_point
 
     common = dict(fixed={"backlash": "exact", "harmonics": 0, "Fah": 0.2}, settle_periods=4, measured_periods=2)
     spec = SweepSpec(0.7, 0.7, 0.1, method="rk4", h=0.05, restart_at_switches=True, **common)

@@ -11,7 +11,7 @@ import pytest
 
 from gear_harness.core import Request
 from gear_harness.registry import get_method, get_problem
-from gear_harness.traces import DEFAULT_RTOL, StepTrace, step_trace, step_trace_figure, step_traces
+from gear_harness.studies.traces import DEFAULT_RTOL, StepTrace, step_trace, step_trace_figure, step_traces
 
 
 @pytest.fixture(scope="module")

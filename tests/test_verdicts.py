@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from scipy.interpolate import CubicHermiteSpline
 
-from gear_harness import verdicts as v
+from gear_harness.studies import verdicts as v
 
 PENDULUM = json.dumps({"g": 9.8, "length": 1.0, "rate": 0.3, "t_end": 10.0})
 
@@ -298,7 +298,7 @@ def test_the_floor_is_the_interpolants_error_at_the_peak():
 
 
 def test_errors_below_the_floor_are_tied_in_table_1():
-    from gear_harness import paper
+    from gear_harness.studies import paper
 
     four = {"taylor": 2.9e-13, "adams": 3.6e-13, "state-space": 1.4e-12, "rk4": 2.0e-12}
     ranks = paper.precision_ranks(pendulum_at_table_step({**four, "gear-k": 2.9e-11, "euler": 0.25}))

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import registry
+from .. import registry
 
 #: the distribution whose methods are "built in" (a study runs only those)
 BUILTIN_DISTRIBUTION = "gear-harness"
@@ -64,13 +64,13 @@ class Stage:
         return [m for m in builtin_methods() if m not in self.exclude]
 
     def matrix(self):
-        from .runner import Matrix
+        from ..runner import Matrix
 
         return Matrix(problems=list(self.problems), methods=self.method_names(), rtols=list(self.rtols),
                       steps=list(self.steps))
 
     def options(self, memory_limit: int | None = None):
-        from .runner import RunOptions
+        from ..runner import RunOptions
 
         return RunOptions(repeats=self.repeats, time_budget=self.time_budget, time_limit=self.time_limit,
                           max_steps=self.max_steps, memory_limit=memory_limit, rounds=self.rounds)
@@ -121,8 +121,8 @@ def get_study(name: str) -> Study:
 def stage_rows(stage: Stage, db: str | Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The stored rows of ``stage``'s cells: ``(current, stale)`` (stale: computed from other definitions
     than today's, see :func:`gear_harness.report.stale_reasons`)."""
-    from .report import stale_reasons
-    from .store import DEFAULT_DB, Store
+    from ..report import stale_reasons
+    from ..store import DEFAULT_DB, Store
 
     keys = [cell.key for cell in stage.matrix().cells()]
     with Store(db or DEFAULT_DB, readonly=True) as store:
@@ -142,7 +142,7 @@ def run_study(study: Study, db: str | Path | None = None, *, jobs: int = 1, forc
               on_progress: Callable[[int, int], None] | None = None) -> dict[str, pd.DataFrame]:
     """Run every stage of ``study`` into the store at ``db`` (finished cells are kept unless ``force``) and
     return each stage's rows by name. ``on_stage(stage, cells)`` is called before each stage."""
-    from .runner import run_matrix
+    from ..runner import run_matrix
 
     frames = {}
     for stage in study.stages:

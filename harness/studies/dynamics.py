@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
 
-from .figures import save_png
+from ..figures import save_png
 from .sweep import (
     DEFAULT_SWEEP_DB,
     SweepPoint,
@@ -239,8 +239,8 @@ def bifurcation_figure(pairs: dict[str, tuple], labels: Sequence[str], target: P
 def branch_trajectory(spec: SweepSpec, point: SweepPoint, periods: int = 4):
     """Solve ``point`` again from its stored start state and return (τ − τ0, x, x') over its last ``periods``
     forcing periods (the steady state the point's numbers describe)."""
-    from .core import Request
-    from .registry import get_method, get_problem
+    from ..core import Request
+    from ..registry import get_method, get_problem
 
     params = {**spec.fixed_params, spec.parameter: point.value, "settle_periods": spec.settle_periods,
               "periods": spec.measured_periods, "x0": point.start_state[0], "v0": point.start_state[1]}
@@ -461,9 +461,9 @@ def write_dynamics_report(db: str | Path = DEFAULT_SWEEP_DB, results_dir: str | 
     """Write ``<results_dir>/gear-dynamics/report.md`` and its figures from the stored sweeps."""
     from gear_harness.problems.gear_pair import PAPER
 
-    from .provenance import provenance
-    from .report import write_atomic
-    from .text import clean_text
+    from ..atomic import write_atomic
+    from ..provenance import provenance
+    from ..text import clean_text
 
     pairs = stored_dynamics(db)
     out = Path(results_dir) / "gear-dynamics"

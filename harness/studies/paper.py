@@ -32,21 +32,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .figures import closing, numeric, save_png, work_precision_plot
-from .report import (
+from ..atomic import Staged
+from ..figures import closing, numeric, save_png, work_precision_plot
+from ..report import (
     PAPER_TABLE_1,
     ReportOptions,
     _cost_part,
     _glossary,
     _provenance_footer,
-    _Staged,
     escape,
     plain,
     summary_table,
 )
+from ..tables import INTERVAL, fmt, observed_order, ratio_spread, time_unit
+from ..text import clean_text
 from .reproduce import Stage, Study, stage_summary
-from .tables import INTERVAL, fmt, observed_order, ratio_spread, time_unit
-from .text import clean_text
 from .verdicts import (
     EPS,
     GEAR_K,
@@ -322,7 +322,7 @@ def _paper_table_note() -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-def _figure(staged: _Staged, frame: pd.DataFrame, problem: str, name: str, *, error: str, title: str,
+def _figure(staged: Staged, frame: pd.DataFrame, problem: str, name: str, *, error: str, title: str,
             costs: tuple[str, ...] = ("wall_median", "nfev")) -> list[str]:
     fig = work_precision_plot(frame, problem, error=error, costs=costs, title=title)
     if fig is None:
@@ -333,7 +333,7 @@ def _figure(staged: _Staged, frame: pd.DataFrame, problem: str, name: str, *, er
 
 
 def _methods_section(frames: dict[str, pd.DataFrame]) -> list[str]:
-    from .registry import get_method
+    from ..registry import get_method
 
     names = sorted({m for f in frames.values() for m in f["method"].unique()})
     lines = ["| method | what it is | source |", "|---|---|---|"]
@@ -346,7 +346,7 @@ def _methods_section(frames: dict[str, pd.DataFrame]) -> list[str]:
     return lines
 
 
-def _problem_part(staged: _Staged, frame: pd.DataFrame, slug: str, title: str, unit, *, error: str = "err_traj",
+def _problem_part(staged: Staged, frame: pd.DataFrame, slug: str, title: str, unit, *, error: str = "err_traj",
                   targets: Sequence[float] | None = None) -> list[str]:
     """One problem setting: its work-precision diagram, cost-to-accuracy table, and rows that are not ok."""
     row = frame.iloc[0]
@@ -368,8 +368,8 @@ def _problem_part(staged: _Staged, frame: pd.DataFrame, slug: str, title: str, u
 
 def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str | Path | None = None) -> Path:
     """Write the study's report to ``out_dir/report.md`` with its figures (see the module docstring)."""
-    from .provenance import _version
-    from .store import DEFAULT_DB, Store
+    from ..provenance import distribution_version
+    from ..store import DEFAULT_DB, Store
 
     out_dir.mkdir(parents=True, exist_ok=True)
     everything = pd.concat(frames.values(), ignore_index=True)
@@ -377,7 +377,7 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
     uname, seconds = unit
     pendulum = frames["pendulum"]
     stiff = {name: frames[name] for name in ("rober", "vdpol") if name in frames}
-    with _Staged(out_dir) as staged:
+    with Staged(out_dir) as staged:
         parts = [f"# {study.title}", "",
                  f"Made by: `gear-harness reproduce {study.name}` (`make reproduce`), from the rows of the results "
                  "database; nothing in it is written by hand. Times are medians on this machine (see "
@@ -487,7 +487,7 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
             parts.append(_provenance_footer(everything, store))
         text = clean_text("\n".join(parts) + "\n")
         staged.write("report.md", lambda target: target.write_text(text, encoding="utf-8"))
-        record = {"study": study.name, "harness_version": _version("gear-harness"),
+        record = {"study": study.name, "harness_version": distribution_version("gear-harness"),
                   "files": [*staged.names, "report.json"],
                   "verdicts": [v.record() for v in verdicts]}
         staged.write("report.json", lambda target: target.write_text(json.dumps(record, indent=2) + "\n"))
@@ -570,7 +570,7 @@ def assumptions_table() -> list[str]:
     return ["| quantity | value | source |", "|---|---|---|"] + [f"| {a} | {b} | {c} |" for a, b, c in rows]
 
 
-def _figure3_part(staged: _Staged) -> _Part:
+def _figure3_part(staged: Staged) -> _Part:
     """Figure 3: the steady response of the paper's example gear, both backlash models, with the numbers
     that show it is steady and how close gear is to the reference."""
     from .steady_state import poly7_vs_exact, steady_response, steady_state_figure
@@ -614,7 +614,7 @@ def _figure3_part(staged: _Staged) -> _Part:
 
 def _poly7_paragraph(compare, responses) -> str:
     """What separates the poly7 response from the exact dead zone's, each statement decided by the data."""
-    from .registry import get_problem
+    from ..registry import get_problem
 
     a1 = get_problem("gear-pair").poly7.a1
     exact_low, exact_high = compare.x_range_exact
@@ -635,7 +635,7 @@ def _poly7_paragraph(compare, responses) -> str:
     return text + "."
 
 
-def _trace_part(staged: _Staged) -> _Part:
+def _trace_part(staged: Staged) -> _Part:
     """The step size h and order q of ``gear`` along a gear-pair and a stiff solution."""
     from .traces import step_trace, step_trace_figure
 
@@ -656,7 +656,7 @@ def _trace_part(staged: _Staged) -> _Part:
 
 def _memory(large: pd.DataFrame, spec: str) -> dict[str, dict]:
     """The peak memory of each method's ok solve of the large problem, one fresh interpreter each."""
-    from .memory import peak_memory
+    from ..memory import peak_memory
 
     readings = {}
     for _, row in ok_rows(large).iterrows():

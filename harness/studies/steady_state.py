@@ -61,13 +61,13 @@ import numpy as np
 
 from gear_harness.problems.gear_pair import PAPER, PAPER_GEAR, dead_zone
 
-from . import references
-from .core import Request, Solution, Status
-from .figures import TITLE_CHARS_PER_INCH, closing, method_style, save_png
-from .instrument import CallCounter, instrument
-from .registry import get_method, get_problem, get_problem_factory
-from .report import write_atomic
-from .text import one_line
+from .. import references
+from ..atomic import write_atomic
+from ..core import Request, Solution, Status
+from ..figures import TITLE_CHARS_PER_INCH, closing, method_style, save_png
+from ..instrument import CallCounter, instrument
+from ..registry import get_method, get_problem, get_problem_factory
+from ..text import one_line
 
 #: the method of the paper's Figure 3
 DEFAULT_METHOD = "gear"

@@ -38,21 +38,38 @@ import json
 import math
 import os
 import socket
-import sqlite3
 import time
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .core import Method, Problem, Request, Status
-from .instrument import CallCounter, instrument
-from .registry import Unavailable, available_problem_factory, get_method, get_problem
-from .switching import RESTART_SUFFIX
+from ..core import Method, Problem, Request, Status
+from ..instrument import CallCounter, instrument
+from ..registry import Unavailable, available_problem_factory, get_method, get_problem
+from ..switching import RESTART_SUFFIX
+from .response import (
+    ABRUPT_FRACTION,
+    DOUBLE_SIDED,
+    MAX_PERIOD,
+    NO_IMPACT,
+    NOT_PERIODIC,
+    PERIOD_TOL,
+    REL_TOL,
+    SINGLE_SIDED,
+    AbruptChange,
+    Jump,
+    ResponseSummary,
+    abrupt_changes,
+    classify_response,
+    contact_regime,
+    detect_jumps,
+    response_period,
+)
+from .sweep_store import DEFAULT_SWEEP_DB, PointStore, sweep_db_beside
 
 #: the problem family the sweep was written for, and the parameters a sweep sets on each of its points
 DEFAULT_PROBLEM = "gear-pair"
@@ -66,30 +83,12 @@ DEFAULT_METHOD = "cvode-bdf"
 DEFAULT_RTOL = 1e-6
 #: output points per forcing period over the measured window; the Poincaré instants are every such point
 POINTS_PER_PERIOD = 64
-#: two Poincaré samples agree when they differ by at most this fraction of the peak-to-peak of x (for x)
-#: and of x' (for x'): well above a solve's error at rtol 1e-6, well below a period-doubled orbit's split
-PERIOD_TOL = 1e-3
-#: the longest period looked for, in forcing periods
-MAX_PERIOD = 16
-#: a peak-to-peak below this (an equilibrium) counts as this, so that a constant response has period 1
-SCALE_FLOOR = 1e-12
-#: the contact regimes of Kahraman & Singh (1990)
-NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = "no impact", "single-sided impact", "double-sided impact"
-NOT_PERIODIC = "not periodic"
 #: the status of a point whose problem could not be built (a parameter or the continued state out of range)
 INVALID = "invalid"
-#: detect_jumps: branches part where their amplitudes differ by more than REL_TOL of the larger; an
-#: amplitude change between neighbouring values is abrupt when larger than ABRUPT_FRACTION of the larger
-#: of the two amplitudes. On the exact model's coarse sweep (step 0.02) the jumps change the amplitude by
-#: 38–79 %, the steepest smooth stretches by at most 16 % (and less at a finer step)
-REL_TOL = 0.05
-ABRUPT_FRACTION = 0.3
 #: rounding of swept values, so that an up- and a down-sweep of the same range hold the same numbers
 VALUE_DIGITS = 12
-DEFAULT_SWEEP_DB = Path("results") / "sweeps.sqlite"
 #: seconds after which a point run in a child process of its own (:func:`solve_point_isolated`) is killed
 POINT_HARD_LIMIT = 900.0
-SWEEP_SCHEMA_VERSION = 1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -208,21 +207,6 @@ class SweepSpec:
 
 
 @dataclass(frozen=True)
-class ResponseSummary:
-    """What :func:`classify_response` finds in a measured window (see :class:`SweepPoint` for the fields)."""
-
-    amplitude: float
-    rms: float
-    mean: float
-    min: float
-    max: float
-    regime: str
-    period: int | None
-    poincare_x: tuple[float, ...]
-    poincare_v: tuple[float, ...]
-
-
-@dataclass(frozen=True)
 class SweepPoint:
     """One value of a sweep: the steady response there, or why there is none.
 
@@ -300,68 +284,6 @@ class SweepPoint:
             data["end_state"] = tuple(float(v) for v in data["end_state"])
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in data.items() if k in known})
-
-
-# ---------------------------------------------------------------------------------------------
-# Classifying one response (pure kernels)
-# ---------------------------------------------------------------------------------------------
-
-
-def contact_regime(x: np.ndarray) -> str:
-    """Kahraman & Singh's regimes from samples of x: ``"no impact"`` if x > 1 throughout (the teeth stay in
-    drive-side contact), ``"single-sided impact"`` if x ≤ 1 at times but never < −1 (contact is lost and
-    regained on the drive side), ``"double-sided impact"`` if x < −1 at times (back-side contact). Judged
-    on the samples: a dip shorter than their spacing can be missed."""
-    x = np.asarray(x, dtype=float)
-    if np.min(x) > 1.0:
-        return NO_IMPACT
-    return DOUBLE_SIDED if np.min(x) < -1.0 else SINGLE_SIDED
-
-
-def response_period(poincare_x: Sequence[float], poincare_v: Sequence[float], *, tol: float = PERIOD_TOL,
-                    max_period: int = MAX_PERIOD, x_scale: float | None = None,
-                    v_scale: float | None = None) -> int | None:
-    """The period of a response in forcing periods from its Poincaré samples (x_j, x'_j) = (x, x') at
-    τ0 + jT, j = 0 … n−1: the smallest p ≤ ``max_period`` (and ≤ n/2, so that each sample of the first p
-    is compared at least once) with |x_{j+p} − x_j| ≤ tol · x_scale and |x'_{j+p} − x'_j| ≤ tol · v_scale
-    for every j; None (not periodic) when there is none. Every p is tried, so a period 3 is found as 3;
-    a period-doubling cascade gives 1, 2, 4, …. ``x_scale``/``v_scale``: the peak-to-peak of x and x' over
-    the window (default: of the samples), at least :data:`SCALE_FLOOR`."""
-    px, pv = np.asarray(poincare_x, dtype=float), np.asarray(poincare_v, dtype=float)
-    if px.shape != pv.shape or px.ndim != 1:
-        raise ValueError(f"response_period: poincare_x and poincare_v must be 1-D of one length; got {px.shape} "
-                         f"and {pv.shape}")
-    sx = max(float(np.ptp(px)) if x_scale is None else x_scale, SCALE_FLOOR)
-    sv = max(float(np.ptp(pv)) if v_scale is None else v_scale, SCALE_FLOOR)
-    for p in range(1, min(max_period, px.size // 2) + 1):
-        if (np.max(np.abs(px[p:] - px[:-p])) <= tol * sx) and (np.max(np.abs(pv[p:] - pv[:-p])) <= tol * sv):
-            return p
-    return None
-
-
-def classify_response(x: np.ndarray, v: np.ndarray, points_per_period: int, *, tol: float = PERIOD_TOL,
-                      max_period: int = MAX_PERIOD) -> ResponseSummary:
-    """The summary of a measured window: ``x``, ``v`` (x') on a grid of ``points_per_period`` equal
-    intervals per forcing period, starting at a Poincaré instant τ0 and ending after whole periods (so
-    ``len(x) = periods · points_per_period + 1``). Poincaré samples: every ``points_per_period``-th point.
-    The RMS and mean are over whole periods (the last point, which repeats the first's phase, left out)."""
-    x, v = np.asarray(x, dtype=float), np.asarray(v, dtype=float)
-    if x.shape != v.shape or x.ndim != 1 or (x.size - 1) % points_per_period or x.size < 2 * points_per_period + 1:
-        raise ValueError(f"classify_response: x and v must be 1-D with periods · {points_per_period} + 1 points "
-                         f"and at least 2 periods; got {x.shape} and {v.shape}")
-    whole = x[:-1]
-    mean = float(np.mean(whole))
-    px, pv = x[::points_per_period], v[::points_per_period]
-    return ResponseSummary(
-        amplitude=0.5 * float(np.ptp(x)),
-        rms=float(np.sqrt(np.mean((whole - mean) ** 2))),
-        mean=mean, min=float(np.min(x)), max=float(np.max(x)),
-        regime=contact_regime(x),
-        period=response_period(px, pv, tol=tol, max_period=max_period, x_scale=float(np.ptp(x)),
-                               v_scale=float(np.ptp(v))),
-        poincare_x=tuple(float(a) for a in px),
-        poincare_v=tuple(float(a) for a in pv),
-    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -517,7 +439,7 @@ def _fallback_point(spec: SweepSpec, index: int, value: float, start: tuple[floa
 
 def _point_child(conn, spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None,
                  memory_limit: int) -> None:
-    from .runner import RunOptions, _enter_child
+    from ..runner import RunOptions, _enter_child
 
     _enter_child(RunOptions(memory_limit=memory_limit))
     try:
@@ -538,7 +460,7 @@ def solve_point_isolated(spec: SweepSpec, index: int, value: float, start: tuple
     with the fingerprint a solved point would have, so that a rerun keeps them as it keeps a failed solve);
     one killed from outside (a kill, the OOM killer) is an ``"interrupted"`` point, which :func:`run_sweeps`
     does not store."""
-    from .runner import EXTERNAL_SIGNALS, _in_child, _signal_name
+    from ..runner import EXTERNAL_SIGNALS, _in_child, _signal_name
 
     kind, payload = _in_child(_point_child, (spec, index, value, start, memory_limit), hard_limit)
     if kind == "result":
@@ -666,15 +588,15 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     """
     if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
-    from .provenance import _git_commit
-    from .runner import CellLost, SerialExecutor, _begin_run, default_memory_limit, end_dispatch
+    from ..provenance import git_commit
+    from ..runner import CellLost, SerialExecutor, _begin_run, default_memory_limit, end_dispatch
 
     specs = [canonical(spec) for spec in specs]
     for spec in specs:
         sweep_values(spec)
     _begin_run()
     store = SweepStore(db) if isinstance(db, (str, os.PathLike)) else db
-    commit = _git_commit() or ""
+    commit = git_commit() or ""
     cursors: dict[str, _Cursor] = {}
     for spec in specs:
         if spec.key not in cursors:
@@ -734,204 +656,39 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     return [[cursors[spec.key].points[i] for i in sorted(cursors[spec.key].points)] for spec in specs]
 
 
-def _next_start(point: SweepPoint) -> tuple[float, float] | None:
-    """Where the point after ``point`` starts: its end state, or the problem's own (None) after a failure."""
-    return point.end_state if point.ok else None
-
-
-# ---------------------------------------------------------------------------------------------
-# Jumps and hysteresis
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class AbruptChange:
-    """An abrupt change of amplitude between neighbouring values on one branch (``"up"`` or ``"down"``
-    sweep): from ``before`` (its amplitude ``amplitude_before``) to the next value of the sweep, ``after``.
-    The jump lies between them: it is located to the sweep step."""
-
-    branch: str
-    before: float
-    after: float
-    amplitude_before: float
-    amplitude_after: float
-
-    @property
-    def rises(self) -> bool:
-        return self.amplitude_after > self.amplitude_before
-
-
-@dataclass(frozen=True)
-class Jump:
-    """A hysteresis interval: the values ``low`` … ``high`` (consecutive common values of both sweeps)
-    where the up- and down-sweep amplitudes differ by more than the tolerance, and the abrupt changes of
-    each branch that touch it (None when that branch changes smoothly there). The branches agree at the
-    neighbouring values outside it, so its true ends lie within one step outside [low, high]."""
-
-    low: float
-    high: float
-    up_change: AbruptChange | None
-    down_change: AbruptChange | None
-
-
-def abrupt_changes(points: Sequence[SweepPoint], branch: str,
-                   fraction: float = ABRUPT_FRACTION) -> list[AbruptChange]:
-    """The abrupt changes of amplitude on one branch: between neighbouring OK points of ``points`` (in sweep
-    order; a failed point breaks the neighbourhood), |A_after − A_before| > ``fraction`` ·
-    max(A_before, A_after). A jump stays that large as the step shrinks; a smooth curve's change between
-    neighbours shrinks with the step."""
-    changes = []
-    for a, b in zip(points, points[1:], strict=False):
-        if a.ok and b.ok and abs(b.amplitude - a.amplitude) > fraction * max(abs(a.amplitude), abs(b.amplitude)):
-            changes.append(AbruptChange(branch, a.value, b.value, a.amplitude, b.amplitude))
-    return changes
-
-
-def detect_jumps(up: Sequence[SweepPoint], down: Sequence[SweepPoint], rel_tol: float = REL_TOL,
-                 abrupt_fraction: float = ABRUPT_FRACTION) -> list[Jump]:
-    """The hysteresis intervals of an up- and a down-sweep, in increasing order of the value.
-
-    The branches part at a value both hold (rounded to 9 digits) where both points are OK and
-    |A_up − A_down| > ``rel_tol`` · max(A_up, A_down) (A the amplitude); each maximal run of such values,
-    consecutive among the common OK ones, is one :class:`Jump` [low, high]. An amplitude change between
-    neighbouring values of a branch is abrupt when it exceeds ``abrupt_fraction`` of the larger of the
-    two amplitudes (:func:`abrupt_changes`); each jump carries the abrupt change of each branch whose
-    span [before, after] meets [low, high] (the largest when there are several). On Kahraman & Singh's
-    softening resonance (contact loss bends the backbone to lower Ω) the up-sweep stays on the
-    no-impact branch and jumps up at the interval's upper end (the jump-up frequency), the down-sweep
-    stays on the impacting branch and jumps down at its lower end (the jump-down frequency); which is
-    which is read from the changes (:attr:`AbruptChange.rises`), not assumed.
-    """
-    if not rel_tol > 0 or not abrupt_fraction > 0:
-        raise ValueError(f"detect_jumps: rel_tol={rel_tol!r} and abrupt_fraction={abrupt_fraction!r} must be > 0")
-
-    def by_value(points: Iterable[SweepPoint]) -> dict[float, SweepPoint]:
-        return {round(p.value, 9): p for p in points if p.ok}
-
-    ups, downs = by_value(up), by_value(down)
-    common = sorted(set(ups) & set(downs))
-    changes = {"up": abrupt_changes(up, "up", abrupt_fraction), "down": abrupt_changes(down, "down", abrupt_fraction)}
-    runs: list[list[float]] = []
-    previous_parted = False
-    for value in common:
-        a, b = ups[value].amplitude, downs[value].amplitude
-        parted = abs(a - b) > rel_tol * max(abs(a), abs(b))
-        if parted:
-            if previous_parted:
-                runs[-1].append(value)
-            else:
-                runs.append([value])
-        previous_parted = parted
-
-    def touching(branch: str, low: float, high: float) -> AbruptChange | None:
-        found = [c for c in changes[branch] if min(c.before, c.after) <= high and max(c.before, c.after) >= low]
-        return max(found, key=lambda c: abs(c.amplitude_after - c.amplitude_before), default=None)
-
-    return [Jump(run[0], run[-1], touching("up", run[0], run[-1]), touching("down", run[0], run[-1]))
-            for run in runs]
-
-
-# ---------------------------------------------------------------------------------------------
-# Storage
-# ---------------------------------------------------------------------------------------------
-
-
-def sweep_db_beside(results_db: str | os.PathLike) -> Path:
-    """The sweep store that goes with a results database: ``sweeps.sqlite`` in its folder."""
-    return Path(results_db).parent / DEFAULT_SWEEP_DB.name
-
-
-class SweepStore:
-    """Sweep points in an SQLite file of their own, one row per (sweep key, index), committed as each point
-    is finished. Tables: ``meta`` (``schema_version`` = :data:`SWEEP_SCHEMA_VERSION`), ``sweeps`` (the
-    key, which is the spec's canonical JSON, with the time it was first stored) and ``sweep_points``
-    (sweep key, index, the swept value, status, the point as JSON, when it was stored). Storing a point
-    again replaces it. ``ValueError`` for a file of another schema version or that is not a sweep store.
-    """
-
-    def __init__(self, path: str | os.PathLike = DEFAULT_SWEEP_DB, timeout: float = 30.0):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
-        try:
-            self._create()
-        except BaseException:
-            self.conn.close()
-            raise
-
-    def _create(self) -> None:
-        self.conn.execute("BEGIN IMMEDIATE")
-        try:
-            tables = {name for (name,) in self.conn.execute(
-                "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE 'sqlite_%'")}
-            if tables and not {"meta", "sweep_points"} <= tables:
-                raise ValueError(f"{self.path} is an SQLite database but not a sweep store (tables: "
-                                 f"{', '.join(sorted(tables))}); give another path")
-            self.conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
-            row = self.conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
-            if row is None:
-                self.conn.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SWEEP_SCHEMA_VERSION),))
-            elif row[0] != str(SWEEP_SCHEMA_VERSION):
-                raise ValueError(f"{self.path} has sweep schema version {row[0]!r}, this harness writes "
-                                 f"{SWEEP_SCHEMA_VERSION}; give another path or delete the file")
-            self.conn.execute("CREATE TABLE IF NOT EXISTS sweeps (sweep_key TEXT PRIMARY KEY, created TEXT)")
-            self.conn.execute(
-                """CREATE TABLE IF NOT EXISTS sweep_points (
-                    sweep_key TEXT, idx INTEGER, value REAL, status TEXT, point TEXT, finished TEXT,
-                    PRIMARY KEY (sweep_key, idx))""")
-            self.conn.execute("COMMIT")
-        except BaseException:
-            if self.conn.in_transaction:
-                self.conn.execute("ROLLBACK")
-            raise
+class SweepStore(PointStore):
+    """The points of sweeps (:class:`~gear_harness.studies.sweep_store.PointStore`), stored and read by spec: a
+    sweep's key is that of :func:`canonical` ``(spec)``, so that one sweep has one key however its values were
+    written (the spec's own key when its problem cannot be judged here)."""
 
     @staticmethod
     def key_of(spec: SweepSpec) -> str:
-        """The key ``spec`` is stored under: that of :func:`canonical` ``(spec)``, so that one sweep has one key
-        however its values were written (the spec's own key when its problem cannot be judged here)."""
         try:
             return canonical(spec).key
         except (ValueError, KeyError, RuntimeError):
             return spec.key
 
-    def put(self, spec: SweepSpec, point: SweepPoint) -> None:
+    def put(self, spec: SweepSpec, point: SweepPoint) -> None:  # type: ignore[override]
         """Store ``point`` of ``spec`` (replacing a stored point of the same index), committed at once."""
-        key = self.key_of(spec)
-        now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        self.conn.execute("BEGIN IMMEDIATE")
-        try:
-            self.conn.execute("INSERT OR IGNORE INTO sweeps VALUES (?, ?)", (key, now))
-            self.conn.execute("INSERT OR REPLACE INTO sweep_points VALUES (?, ?, ?, ?, ?, ?)",
-                              (key, point.index, point.value, point.status, point.to_json(), now))
-            self.conn.execute("COMMIT")
-        except BaseException:
-            if self.conn.in_transaction:
-                self.conn.execute("ROLLBACK")
-            raise
+        super().put(self.key_of(spec), point.index, point.value, point.status, point.to_json())
 
     def points(self, spec: SweepSpec) -> list[SweepPoint]:
         """The stored points of ``spec``, by index."""
-        rows = self.conn.execute("SELECT point FROM sweep_points WHERE sweep_key = ? ORDER BY idx",
-                                 (self.key_of(spec),))
-        return [SweepPoint.from_json(text) for (text,) in rows]
+        return [SweepPoint.from_json(text) for text in self.records(self.key_of(spec))]
 
     def specs(self) -> list[SweepSpec]:
         """The specs of the stored sweeps."""
         out = []
-        for (key,) in self.conn.execute("SELECT sweep_key FROM sweeps ORDER BY created, sweep_key"):
+        for key in self.keys():
             data = json.loads(key)
             data["fixed"] = tuple(tuple(item) for item in data["fixed"])
             out.append(SweepSpec(**data))
         return out
 
-    def close(self) -> None:
-        self.conn.close()
 
-    def __enter__(self) -> SweepStore:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+def _next_start(point: SweepPoint) -> tuple[float, float] | None:
+    """Where the point after ``point`` starts: its end state, or the problem's own (None) after a failure."""
+    return point.end_state if point.ok else None
 
 
 __all__ = [

@@ -38,9 +38,9 @@ from types import MappingProxyType
 import numpy as np
 import pandas as pd
 
-from .figures import numeric
-from .report import escape
-from .tables import (
+from ..figures import numeric
+from ..report import escape
+from ..tables import (
     BOOTSTRAP_DRAWS,
     BOOTSTRAP_SEED,
     INTERVAL,
@@ -200,7 +200,7 @@ def solves(row: Mapping | None) -> bool:
 
 def _trait(method: str, name: str) -> bool:
     """A capability trait of the registered ``method`` (False when it is not loadable here)."""
-    from .registry import get_method
+    from ..registry import get_method
 
     try:
         return bool(getattr(get_method(method).capabilities, name))
@@ -210,7 +210,7 @@ def _trait(method: str, name: str) -> bool:
 
 def nominal_order(method: str) -> str:
     """The nominal order the registered ``method`` states, as text ("?" when not known here)."""
-    from .registry import get_method
+    from ..registry import get_method
 
     try:
         order = get_method(method).capabilities.order

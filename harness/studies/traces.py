@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import Problem, Request
-from .figures import closing, method_style, save_png
-from .registry import get_method, get_problem
-from .report import write_atomic
-from .text import one_line
+from ..atomic import write_atomic
+from ..core import Problem, Request
+from ..figures import closing, method_style, save_png
+from ..registry import get_method, get_problem
+from ..text import one_line
 
 #: the rtol of the traces: the middle of the range the harness's runs cover
 DEFAULT_RTOL = 1e-6
