@@ -21,10 +21,10 @@ is resumed), through :func:`gear_harness.runner.run_matrix`:
   counts the modules each worker holds). Each worker imports what a cell imports before its first cell
   (:func:`gear_harness.executors.warm_worker`), so *dask* pays that once per worker inside its run, and
   *dask-warm* not at all: the difference is the warm-up's share of a short run.
-* **gc.freeze()**: each of the above with :data:`gear_harness.runner.FREEZE_BEFORE_FORK` on and off (the module
-  attribute for this process; for the cluster's workers, which import the runner themselves, the environment
-  variable :data:`gear_harness.runner.FREEZE_ENV`, set before the cluster starts and checked on the workers),
-  and the bare cost of forking an empty child through ``runner._in_child``.
+* **gc.freeze()**: each of the above with :data:`gear_harness.sandbox.FREEZE_BEFORE_FORK` on and off (the module
+  attribute for this process; for the cluster's workers, which import the sandbox themselves, the environment
+  variable :data:`gear_harness.sandbox.FREEZE_ENV`, set before the cluster starts and checked on the workers),
+  and the bare cost of forking an empty child through :func:`gear_harness.sandbox.run_in_child`.
 
 The configurations are interleaved (serial, pool, dask, serial, pool, dask, …; freeze on and off alternating
 which comes first) so that a change of the machine's load falls on all of them; medians and the per-repeat
@@ -47,7 +47,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from gear_harness import runner  # noqa: E402
+from gear_harness import sandbox  # noqa: E402
 from gear_harness.runner import Matrix, RunOptions, run_matrix  # noqa: E402
 
 OUT = ROOT / "results" / "benchmarks" / "executors.md"
@@ -127,9 +127,9 @@ def _timed_run(matrix: Matrix, options: RunOptions, folder: str, name: str, jobs
 
 def _workers_freeze(client) -> list[bool]:
     def read() -> bool:
-        from gear_harness import runner as worker_runner
+        from gear_harness import sandbox as worker_sandbox
 
-        return bool(worker_runner.FREEZE_BEFORE_FORK)
+        return bool(worker_sandbox.FREEZE_BEFORE_FORK)
 
     return sorted(client.run(read).values())
 
@@ -147,8 +147,8 @@ def run_config(config: str, freeze: bool, quick: bool, folder: str) -> list[dict
     """Both workloads through one configuration, with ``gc.freeze()`` before fork on or off. ``dask`` gives two
     results on the same cluster: ``dask`` (its first run, which pays each worker's warm-up) and then ``dask-warm``
     (a second run, the workers warm)."""
-    runner.FREEZE_BEFORE_FORK = freeze
-    os.environ[runner.FREEZE_ENV] = "1" if freeze else "0"
+    sandbox.FREEZE_BEFORE_FORK = freeze
+    os.environ[sandbox.FREEZE_ENV] = "1" if freeze else "0"
     out: dict = {"config": config, "freeze": freeze, "load_before": _loadavg()}
     tag = f"{config}-{'freeze' if freeze else 'nofreeze'}-{time.monotonic_ns()}"
     if config == "dask":
@@ -190,12 +190,13 @@ def _empty_child(conn) -> None:
 
 
 def fork_cost(freeze: bool, n: int) -> float:
-    """Median seconds of starting an empty child through ``runner._in_child`` and getting its message."""
-    runner.FREEZE_BEFORE_FORK = freeze
+    """Median seconds of starting an empty child through :func:`gear_harness.sandbox.run_in_child` and getting its
+    message."""
+    sandbox.FREEZE_BEFORE_FORK = freeze
     times = []
     for _ in range(n):
         t0 = time.perf_counter()
-        kind, _ = runner._in_child(_empty_child, (), 30.0)
+        kind, _ = sandbox.run_in_child(_empty_child, (), 30.0)
         times.append(time.perf_counter() - t0)
         assert kind == "result"
     return statistics.median(times)
@@ -379,7 +380,7 @@ def report(results: list[dict], forks: dict[bool, float], args, wall: float, loa
                          f"{workers * _med(ms):.1f} | {', '.join(f'{x:.1f}' for x in rates)} |")
     lines += [
         "",
-        f"The bare fork (`runner._in_child` with an empty child, from this benchmark's process, which has NumPy, "
+        f"The bare fork (`sandbox.run_in_child` with an empty child, from this benchmark's process, which has NumPy, "
         f"SciPy, pandas and dask.distributed loaded), median of {FORKS if not quick else 10}: "
         f"{1000 * forks[True]:.1f} ms with `gc.freeze()`, {1000 * forks[False]:.1f} ms without.",
         "",
@@ -431,8 +432,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=OUT, help=f"the markdown written (default {OUT})")
     args = parser.parse_args(argv)
     args.repeats = args.repeats or (1 if args.quick else 3)
-    given_env = os.environ.get(runner.FREEZE_ENV)
-    os.environ["_EXECUTOR_BENCH_DEFAULT_FREEZE"] = "1" if runner.FREEZE_BEFORE_FORK else "0"
+    given_env = os.environ.get(sandbox.FREEZE_ENV)
+    os.environ["_EXECUTOR_BENCH_DEFAULT_FREEZE"] = "1" if sandbox.FREEZE_BEFORE_FORK else "0"
     load_start = _loadavg()
     started = time.perf_counter()
     results: list[dict] = []
@@ -460,11 +461,11 @@ def main(argv: list[str] | None = None) -> int:
                 samples[freeze].append(fork_cost(freeze, n))
             forks = {freeze: statistics.median(values) for freeze, values in samples.items()}
     finally:
-        runner.FREEZE_BEFORE_FORK = os.environ["_EXECUTOR_BENCH_DEFAULT_FREEZE"] == "1"
+        sandbox.FREEZE_BEFORE_FORK = os.environ["_EXECUTOR_BENCH_DEFAULT_FREEZE"] == "1"
         if given_env is None:
-            os.environ.pop(runner.FREEZE_ENV, None)
+            os.environ.pop(sandbox.FREEZE_ENV, None)
         else:
-            os.environ[runner.FREEZE_ENV] = given_env
+            os.environ[sandbox.FREEZE_ENV] = given_env
     wall = time.perf_counter() - started
     text = report(results, forks, args, wall, (load_start, _loadavg()))
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -13,6 +13,7 @@ The bases a plugin method builds on are here too (imported on first use): :class
 writes one step), :class:`AdaptiveMethod` (one step and its error estimate) and :class:`OdeSolverMethod` (any
 ``scipy.integrate.OdeSolver`` subclass, in one line), and :func:`restarted_solve` / :class:`RestartedMethod`
 (:mod:`gear_harness.switching`: a method with the ``terminal_events`` trait restarted at a problem's switches).
+Importing the package registers ``"<name>+restart"`` with the registry (:func:`gear_harness.registry.register_variant`).
 """
 
 from __future__ import annotations
@@ -39,7 +40,13 @@ from .core import (
     Status,
 )
 from .export import load
-from .registry import get_method, get_problem, register_method, register_problem
+from .registry import Variant, get_method, get_problem, register_method, register_problem, register_variant
+from .switching import RESTART_SUFFIX, RestartedMethod, not_restartable
+
+#: ``"<name>+restart"``: a method with the ``terminal_events`` trait restarted at the switches of each problem
+#: (:mod:`gear_harness.switching`), made by the registry on first use (:func:`gear_harness.registry.get_method`)
+register_variant(Variant(RESTART_SUFFIX, RestartedMethod, trait="terminal_events", refusal=not_restartable,
+                         does="restart at the switches"))
 
 __all__ = [
     "Capabilities", "Counters", "Event", "ExactReference", "Method", "Parameter", "Problem", "ProblemFactory",
@@ -55,7 +62,6 @@ _LAZY = {
     "AdaptiveMethod": "gear_harness.methods.adaptive",
     "OdeSolverMethod": "gear_harness.methods.adapters",
     "restarted_solve": "gear_harness.switching",
-    "RestartedMethod": "gear_harness.switching",
 }
 
 
@@ -141,14 +147,17 @@ def write_report(
     (wall_median, nfev, nsteps, njev, nlu; default wall_median, nfev). ``targets``: the error targets of
     that table (default 1e-3, 1e-6, 1e-9, those inside each problem's measured errors).
     ``replace``: replace a report of another query in the folder (default: ``ValueError``).
-    ``results_dir``: the folder the report folder is made in (default ``results``).
+    ``results_dir``: the folder the report folder is made in (default ``results``). The studies' sections
+    are added where they apply (:data:`gear_harness.studies.table1.REPORT_SECTIONS`: the paper's Table 1
+    beside the pendulum's rows), as ``gear-harness report`` adds them.
 
     ``ValueError`` (:class:`gear_harness.report.ReportOptionError` for a column or target not allowed,
     naming the allowed ones) when the report cannot be made; the store is only read."""
     from .report import write_report as write
+    from .studies.table1 import REPORT_SECTIONS
 
     return write(name, db=db, problems=problems, methods=methods, title=title, replace=replace, error=error,
-                 cost=cost, targets=targets, results_dir=results_dir)
+                 cost=cost, targets=targets, results_dir=results_dir, sections=REPORT_SECTIONS)
 
 
 def reproduce_study(study: str = "wang-wen-2006", *, db: str | None = None, jobs: int = 1, force: bool = False,
@@ -156,8 +165,8 @@ def reproduce_study(study: str = "wang-wen-2006", *, db: str | None = None, jobs
     """Run a study's stages (finished cells are kept unless ``force``) and write
     ``<results_dir>/<study>/report.md``, as ``gear-harness reproduce STUDY`` does; returns its path.
     ``ValueError`` for an unknown study (naming the known ones). See :mod:`gear_harness.studies.reproduce`."""
-    from .studies import reproduce
+    from .studies import catalog, reproduce
 
-    chosen = reproduce.get_study(study)
+    chosen = catalog.get_study(study)
     reproduce.run_study(chosen, db=db, jobs=jobs, force=force)
     return reproduce.write_study_report(chosen, db=db, results_dir=results_dir)

@@ -27,7 +27,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .fingerprint import definition_hash
+from .hashing import definition_hash
 from .validate import parse_complex, parse_float, parse_int
 
 ArrayFunction = Callable[[float, np.ndarray], np.ndarray]

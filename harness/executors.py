@@ -1,4 +1,4 @@
-"""Executors for the runner's seam (:func:`gear_harness.runner.execute`): the cells on Dask distributed.
+"""Executors for the runner's seam (:mod:`gear_harness.dispatch`): the cells on Dask distributed.
 
 :func:`dask_executor` gives a ``concurrent.futures.Executor`` whose calls run on Dask workers: on a
 ``LocalCluster`` on loopback, or on the cluster of an existing scheduler. Nothing else changes: each cell
@@ -12,7 +12,7 @@ Two things make Dask fit the runner:
    set while the cluster lives, for the workers the nanny restarts); the workers of an existing cluster are
    checked on connecting, and must have been started so (``DASK_DISTRIBUTED__WORKER__DAEMON=False``).
 2. A cell whose worker is lost (killed, its machine gone) after Dask's own retries
-   (``distributed.scheduler.allowed-failures``) ends as :class:`gear_harness.runner.CellLost`: its row is
+   (``distributed.scheduler.allowed-failures``) ends as :class:`gear_harness.dispatch.CellLost`: its row is
    *interrupted*, and a resumed run runs it again.
 
 The cluster is started (or the scheduler connected to) at the first submitted cell, so that a run with
@@ -32,7 +32,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import CancelledError, Executor, Future
 from typing import Any
 
-from .runner import CellLost
+from .dispatch import CellLost
 
 #: how to install what this module needs
 INSTALL_HINT = "pip install 'gear-harness[distributed]'"
@@ -81,7 +81,7 @@ def _daemonic() -> bool:
 class DaskExecutor(Executor):
     """Runs each submitted call as a Dask task (``pure=False``: a cell submitted again runs again); the
     futures it returns are ``concurrent.futures`` ones, so ``concurrent.futures.wait`` works on them. A
-    call whose worker was lost fails with :class:`gear_harness.runner.CellLost`.
+    call whose worker was lost fails with :class:`gear_harness.dispatch.CellLost`.
 
     ``scheduler``: the address of an existing scheduler, or ``None`` for a ``LocalCluster`` of ``jobs``
     worker processes with one thread each, on 127.0.0.1. Started at the first :meth:`submit`."""

@@ -1,6 +1,9 @@
 """The stored rows for analysis elsewhere: :func:`load` them as a DataFrame, or :func:`export` them to a
-CSV, JSON or Parquet file (``gear-harness export``). The store is opened read-only: nothing is created or
-changed beside it, and a missing database is a :class:`gear_harness.store.StoreError`."""
+CSV, JSON or Parquet file (``gear-harness export``). The file is a results database (one row per cell,
+:meth:`gear_harness.store.Store.frame`) or a sweep store (one row per point,
+:meth:`gear_harness.points.PointStore.frame`), whichever it is. The store is opened read-only: nothing is
+created or changed beside it, and a missing, damaged or foreign database is a
+:class:`gear_harness.sqlite_file.StoreError`."""
 
 from __future__ import annotations
 
@@ -24,13 +27,16 @@ class ExportUnavailable(RuntimeError):
 
 def load(db: str | os.PathLike | None = None, problems: Sequence[str] | None = None,
          methods: Sequence[str] | None = None) -> pd.DataFrame:
-    """The rows stored in ``db`` (default ``results/harness.sqlite``) as a tidy DataFrame, one row per cell,
-    read-only. ``problems``: only these problem families (names, or specs whose parameters are ignored, as
-    in the report); ``methods``: only these methods. Stale rows are included (their fingerprint columns
-    tell)."""
+    """The rows stored in ``db`` (default ``results/harness.sqlite``) as a tidy DataFrame, read-only: one row
+    per cell of a results database, one row per point of a sweep store (its sweep key, index, swept value,
+    status, the point's fields and the fields of its sweep's spec, among them ``problem`` and ``method``).
+    ``problems``: only these problem families (names, or specs whose parameters are ignored, as in the
+    report); ``methods``: only these methods. Stale rows are included (their fingerprint columns tell)."""
+    from .points import PointStore
+    from .sqlite_file import open_readonly
     from .store import DEFAULT_DB, Store
 
-    with Store(db or DEFAULT_DB, readonly=True) as store:
+    with open_readonly(db or DEFAULT_DB, (Store, PointStore)) as store:
         frame = store.frame()
     return select(frame, problems, methods).reset_index(drop=True)
 
@@ -41,6 +47,9 @@ def select(frame: pd.DataFrame, problems: Sequence[str] | None = None,
     all of them for a selection that is not given. The selection of :func:`load` and of the report."""
     if frame.empty:
         return frame
+    for name, wanted in (("problem", problems), ("method", methods)):
+        if wanted and name not in frame.columns:  # points whose sweep key names no problem or method
+            return frame.iloc[0:0]
     if problems:
         frame = frame[frame["problem"].isin([parse_spec(spec)[0] for spec in problems])]
     if methods:

@@ -17,11 +17,12 @@ How a computed reference is made:
    relative, components with |ref| < 1e-200 skipped); ``grid_error`` their disagreement on the grid
    in the ``err_traj`` sense. With only one usable solver both are NaN (unknown).
 4. A problem with ``switches`` (surfaces where its right-hand side has a kink) is integrated in
-   segments: each solver stops at the first crossing of a switch and restarts from the state there, so
-   that no step carries the kink in its history. After crossing switch i in direction d, the next
-   segment watches switch i only in direction −d (its zero sits at the segment's start). This needs
-   terminal events, so only the SciPy methods (``scipy-*``) can compute such a reference; the others are
-   skipped with a note.
+   segments: each solver is solved in its restarted form ``"<name>+restart"``
+   (:func:`gear_harness.switching.restarted_solve`, through the registry), which stops at the first crossing
+   of a switch and restarts from the state there, so that no step carries the kink in its history. After
+   crossing switch i, the next segment watches switch i only in the direction in which it can come back
+   (its zero sits at the segment's start). Only the SciPy methods (``scipy-*``, those with a ``solver``)
+   compute such a reference; the others are skipped with a note. :func:`reference_solve` is one such solve.
 5. The result is cached as a NumPy ``.npz`` file (no pickle) in ``$GEAR_HARNESS_CACHE/references``
    (default ``results/.cache/references``, relative to the working directory), under a key made of
    the problem's fingerprint, the spec's solvers and atol scale, the fingerprints of the usable methods
@@ -29,6 +30,9 @@ How a computed reference is made:
    cache file is recomputed and replaced.
 6. Its identity, stored with every row measured against it (see :mod:`gear_harness.fingerprint`), is the cache
    key and a hash of the stored arrays (:func:`identity`): rows measured against another reference are stale.
+   The identities of all references (exact, published, computed, none) are made here
+   (:func:`reference_identity`, :func:`computed_reference_identity`); their format is written in
+   :mod:`gear_harness.fingerprint`, which judges them.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ import numpy as np
 
 from . import metrics
 from .core import Method, Problem, Reference, Request, Solution, Status
-from .fingerprint import computed_reference_identity, definition_hash, reference_identity
+from .hashing import definition_hash
 from .registry import Unavailable, UnknownNameError, get_method
 
 #: the environment variable naming the cache root; references go to its ``references`` folder
@@ -62,6 +66,12 @@ GRID_MATCH = 1e-12
 CACHE_FILE_MODE = 0o644
 #: the arrays of a cache file (``problem_fingerprint`` records what it was computed from)
 STORED_FIELDS = ("t", "y", "y_end", "error", "grid_error", "solvers", "notes", "problem_fingerprint")
+#: the registered form of a method restarted at the switches (``gear_harness.switching.RESTART_SUFFIX``; this
+#: module reaches it through the registry, as the switching module stands above the fingerprints)
+RESTARTED = "+restart"
+#: the identity of no reference, and the kind of a computed one (see :mod:`gear_harness.fingerprint`)
+NO_REFERENCE = "none"
+COMPUTED = "computed"
 
 
 class ReferenceUnavailable(RuntimeError):
@@ -189,6 +199,21 @@ def cache_dir() -> Path:
     return (Path(root) if root else DEFAULT_CACHE_ROOT) / "references"
 
 
+def computed_reference_identity(cache_key: str, data_hash: str = "") -> str:
+    """The identity of a computed reference; ``data_hash`` empty when its data are not known here."""
+    return f"{COMPUTED}:{cache_key}:{data_hash}"
+
+
+def reference_identity(reference: Reference | None) -> str:
+    """The identity of a declared (not computed) reference, or of none (the format is in
+    :mod:`gear_harness.fingerprint`)."""
+    if reference is None:
+        return NO_REFERENCE
+    final = [float(v) for v in reference.final()]
+    return f"{reference.kind}:" + definition_hash(reference.kind, reference.source, final, float(reference.error),
+                                                  getattr(reference, "solution", None))
+
+
 def identity(problem: Problem) -> str:
     """The identity of the reference ``resolve(problem)`` gives (the format is in :mod:`gear_harness.fingerprint`),
     never computing it. For a computed reference: its cache key and the hash of its cached data; a reference
@@ -227,7 +252,7 @@ def _cache_entry(problem: Problem, spec: ComputedReferenceSpec) -> tuple[str, Pa
                                                                            list[str]]:
     """The cache key of ``spec``'s reference for ``problem``, its cache file, and the usable methods with
     notes on the skipped ones."""
-    usable, notes = _usable_methods(spec)
+    usable, notes = usable_methods(spec)
     key = definition_hash(
         problem.fingerprint,
         CACHE_FORMAT,
@@ -250,7 +275,9 @@ def _data_hash(stored: dict[str, np.ndarray]) -> str:
     return digest.hexdigest()[:16]
 
 
-def _usable_methods(spec: ComputedReferenceSpec) -> tuple[list[tuple[Method, float]], list[str]]:
+def usable_methods(spec: ComputedReferenceSpec) -> tuple[list[tuple[Method, float]], list[str]]:
+    """The methods of ``spec.solvers`` that can run here, each with its rtol, in the spec's order, and a note on
+    each one skipped (not registered, or unavailable)."""
     usable: list[tuple[Method, float]] = []
     notes: list[str] = []
     for name, rtol in spec.solvers:
@@ -282,9 +309,7 @@ def _compute(
             notes.append(f"{method.name} skipped: it cannot stop at the switches to restart there")
             continue
         def attempt(method=method, rtol=rtol, atol=atol) -> Solution:
-            if problem.switches:
-                return _restarted_solve(problem, method.solver, rtol, atol, grid)
-            return method.solve(problem, Request(rtol=rtol, atol=atol, t_eval=grid))
+            return reference_solve(problem, method, rtol, atol, grid)
 
         try:
             solution = guard(attempt) if guard is not None else attempt()
@@ -340,43 +365,14 @@ def _compute(
     }
 
 
-#: the most segments a restarted reference solve may take (a trajectory chattering on a switch)
-MAX_SEGMENTS = 100_000
-
-
-def _restarted_solve(problem: Problem, solver: str, rtol: float, atol, grid: np.ndarray) -> Solution:
-    """Solve with SciPy's ``solver``, stopping at each crossing of ``problem.switches`` and restarting there
-    (see the module docstring, item 4). Returns the values on ``grid`` and at t_end."""
-    from scipy.integrate import solve_ivp
-
-    directions = [e.direction for e in problem.switches]
-    t, y = problem.t0, np.array(problem.y0)
-    y_eval = np.full((grid.size, problem.n), np.nan)
-    jac = {"jac": problem.jac} if problem.jac is not None and solver in ("BDF", "Radau", "LSODA") else {}
-    for _ in range(MAX_SEGMENTS):
-        events = []
-        for event, direction in zip(problem.switches, directions):
-            fun = (lambda g: lambda s, u: g(s, u))(event.fun)
-            fun.terminal, fun.direction = True, direction
-            events.append(fun)
-        sol = solve_ivp(problem.rhs, (t, problem.t_end), y, method=solver, rtol=rtol, atol=atol, events=events,
-                        dense_output=True, **jac)
-        if sol.status == -1:
-            return Solution.failure(Status.FAILED, f"{solver} failed at t={sol.t[-1]:.6g}: {sol.message}")
-        inside = (grid >= t) & (grid <= sol.t[-1])
-        if inside.any():
-            y_eval[inside] = sol.sol(grid[inside]).T
-        if sol.status == 0:
-            return Solution(status=Status.OK, t_final=problem.t_end, y_final=sol.y[:, -1].copy(), y_eval=y_eval)
-        hit = next(i for i, times in enumerate(sol.t_events) if times.size)
-        t_hit = float(sol.t_events[hit][0])
-        # the sign of g before the crossing is the direction in which g can come back to 0
-        middle = 0.5 * (t + t_hit)
-        before = problem.switches[hit].fun(middle, sol.sol(middle))
-        directions = [e.direction for e in problem.switches]
-        directions[hit] = float(np.sign(before)) or directions[hit]
-        t, y = t_hit, np.array(sol.y_events[hit][0])
-    return Solution.failure(Status.FAILED, f"more than {MAX_SEGMENTS} segments: the trajectory chatters on a switch")
+def reference_solve(problem: Problem, method: Method, rtol: float, atol, t_eval: np.ndarray) -> Solution:
+    """One solve of a computed reference (the module docstring, items 2 and 4): ``method`` at ``rtol`` and
+    ``atol`` (resolved) with the values on ``t_eval``; for a problem with switches, its restarted form
+    ``"<name>+restart"`` (the caller checks that ``method`` is one that computes such a reference)."""
+    request = Request(rtol=rtol, atol=atol, t_eval=t_eval)
+    if problem.switches:
+        return get_method(method.name + RESTARTED).solve(problem, request)
+    return method.solve(problem, request)
 
 
 def _save(path: Path, stored: dict[str, np.ndarray]) -> None:

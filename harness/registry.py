@@ -11,6 +11,10 @@ when it has no such attribute). :func:`get_method` resolves an alias to the meth
 :func:`methods` lists the method once, under its name, so that a run over every method has one row per
 method. A registered name always wins over an alias of the same spelling.
 
+Derived names (:class:`Variant`, :func:`register_variant`): ``"<name><suffix>"`` names the method ``name`` in
+another form, made on first use and not listed; the package registers ``"+restart"``
+(:mod:`gear_harness.switching`).
+
 Entry points are loaded lazily, on first use. A plugin that fails to import is kept as an
 :class:`Unavailable` entry with its error, so that listing the others still works and runs show it as
 a row with status ``unavailable``.
@@ -22,7 +26,7 @@ import difflib
 import os
 import re
 import threading
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from types import MappingProxyType
@@ -253,53 +257,85 @@ def problems() -> Mapping[str, ProblemFactory | Unavailable]:
     return _PROBLEMS.view()
 
 
+@dataclass(frozen=True)
+class Variant:
+    """Derived method names: ``"<base><suffix>"`` names the registered method ``base`` in another form,
+    ``build(base)``, for a base with the capability ``trait`` (a field of its
+    :class:`~gear_harness.core.Capabilities`). Registered with :func:`register_variant`; the registry knows
+    nothing else of what a variant does.
+
+    ``refusal(name)``: why the method ``name`` (without the ``trait``) has no such form; ``does``: what the form
+    does, for the error naming the methods that have it (``"methods that can <does>: ..."``).
+    """
+
+    suffix: str
+    build: Callable[[Method], Method]
+    trait: str
+    refusal: Callable[[str], str]
+    does: str
+
+    def bases(self) -> list[str]:
+        """The names of the registered methods that can take this form (those with the ``trait``), sorted."""
+        return sorted(name for name, method in methods().items()
+                      if isinstance(method, Method) and getattr(method.capabilities, self.trait))
+
+
+#: suffix -> the variant it names (see :func:`register_variant`)
+_VARIANTS: dict[str, Variant] = {}
+#: derived name -> (the base method, its derived form), see :func:`get_method`
+_DERIVED: dict[str, tuple[Method, Method]] = {}
+
+
+def register_variant(variant: Variant) -> Variant:
+    """Let ``"<name><variant.suffix>"`` name a derived form of each registered method that can take it (see
+    :class:`Variant` and :func:`get_method`); registering a suffix again replaces it. The package registers
+    ``"+restart"`` (:mod:`gear_harness.switching`) when it is imported."""
+    with _METHODS.lock:
+        _VARIANTS[variant.suffix] = variant
+        for name in [name for name in _DERIVED if name.endswith(variant.suffix)]:
+            del _DERIVED[name]
+    return variant
+
+
 def get_method(name: str) -> Method | Unavailable:
     """The method registered as ``name``, or the one that has ``name`` among its ``aliases``;
     :class:`UnknownNameError` with suggestions when there is none.
 
-    ``"<name>+restart"`` is the registered method ``name`` restarted at the switches of each problem
-    (:class:`gear_harness.switching.RestartedMethod`), for a method with the ``terminal_events`` trait: not
-    registered (:func:`methods` does not list it) but made on first use and kept, so that every lookup
-    gives the same object while ``name``'s registration stays the same. An unavailable ``name`` gives an
-    :class:`Unavailable` with its reason; an unknown one, or one without the trait, :class:`UnknownNameError`
-    naming the methods that have it.
+    A name ending in the suffix of a :class:`Variant` (:func:`register_variant`), and not registered itself,
+    is the derived form of the registered method it starts with; ``"<name>+restart"`` is the method ``name``
+    restarted at the switches of each problem (:class:`gear_harness.switching.RestartedMethod`), for a method
+    with the ``terminal_events`` trait. A derived form is not registered (:func:`methods` does not list it)
+    but made on first use and kept, so that every lookup gives the same object while the base's
+    registration stays the same. An unavailable base gives an :class:`Unavailable` with its reason; an
+    unknown one, or one without the variant's trait, :class:`UnknownNameError` naming the methods that have it.
     """
-    from .switching import RESTART_SUFFIX
-
-    if name.endswith(RESTART_SUFFIX) and name not in _METHODS.view():
-        return _restarted(name[: -len(RESTART_SUFFIX)])
+    for suffix, variant in list(_VARIANTS.items()):
+        if name.endswith(suffix) and name not in _METHODS.view():
+            return _derived(variant, name[: -len(suffix)])
     return _METHODS.get(name)
 
 
-#: base name -> (the base method, its restarted wrapper), see :func:`get_method`
-_RESTARTED: dict[str, tuple[Method, Method]] = {}
-
-
-def _restarted(base_name: str) -> Method | Unavailable:
-    from .switching import RESTART_SUFFIX, RestartedMethod
-
-    name = base_name + RESTART_SUFFIX
+def _derived(variant: Variant, base_name: str) -> Method | Unavailable:
+    name = base_name + variant.suffix
     try:
         base = _METHODS.get(base_name)
     except UnknownNameError as exc:
-        raise UnknownNameError(f"unknown method {name!r}: {exc}; methods that can restart at the switches: "
-                               f"{', '.join(terminal_event_methods()) or 'none'}") from None
+        raise UnknownNameError(f"unknown method {name!r}: {exc}; methods that can {variant.does}: "
+                               f"{', '.join(variant.bases()) or 'none'}") from None
     if isinstance(base, Unavailable):
         return Unavailable(name, base.reason, base.origin)
-    if not base.capabilities.terminal_events:
-        from .switching import not_restartable
-
-        raise UnknownNameError(f"unknown method {name!r}: {not_restartable(base_name)}")
+    if not getattr(base.capabilities, variant.trait):
+        raise UnknownNameError(f"unknown method {name!r}: {variant.refusal(base_name)}")
     with _METHODS.lock:
-        cached = _RESTARTED.get(base_name)
+        cached = _DERIVED.get(name)
         if cached is None or cached[0] is not base:
-            cached = _RESTARTED[base_name] = (base, RestartedMethod(base))
+            cached = _DERIVED[name] = (base, variant.build(base))
         return cached[1]
 
 
 def terminal_event_methods() -> list[str]:
-    """The names of the registered methods with the ``terminal_events`` trait (those that
-    ``"<name>+restart"`` can wrap, see :func:`get_method`), sorted."""
+    """The names of the registered methods with the ``terminal_events`` trait (those that can stop at an
+    event, and so restart there: ``"<name>+restart"``, see :func:`get_method`), sorted."""
     return sorted(name for name, method in methods().items()
                   if isinstance(method, Method) and method.capabilities.terminal_events)
 

@@ -20,6 +20,7 @@ import math
 import numpy as np
 import scipy.sparse
 
+from .cell import run_cell
 from .core import (
     Event,
     ExactReference,
@@ -34,7 +35,7 @@ from .core import (
 )
 from .instrument import CallCounter, instrument
 from .metrics import trajectory_grid
-from .runner import Cell, RunOptions, run_cell
+from .options import Cell, RunOptions
 
 COUNTER_NAMES = ("nfev", "njev", "nlu", "nsteps", "nreject", "nfev_backend")
 

@@ -104,7 +104,7 @@ def test_the_atol_rule_of_a_problem():
 
     import numpy as np
 
-    from gear_harness.cli import _atol_rule
+    from gear_harness.cli.listing import _atol_rule
 
     def rule(atol_for, **extra):
         return _atol_rule(SimpleNamespace(suggested_atol=atol_for, **extra))
@@ -152,8 +152,10 @@ def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch, tmp_p
 
     import gear_harness.cli as cli
     import gear_harness.studies.reproduce as reproduce
+    from gear_harness import registry
     from gear_harness.methods.fixed_step import Euler
     from gear_harness.registry import distribution, methods
+    from gear_harness.studies import catalog
     from gear_harness.testing import registered
 
     runs, reports = [], []
@@ -169,8 +171,8 @@ def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch, tmp_p
     plugin.name, installed.name = "my-plugin-euler", "installed-euler"
     builtins = sorted(n for n in methods() if (distribution("method", n) or "").startswith("gear-harness "))
     # an installed plugin: its entry point's distribution is another (whose name begins like ours)
-    real = cli.registry.distribution
-    monkeypatch.setattr(cli.registry, "distribution", lambda kind, name: "gear-harness-example 0.1"
+    real = registry.distribution
+    monkeypatch.setattr(registry, "distribution", lambda kind, name: "gear-harness-example 0.1"
                         if name == "installed-euler" else real(kind, name))
     with registered(plugin), registered(installed):
         assert {"my-plugin-euler", "installed-euler"} <= set(methods())
@@ -178,5 +180,5 @@ def test_reproduce_runs_and_reports_the_built_in_methods_only(monkeypatch, tmp_p
     assert {"gear", "cvode-bdf", "rk4", "gear-k", "instantaneous-linear", "gear-k6"} <= set(builtins)
     assert runs[0] == builtins  # the pendulum stage: every built-in method
     assert all(set(r) <= set(builtins) for r in runs)
-    assert len(runs) == len(reproduce.get_study("wang-wen-2006").stages)
+    assert len(runs) == len(catalog.get_study("wang-wen-2006").stages)
     assert reports == ["wang-wen-2006"]

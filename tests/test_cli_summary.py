@@ -83,7 +83,7 @@ def test_a_run_with_some_unavailable_methods_succeeds(db, missing, capsys):
 
 
 def test_progress_lines_on_stderr_when_it_is_not_a_terminal(db, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "PROGRESS_INTERVAL", 0.0)
+    monkeypatch.setattr(cli.run, "PROGRESS_INTERVAL", 0.0)  # read by cli.run.progress_lines
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     assert cli.main(["run", "-p", "dahlquist", "-m", "scipy-rk45", "-m", "scipy-dop853", *FAST, "--db", db]) == 0
     err = capsys.readouterr().err

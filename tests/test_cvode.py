@@ -8,7 +8,7 @@ import pytest
 from conftest import IN_CI, method_or_skip, usable_or_skip
 
 import gear_harness.methods.cvode as cvode
-import gear_harness.runner as runner_module
+from gear_harness import references
 from gear_harness.core import Event, Problem, Request, Setting, Status
 from gear_harness.instrument import CallCounter, instrument
 from gear_harness.metrics import err_final, trajectory_grid
@@ -213,7 +213,7 @@ def test_an_unsupported_cell_is_a_row_without_computing_the_reference(monkeypatc
     usable_or_skip(cvode.cvode_bdf)
 
     resolved = []
-    monkeypatch.setattr(runner_module.references, "resolve", lambda problem: resolved.append(problem.name))
+    monkeypatch.setattr(references, "resolve", lambda problem: resolved.append(problem.name))
     row = run_cell(Cell("brusselator-2d", (("N", 64),), "cvode-bdf", Setting(rtol=1e-6)),
                    RunOptions(repeats=1, time_budget=0.1, time_limit=30.0, isolate=False))
     assert row["status"] == "unsupported" and "cvode-bdf-spgmr" in row["message"]

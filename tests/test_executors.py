@@ -25,7 +25,7 @@ import pandas as pd
 import pytest
 from conftest import IN_CI
 
-from gear_harness import cli, runner
+from gear_harness import cli, dispatch, runner
 from gear_harness.runner import Matrix, RunOptions, run_matrix
 from gear_harness.store import Store
 
@@ -211,7 +211,7 @@ def test_reproduce_runs_its_stages_on_the_dask_executor():
     seen = []
 
     def run_study(study, **kw):
-        seen.append(runner._EXECUTOR.get())  # what every stage's run_matrix dispatches on
+        seen.append(dispatch.current_executor())  # what every stage's run_matrix dispatches on
         return {}
 
     with unittest.mock.patch.object(reproduce, "run_study", run_study), \
@@ -219,7 +219,7 @@ def test_reproduce_runs_its_stages_on_the_dask_executor():
         code, err = _cli(["reproduce", "--executor", "dask", "--jobs", "2"])
     assert code == 0, err
     assert len(seen) == 1 and type(seen[0]).__name__ == "DaskExecutor" and seen[0].client is None
-    assert runner._EXECUTOR.get() is None  # and only within the command
+    assert dispatch.current_executor() is None  # and only within the command
 
 
 # -- sweeps side by side (gear_harness.studies.sweep.run_sweeps) ---------------------------------------------
@@ -284,7 +284,7 @@ class _LosingExecutor(concurrent.futures.Executor):
         future = concurrent.futures.Future()
         spec, index = args[0], args[1]
         if (spec.direction, index) == self.lose:
-            future.set_exception(runner.CellLost("the worker running the point was lost"))
+            future.set_exception(dispatch.CellLost("the worker running the point was lost"))
         else:
             future.set_result(fn(*args, **kwargs))
         return future

@@ -24,8 +24,8 @@ from gear_harness.fingerprint import (
     Fingerprints,
     changed,
     computed_reference_identity,
-    module_closure,
 )
+from gear_harness.hashing import module_closure
 from gear_harness.methods.fixed_step import RK4
 from gear_harness.problems.linear import dahlquist
 from gear_harness.references import ComputedReferenceSpec

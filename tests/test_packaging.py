@@ -67,7 +67,7 @@ def test_the_regular_wheel_holds_one_package_and_its_entry_points_name_it(wheel)
     names = zipfile.ZipFile(wheel).namelist()
     tops = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}
     assert tops == {"gear_harness"}
-    for module in ("gear_harness/__init__.py", "gear_harness/cli.py", "gear_harness/methods/gear.py",
+    for module in ("gear_harness/__init__.py", "gear_harness/cli/__init__.py", "gear_harness/methods/gear.py",
                    "gear_harness/methods/cvode.py", "gear_harness/problems/pendulum.py",
                    "gear_harness/problems/testset.py"):
         assert module in names

@@ -5,9 +5,10 @@ import struct
 import pytest
 
 import gear_harness
+from gear_harness import write_report  # the package's: it adds the paper's Table 1 to the pendulum's rows
 from gear_harness.core import Capabilities, Method
 from gear_harness.provenance import lock_state
-from gear_harness.report import check_name, escape, lock_text, write_report
+from gear_harness.report import check_name, escape, lock_text
 from gear_harness.testing import registered
 
 

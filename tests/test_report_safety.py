@@ -198,7 +198,7 @@ def test_a_report_failing_part_way_keeps_the_old_figures_and_leaves_no_temporary
     def broken(*args, **kwargs):
         raise RuntimeError("the provenance could not be read")
 
-    monkeypatch.setattr(gear_harness.report, "_provenance_footer", broken)
+    monkeypatch.setattr(gear_harness.report, "provenance_section", broken)
     with pytest.raises(RuntimeError, match="provenance"):
         write_report("r", db=db, results_dir=tmp_path / "out")
     assert folder_bytes(folder) == before

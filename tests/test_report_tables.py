@@ -238,12 +238,15 @@ def test_the_api_refuses_a_column_the_rows_do_not_hold(stores, tmp_path):
 def test_the_package_write_report_passes_every_option_on(monkeypatch, tmp_path):
     import inspect
 
+    from gear_harness.studies.table1 import REPORT_SECTIONS
+
     seen = {}
     monkeypatch.setattr("gear_harness.report.write_report", lambda name, **kw: seen.update(name=name, **kw))
     gear_harness.write_report("n", problems=["p"], methods=["m"], db="d", title="t", error="err_final",
                               cost=["nfev"], targets=[1e-3], replace=True, results_dir=tmp_path)
     assert seen == {"name": "n", "problems": ["p"], "methods": ["m"], "db": "d", "title": "t", "error": "err_final",
-                    "cost": ["nfev"], "targets": [1e-3], "replace": True, "results_dir": tmp_path}
+                    "cost": ["nfev"], "targets": [1e-3], "replace": True, "results_dir": tmp_path,
+                    "sections": REPORT_SECTIONS}  # the paper's Table 1 beside the pendulum's rows
     parameters = inspect.signature(gear_harness.write_report).parameters
     assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for name, p in parameters.items() if name != "name")
 
@@ -260,7 +263,7 @@ def test_a_report_json_from_before_the_options_were_recorded_is_the_default_quer
 
 
 def test_the_atol_used_cell_is_short_for_per_component_tolerances():
-    from gear_harness.report import _atol_text
+    from gear_harness.report_sections import _atol_text
 
     assert _atol_text("1e-08") == "1e-08" and _atol_text("[1e-06, 1e-06]") == "1e-06"
     assert _atol_text("[1e-20, 1e-10, 1e-12]") == "1e-20…1e-10 (3 comp.)"
@@ -287,16 +290,16 @@ def test_targets_are_shown_as_given_and_a_repeated_cost_is_bad_input(stores, tmp
 
 
 def test_a_cell_whose_timing_runs_failed_says_so_in_its_status_and_why():
-    from gear_harness.report import UNTIMED_STATUS, _untimed_part, not_timed
+    from gear_harness.report_sections import UNTIMED_STATUS, not_timed, untimed_section
 
     rows = curve("cvode-bdf", [2e-2, 8e-5], [float("nan"), 0.02], rtols=[1e-4, 1e-6]).assign(
         timing_message=["a timing run ended with failed: CVODE flag -3", None], err_final=[2e-2, 8e-5])
     assert list(not_timed(rows)) == ["a timing run ended with failed: CVODE flag -3", ""]
     table = summary_table(rows)
     assert table.count(UNTIMED_STATUS) == 1 and "| ok " in table
-    part = "\n".join(_untimed_part(rows, "##"))
+    part = "\n".join(untimed_section(rows, "##"))
     assert "### Not timed" in part and "CVODE flag -3" in part and "rtol=0.0001" in part
-    assert _untimed_part(rows.assign(timing_message=None), "##") == []
+    assert untimed_section(rows.assign(timing_message=None), "##") == []
 
 
 # --- timing samples and the spread of a time ratio ----------------------------------------------

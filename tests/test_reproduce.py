@@ -1,4 +1,4 @@
-"""The study machinery (harness/reproduce.py) and the paper's report (harness/paper.py).
+"""The study machinery (harness/studies/reproduce.py) and the paper's report (harness/studies/paper.py).
 
 The whole study takes minutes (`make reproduce`); here a small study of the same shape runs end to end on
 a short pendulum span. The verdict rules themselves are tested in tests/test_verdicts.py.
@@ -16,7 +16,7 @@ import pytest
 
 from gear_harness.cli import main
 from gear_harness.methods.fixed_step import Euler
-from gear_harness.studies import paper, reproduce, verdicts
+from gear_harness.studies import comparison, paper, reproduce, table1, verdicts
 from gear_harness.testing import registered
 
 # ---------------------------------------------------------------------------------------------
@@ -26,11 +26,11 @@ from gear_harness.testing import registered
 
 def test_the_printed_gear_angle_implies_ten_times_the_printed_error():
     """Table 1's GEAR row: its angle, the exact one cut to 10 decimals, is 1.03e-7 % off, not 1e-8 %."""
-    assert paper.angle_error_pct(0.0958681928) == pytest.approx(1.034e-7, rel=2e-3)
-    assert paper.PAPER_TABLE_1[-1][4] == 1e-8
+    assert table1.angle_error_pct(0.0958681928) == pytest.approx(1.034e-7, rel=2e-3)
+    assert table1.PAPER_TABLE_1[-1][4] == 1e-8
     # the first three rows agree with their printed angles
-    for _, _, _, angle, pct in paper.PAPER_TABLE_1[:3]:
-        assert paper.angle_error_pct(angle) == pytest.approx(pct, rel=0.05)
+    for _, _, _, angle, pct in table1.PAPER_TABLE_1[:3]:
+        assert table1.angle_error_pct(angle) == pytest.approx(pct, rel=0.05)
 
 
 def test_every_k_of_eq_18_is_registered_with_its_order():
@@ -50,7 +50,7 @@ def test_every_stage_runs_only_built_in_methods():
             assert "my-plugin-euler" not in names
             assert names == sorted(names) or stage.methods is not None
     pendulum = paper.WANG_WEN_2006.stage("pendulum").method_names()
-    assert {*verdicts.TABLE_1_METHODS.values(), *paper.GEAR_K.values(), "gear", "cvode-bdf"} <= set(pendulum)
+    assert {*comparison.TABLE_1_METHODS.values(), *paper.GEAR_K.values(), "gear", "cvode-bdf"} <= set(pendulum)
     gear_pair = paper.WANG_WEN_2006.stage("gear-pair").method_names()
     assert "gear-k" in gear_pair and "gear-k2" not in gear_pair
 
@@ -83,7 +83,7 @@ def _small_study():
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     """The small study run once through the command line into a fresh store and results folder."""
-    import gear_harness.studies.reproduce as module
+    import gear_harness.studies.catalog as module
 
     tmp = tmp_path_factory.mktemp("study")
     study = _small_study()
@@ -105,7 +105,7 @@ def small(tmp_path_factory):
 
 def test_the_report_has_table_1_every_k_and_the_verdicts(small):
     text = small["text"]
-    for paper_name in verdicts.TABLE_1_METHODS:
+    for paper_name in comparison.TABLE_1_METHODS:
         assert f"| {paper_name} |" in text
     assert "### Every k of eq. 18" in text and "| 1 | `gear-k1` |" in text
     assert "## Verdict on each claim" in text
@@ -177,9 +177,9 @@ def _rows(*rows):
 def test_comparable_row_is_the_loosest_tolerance_that_reaches_the_target():
     rows = _rows(*({"method": "cvode-bdf", "rtol": r, "peak_angle_pct_err": e}
                    for r, e in ((1e-4, 1e-3), (1e-8, 5e-9), (1e-10, 1e-10))))
-    row, reached = paper.comparable_row(rows)
+    row, reached = table1.comparable_row(rows)
     assert reached and row["rtol"] == 1e-8
-    row, reached = paper.comparable_row(rows, target=1e-12)
+    row, reached = table1.comparable_row(rows, target=1e-12)
     assert not reached and row["rtol"] == 1e-10
 
 
@@ -188,12 +188,12 @@ def test_the_pendulum_text_is_computed_from_the_rows_parameters():
     from gear_harness.registry import get_problem
 
     frame = pd.DataFrame([{"params": json.dumps({"g": 9.8, "length": 1.0, "rate": 0.3, "t_end": 10.0})}])
-    c = paper.pendulum_constants(frame)
+    c = comparison.pendulum_constants(frame)
     assert c["period"] == pytest.approx(2.008243, abs=2e-6)
     assert c["exact"] == pytest.approx(get_problem("pendulum").qoi[0].exact, rel=1e-15)
-    assert c["exact"] == pytest.approx(paper.PAPER_EXACT_ANGLE, abs=1e-14)
-    longer = paper.pendulum_constants(pd.DataFrame([{"params": json.dumps(
+    assert c["exact"] == pytest.approx(table1.PAPER_EXACT_ANGLE, abs=1e-14)
+    longer = comparison.pendulum_constants(pd.DataFrame([{"params": json.dumps(
         {"g": 9.8, "length": 2.0, "rate": 0.3, "t_end": 10.0})}]))
     assert longer["period"] > c["period"] * 1.4
-    note = paper._paper_table_note()
+    note = table1.paper_table_note()
     assert "GEAR method (10.3 times its printed error)" in note and note.count("times its printed error") == 1

@@ -22,7 +22,7 @@ def test_specs_that_resolve_to_the_same_parameters_are_one_cell():
 
 def test_a_method_hash_covers_the_modules_it_builds_on():
     import gear_harness.methods.gear_k
-    from gear_harness.fingerprint import module_closure
+    from gear_harness.hashing import module_closure
 
     names = {m.name for m in module_closure(gear_harness.methods.gear_k)}
     assert {"gear_harness.methods.gear_k", "gear_harness.methods.fixed_step"} <= names

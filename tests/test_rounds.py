@@ -17,20 +17,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from gear_harness.cell import run_round_isolated
 from gear_harness.core import Capabilities, Method, Solution, Status
 from gear_harness.registry import get_method, register_method, unregister
-from gear_harness.runner import (
-    Matrix,
-    RunOptions,
-    TimingRound,
-    add_round,
-    pool_threads,
-    round_share,
-    run_matrix,
-    run_round_isolated,
-)
+from gear_harness.runner import Matrix, RunOptions, run_matrix
 from gear_harness.store import Store
 from gear_harness.studies import reproduce
+from gear_harness.timing import TimingRound, add_round, pool_threads, round_share
 
 RTOLS = (1e-3, 1e-4)
 #: 3 rounds of 1 timing run each
@@ -246,7 +239,7 @@ def test_the_study_stages_are_timed_in_three_rounds(db):
 
 def test_rows_stored_before_rounds_are_finished(db):
     """A row of an older harness (no ``rounds``): kept as it is, never timed again."""
-    from gear_harness.runner import rounds_left
+    from gear_harness.timing import rounds_left
 
     assert rounds_left({"status": "ok", "wall_median": 0.1, "repeats": 5}) == 0
     with Store(db) as store:
@@ -254,7 +247,7 @@ def test_rows_stored_before_rounds_are_finished(db):
 
 
 def test_a_later_round_warms_up_unless_the_solve_is_long_and_keeps_no_set_up():
-    from gear_harness.runner import later_round_warm_up
+    from gear_harness.timing import later_round_warm_up
 
     options = RunOptions(time_budget=1.0, rounds=3)
     assert later_round_warm_up({"wall_median": 0.1}, options)

@@ -235,11 +235,11 @@ def test_params_are_result_columns(db):
 
 
 def test_the_default_memory_limit_is_never_below_the_least_allowed(monkeypatch):
-    import gear_harness.runner as runner
+    from gear_harness import options
 
-    monkeypatch.setattr(runner, "physical_memory", lambda: 8 * 2**30)
-    assert runner.default_memory_limit(jobs=8) == runner.MIN_MEMORY_LIMIT
-    assert runner.with_memory_limit(RunOptions(), jobs=8).memory_limit == runner.MIN_MEMORY_LIMIT
+    monkeypatch.setattr(options, "physical_memory", lambda: 8 * 2**30)  # where default_memory_limit looks it up
+    assert options.default_memory_limit(jobs=8) == options.MIN_MEMORY_LIMIT
+    assert options.with_memory_limit(RunOptions(), jobs=8).memory_limit == options.MIN_MEMORY_LIMIT
 
 
 class FailsWithout(Method):
@@ -278,8 +278,8 @@ def test_a_sloppy_but_honest_result_keeps_its_status_and_message(how):
 
 
 def test_a_reference_solve_whose_alarm_a_solver_turned_into_its_own_error_is_a_timeout():
-    import gear_harness.runner as runner
     from gear_harness.instrument import CellTimeout
+    from gear_harness.solve import limited
 
     def solve():  # what a C solver does with an exception raised in its callback
         try:
@@ -287,7 +287,7 @@ def test_a_reference_solve_whose_alarm_a_solver_turned_into_its_own_error_is_a_t
         except CellTimeout:
             raise SystemError("returned a result with an exception set") from None
 
-    assert runner._limited(0.05)(solve).status is Status.TIMEOUT
+    assert limited(0.05)(solve).status is Status.TIMEOUT
 
 
 class _AlarmInCallback(Method):
@@ -314,11 +314,11 @@ def test_a_time_out_that_a_c_callback_turns_into_another_error_is_still_a_time_o
     from gear_harness.core import Request
     from gear_harness.instrument import CallCounter, instrument
     from gear_harness.registry import get_problem
-    from gear_harness.runner import _guarded_solve
+    from gear_harness.solve import guarded_solve
 
     counter = CallCounter()
     problem = instrument(get_problem("pendulum"), counter)
-    solution = _guarded_solve(_AlarmInCallback(), problem, counter, Request(rtol=1e-6, atol=1e-8), limit=0.2)
+    solution = guarded_solve(_AlarmInCallback(), problem, counter, Request(rtol=1e-6, atol=1e-8), limit=0.2)
     assert solution.status is Status.TIMEOUT, solution.message
     assert "time limit" in solution.message
 
@@ -326,18 +326,19 @@ def test_a_time_out_that_a_c_callback_turns_into_another_error_is_still_a_time_o
 def test_an_interrupted_run_starts_no_more_children_until_the_next_run_begins():
     """A thread of an interrupted run that was about to fork starts nothing (its cell is *interrupted*, run again on
     resume), so that no child escapes the kill of the children in flight; the next run forks again."""
-    from gear_harness import runner as runner_module
+    from gear_harness import sandbox
+    from gear_harness.cell import run_cell_isolated
 
     def child(conn):
         conn.send("ran")
         conn.close()
 
     try:
-        runner_module._kill_live_children()
-        assert runner_module._in_child(child, (), 10.0) == ("died", -signal.SIGINT)
-        cell = runner_module.Matrix(problems=["dahlquist"], methods=["rk4"], steps=(0.1,)).cells()[0]
-        row = runner_module.run_cell_isolated(cell, runner_module.RunOptions(repeats=1, time_budget=0.05))
+        sandbox.kill_live_children()
+        assert sandbox.run_in_child(child, (), 10.0) == ("died", -signal.SIGINT)
+        cell = Matrix(problems=["dahlquist"], methods=["rk4"], steps=(0.1,)).cells()[0]
+        row = run_cell_isolated(cell, RunOptions(repeats=1, time_budget=0.05))
         assert row["status"] == "interrupted" and "SIGINT" in row["message"]
     finally:
-        runner_module._begin_run()
-    assert runner_module._in_child(child, (), 10.0) == ("result", "ran")
+        sandbox.begin_run()
+    assert sandbox.run_in_child(child, (), 10.0) == ("result", "ran")

@@ -3,7 +3,6 @@ its text cleaning, and the claims that keep two runs on one database from runnin
 (item 11). A file the store refuses is left byte for byte as it was, with nothing added beside it."""
 
 import datetime as dt
-import hashlib
 import json
 import os
 import shutil
@@ -15,6 +14,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from store_checks import folder_state, refused
 
 from gear_harness.store import SCHEMA_VERSION, Owner, SchemaError, Store, StoreError, process_start
 
@@ -22,12 +22,6 @@ from gear_harness.store import SCHEMA_VERSION, Owner, SchemaError, Store, StoreE
 def _row(key, **extra):
     return {"key": key, "problem": "p", "method": "m", "setting": "rtol=1e-06", "status": "ok", "rtol": 1e-6,
             "h": None, "problem_hash": "ph", "method_hash": "mh", "reference_hash": "none", "message": "", **extra}
-
-
-def _state(folder):
-    """Every file of ``folder`` with the sha256 of its bytes: what must not change."""
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "folder"
-            for p in sorted(Path(folder).iterdir())}
 
 
 def _store_with_rows(db, n=3, **extra):
@@ -38,20 +32,8 @@ def _store_with_rows(db, n=3, **extra):
     return run_id
 
 
-def _refused(path, exit_code, *words, readonly=(False, True)):
-    """``Store(path)`` (and read-only) raises a StoreError with ``exit_code`` whose message names ``path``
-    and holds ``words``; nothing in the folder changes."""
-    folder = next(p for p in Path(path).parents if p.is_dir())
-    before = _state(folder)
-    for mode in readonly:
-        with pytest.raises(StoreError) as caught:
-            Store(path, readonly=mode, timeout=0.1)
-        message = str(caught.value)
-        assert caught.value.exit_code == exit_code, message
-        assert str(path) in message and all(w in message for w in words), message
-        assert "\n" not in message
-        assert _state(folder) == before, f"readonly={mode} changed the folder"
-    return message
+def _refused(path, exit_code, *words, readonly=(False, True), opener=Store):
+    return refused(opener, path, exit_code, *words, readonly=readonly)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -269,7 +251,7 @@ def test_read_only_reads_and_changes_nothing(tmp_path, at_rest):
     _store_with_rows(db)
     if at_rest == "wal":
         _to_wal_at_rest(db)
-    before = _state(tmp_path)
+    before = folder_state(tmp_path)
     with Store(db, readonly=True) as store:
         assert list(store.frame()["key"]) == ["k0", "k1", "k2"]
         assert set(store.finished()) == {"k0", "k1", "k2"} and store.last_run_id() == 1
@@ -278,7 +260,7 @@ def test_read_only_reads_and_changes_nothing(tmp_path, at_rest):
                       lambda: store.claim("k9", 1, 0), lambda: store.release(1)):
             with pytest.raises(StoreError, match="is open read-only"):
                 write()
-    assert _state(tmp_path) == before
+    assert folder_state(tmp_path) == before
 
 
 def test_read_only_while_a_run_writes(tmp_path):
@@ -379,7 +361,7 @@ def test_read_only_on_a_database_the_user_can_only_read(shared_dir):
             db.chmod(file_mode)
             paths.append(db.relative_to(shared_dir))
         folder.chmod(folder_mode)
-    before = {p.parent: _state(shared_dir / p.parent) for p in paths}
+    before = {p.parent: folder_state(shared_dir / p.parent) for p in paths}
     user = NOBODY if os.geteuid() == 0 else os.geteuid()
     done = subprocess.run([sys.executable, "-c", NOT_ROOT_SCRIPT, str(user), *map(str, paths)], capture_output=True,
                           text=True, cwd=shared_dir, timeout=60)
@@ -392,7 +374,7 @@ def test_read_only_on_a_database_the_user_can_only_read(shared_dir):
         assert out[f"{db} read"] == 3
         exit_code, message = out[f"{db} write"]
         assert exit_code == 1 and message.startswith(f"{db} is read-only: "), message
-    assert {p.parent: _state(shared_dir / p.parent) for p in paths} == before
+    assert {p.parent: folder_state(shared_dir / p.parent) for p in paths} == before
 
 
 def _downgrade(db, version):
@@ -409,12 +391,12 @@ def test_an_older_store_is_read_as_it_is_and_migrated_for_a_run(tmp_path, versio
     db = tmp_path / "results.sqlite"
     _store_with_rows(db)
     _downgrade(db, version)
-    before = _state(tmp_path)
+    before = folder_state(tmp_path)
     with Store(db, readonly=True) as store:
         frame = store.frame()
         assert list(frame["key"]) == ["k0", "k1", "k2"] and store.running().empty
         assert list(frame["reference_hash"]) == ["unrecorded" if version == 1 else "none"] * 3
-    assert _state(tmp_path) == before
+    assert folder_state(tmp_path) == before
     with Store(db) as store:
         assert store.claim("k9", store.start_run({}), 0)
         assert list(store.running()["key"]) == ["k9"]

@@ -10,6 +10,7 @@ import sqlite3
 import numpy as np
 import pytest
 
+from gear_harness.sqlite_file import StoreError
 from gear_harness.studies import sweep
 from gear_harness.studies.sweep import (
     DOUBLE_SIDED,
@@ -188,8 +189,10 @@ def test_the_store_refuses_a_foreign_database(tmp_path):
     path = tmp_path / "other.sqlite"
     with sqlite3.connect(path) as conn:
         conn.execute("CREATE TABLE results (key TEXT)")
-    with pytest.raises(ValueError, match="not a sweep store"):
-        SweepStore(path)
+    for readonly in (False, True):
+        with pytest.raises(StoreError, match="not written by gear-harness") as caught:
+            SweepStore(path, readonly=readonly)
+        assert caught.value.exit_code == 2 and str(path) in str(caught.value)
 
 
 # -- jumps -----------------------------------------------------------------------------------------

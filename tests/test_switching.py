@@ -12,10 +12,9 @@ import pytest
 from conftest import method_or_skip
 from scipy.integrate import solve_ivp
 
-from gear_harness import switching
+from gear_harness import references, switching
 from gear_harness.core import Capabilities, Counters, Event, Method, Problem, Request, Solution, Status
-from gear_harness.fingerprint import definition_hash
-from gear_harness.references import _restarted_solve
+from gear_harness.hashing import definition_hash
 from gear_harness.registry import (
     Unavailable,
     UnknownNameError,
@@ -83,11 +82,11 @@ class Recording(Method):
 
 @pytest.fixture(scope="module")
 def reference():
-    """The computed references' own restarted solve (DOP853, rtol 1e-13) on the trajectory grid, and the
+    """A computed reference's solve (scipy-dop853 restarted, rtol 1e-13) on the trajectory grid, and the
     times where x crosses 1 or -1 (SciPy's events on a tight solve straight across)."""
     problem = gear_pair()
     grid = np.linspace(problem.t0, problem.t_end, 101)
-    values = _restarted_solve(problem, "DOP853", 1e-13, 1e-15, grid)
+    values = references.reference_solve(problem, get_method("scipy-dop853"), 1e-13, 1e-15, grid)
     kinks = solve_ivp(problem.rhs, problem.t_span, problem.y0, method="DOP853", rtol=1e-13, atol=1e-15,
                       events=[lambda t, y: y[0] - 1.0, lambda t, y: y[0] + 1.0, lambda t, y: y[1]])
     return grid, values, np.sort(np.concatenate(kinks.t_events[:2])), kinks.t_events[2]

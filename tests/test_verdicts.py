@@ -1,5 +1,6 @@
-"""The verdict rules of harness/verdicts.py on rows made for them: the tie band, work beside time, like with like,
-the robustness on resampled timings, and the floor of the peak-angle measurement.
+"""The verdict rules of harness/studies/verdicts.py (and harness/studies/comparison.py) on rows made for them: the
+tie band, work beside time, like with like, the robustness on resampled timings, and the floor of the peak-angle
+measurement.
 
 Each rule is fed a few synthetic rows (the columns it reads); the times are moved inside the tie band (the verdict
 must not change) and out of it (it must), and rows whose timing samples straddle the band must come out unstable.
@@ -15,6 +16,7 @@ import pandas as pd
 import pytest
 from scipy.interpolate import CubicHermiteSpline
 
+from gear_harness.studies import comparison
 from gear_harness.studies import verdicts as v
 
 PENDULUM = json.dumps({"g": 9.8, "length": 1.0, "rate": 0.3, "t_end": 10.0})
@@ -40,19 +42,19 @@ def samples(*walls: float) -> str:
 
 
 def test_tie_ranks_share_a_rank_within_the_band_of_the_group_leader():
-    assert v.tie_ranks([1.0, 1.5, 3.0, 10.0]) == [1, 1, 3, 4]
-    assert v.tie_ranks([3.0, 1.0, 1.9]) == [3, 1, 1]  # 3.0 > 2 × 1.0: a new group, ranked after the two
-    assert v.tie_ranks([1.0, math.nan]) == [1, 2]
+    assert comparison.tie_ranks([1.0, 1.5, 3.0, 10.0]) == [1, 1, 3, 4]
+    assert comparison.tie_ranks([3.0, 1.0, 1.9]) == [3, 1, 1]  # 3.0 > 2 × 1.0: a new group, ranked after the two
+    assert comparison.tie_ranks([1.0, math.nan]) == [1, 2]
 
 
 def test_a_time_lead_counts_only_beyond_the_band_and_when_the_rhs_calls_bear_it_out():
     a = {"wall_median": 1.0, "nfev": 1000}
-    assert v.contest(a, {"wall_median": 1.9, "nfev": 1000}).outcome == v.TIE
+    assert v.contest(a, {"wall_median": 1.9, "nfev": 1000}).outcome == comparison.TIE
     assert v.contest(a, {"wall_median": 2.1, "nfev": 1000}).outcome == v.WIN
     assert v.contest({"wall_median": 2.1, "nfev": 1000}, a).outcome == v.LOSS
     # faster, but with more than twice the rhs calls: the lead is not borne out by the work
-    assert v.contest({"wall_median": 1.0, "nfev": 5000}, {"wall_median": 2.1, "nfev": 1000}).outcome == v.TIE
-    assert v.contest(a, {"wall_median": math.nan, "nfev": 10}).outcome == v.TIE  # not timed
+    assert v.contest({"wall_median": 1.0, "nfev": 5000}, {"wall_median": 2.1, "nfev": 1000}).outcome == comparison.TIE
+    assert v.contest(a, {"wall_median": math.nan, "nfev": 10}).outcome == comparison.TIE  # not timed
     assert v.contest({"wall_median": 1.0, "nfev": None}, {"wall_median": 2.1, "nfev": 1}).outcome == v.WIN
 
 
@@ -298,15 +300,15 @@ def test_the_floor_is_the_interpolants_error_at_the_peak():
 
 
 def test_errors_below_the_floor_are_tied_in_table_1():
-    from gear_harness.studies import paper
+    from gear_harness.studies import table1
 
     four = {"taylor": 2.9e-13, "adams": 3.6e-13, "state-space": 1.4e-12, "rk4": 2.0e-12}
-    ranks = paper.precision_ranks(pendulum_at_table_step({**four, "gear-k": 2.9e-11, "euler": 0.25}))
+    ranks = table1.precision_ranks(pendulum_at_table_step({**four, "gear-k": 2.9e-11, "euler": 0.25}))
     assert {ranks[m] for m in four} == {"1="}
     assert ranks["gear-k"] == "5" and ranks["euler"] == "6"
     # their order among themselves is the measurement's: swapping their errors changes no rank
     swapped = dict(zip(four, reversed(list(four.values()))))
-    assert paper.precision_ranks(pendulum_at_table_step({**swapped, "gear-k": 2.9e-11, "euler": 0.25})) == ranks
+    assert table1.precision_ranks(pendulum_at_table_step({**swapped, "gear-k": 2.9e-11, "euler": 0.25})) == ranks
 
 
 def test_an_error_below_the_floor_does_not_beat_gear_within_the_band_of_it():

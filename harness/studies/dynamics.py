@@ -1,14 +1,15 @@
-"""The gear pair's frequency response: the sweeps of ``gear-harness dynamics`` and their report.
+"""The gear pair's frequency response: the sweeps of ``gear-harness dynamics`` and their report (the commands
+``gear-harness sweep`` and ``dynamics`` themselves are in :mod:`gear_harness.cli.studies`).
 
 Kahraman & Singh (J. Sound Vib. 142 (1990) 49–75; 146 (1991) 135–156) describe what eq. 9's steady state does
 as the mesh frequency ratio Ω changes: a softening resonance whose up- and down-sweep branches part (jumps
 and a hysteresis interval), contact loss and impacts, sub-harmonic responses. :data:`DYNAMICS_SWEEPS` are
-the sweeps (:mod:`gear_harness.sweep`) that show it: both backlash models with the paper's example gear,
-up and down, and the exact dead zone with constant stiffness at four transmission-error amplitudes F_ah.
+the sweeps (:mod:`gear_harness.studies.sweep`) that show it: both backlash models with the paper's example
+gear, up and down, and the exact dead zone with constant stiffness at four transmission-error amplitudes F_ah.
 :func:`write_dynamics_report` writes ``results/gear-dynamics/report.md`` from the stored points: the
 frequency-response curves with the contact regimes marked, a bifurcation diagram (the Poincaré samples,
 once per forcing period, against Ω), time series and phase portraits on both branches inside a hysteresis
-interval, and the jumps, located to the sweep step (:func:`gear_harness.sweep.detect_jumps`).
+interval, and the jumps, located to the sweep step (:func:`gear_harness.studies.sweep.detect_jumps`).
 
 Symbols: x the dynamic transmission error over the half backlash b (|x| ≤ 1 is inside the backlash), x' its
 derivative in τ = ω_n t, Ω the mesh frequency over ω_n, T = 2π/Ω the forcing period, F_ah the
@@ -25,6 +26,7 @@ from concurrent.futures import Executor
 from pathlib import Path
 
 from ..figures import save_png
+from ..options import resolve_atol
 from .sweep import (
     DEFAULT_SWEEP_DB,
     SweepPoint,
@@ -108,8 +110,8 @@ def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
                  on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, *, jobs: int = 1,
                  executor: Executor | None = None) -> dict[str, tuple[list, list]]:
     """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` and of the solver comparison into the sweep store
-    ``db``, side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.sweep.run_sweeps`); the points
-    of each pair by label, ``(up, down)``."""
+    ``db``, side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.studies.sweep.run_sweeps`);
+    the points of each pair by label, ``(up, down)``."""
     pairs = [*DYNAMICS_SWEEPS, *comparison_pairs()]
     specs = [spec for _, up, down in pairs for spec in (up, down)]
     with SweepStore(db) as store:
@@ -118,7 +120,7 @@ def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
 
 
 def stored_dynamics(db: str | Path = DEFAULT_SWEEP_DB) -> dict[str, tuple[list, list]]:
-    """The stored, current points (:func:`gear_harness.sweep.current_points`) of every pair of
+    """The stored, current points (:func:`gear_harness.studies.sweep.current_points`) of every pair of
     :data:`DYNAMICS_SWEEPS` and of the comparison (``ValueError`` when one is incomplete or stale)."""
     out = {}
     with SweepStore(db) as store:
@@ -153,7 +155,8 @@ def _plt():
     return plt
 
 
-def _ok(points: Sequence[SweepPoint]) -> list[SweepPoint]:
+def solved(points: Sequence[SweepPoint]) -> list[SweepPoint]:
+    """The points with a steady response: status ok and a finite amplitude."""
     return [p for p in points if p.status == "ok" and math.isfinite(p.amplitude)]
 
 
@@ -162,9 +165,9 @@ def frequency_response_axes(ax, up: Sequence[SweepPoint], down: Sequence[SweepPo
     the hysteresis intervals shaded; failed points as x at the top edge."""
     for jump in detect_jumps(up, down):
         ax.axvspan(jump.low, jump.high, color="0.88", zorder=0)
-    top = max([p.amplitude for p in _ok(up) + _ok(down)] or [1.0]) * 1.08
+    top = max([p.amplitude for p in solved(up) + solved(down)] or [1.0]) * 1.08
     for name, points in (("up", up), ("down", down)):
-        ok = _ok(points)
+        ok = solved(points)
         style = BRANCH_STYLE[name]
         ax.plot([p.value for p in ok], [p.amplitude for p in ok], lw=1.2, label=f"{name}-sweep", **style)
         for regime, marker in REGIME_MARKERS.items():
@@ -219,7 +222,7 @@ def bifurcation_figure(pairs: dict[str, tuple], labels: Sequence[str], target: P
     for ax, label in zip(axes.flat, labels):
         for name, points in zip(("up", "down"), pairs[label]):
             xs, ys = [], []
-            for p in _ok(points):
+            for p in solved(points):
                 xs += [p.value] * len(p.poincare_x)
                 ys += list(p.poincare_x)
             ax.plot(xs, ys, ".", ms=2.0, color=BRANCH_STYLE[name]["color"], label=f"{name}-sweep", alpha=0.7)
@@ -248,7 +251,7 @@ def branch_trajectory(spec: SweepSpec, point: SweepPoint, periods: int = 4):
     period = 2.0 * math.pi / point.value
     start = problem.t_end - periods * period
     grid = output_grid(start, problem.t_end, periods, 100)
-    atol = spec.atol if spec.atol is not None else problem.atol_for(spec.rtol)
+    atol = resolve_atol(problem, spec.rtol, spec.atol)
     solution = get_method(spec.method).solve(problem, Request(rtol=spec.rtol, atol=atol, t_eval=grid))
     return grid - start, solution.y_eval[:, 0], solution.y_eval[:, 1]
 
@@ -284,18 +287,20 @@ def branches_figure(spec_up: SweepSpec, spec_down: SweepSpec, up: SweepPoint, do
 # ---------------------------------------------------------------------------------------------
 
 
-def _period_text(points: Sequence[SweepPoint]) -> str:
+def period_text(points: Sequence[SweepPoint]) -> str:
+    """The solved points counted by period, ``"3 period 1, 1 not periodic"`` (not periodic last)."""
     counts: dict[int, int] = {}
-    for p in _ok(points):
+    for p in solved(points):
         key = 0 if p.period is None else p.period  # 0: not periodic, listed last
         counts[key] = counts.get(key, 0) + 1
     return ", ".join(f"{counts[k]} {'not periodic' if k == 0 else f'period {k}'}"
                      for k in sorted(counts, key=lambda k: (k == 0, k)))
 
 
-def _regime_text(points: Sequence[SweepPoint]) -> str:
+def regime_text(points: Sequence[SweepPoint]) -> str:
+    """The solved points counted by contact regime, ``"2 no impact, 1 single-sided impact"``."""
     counts: dict[str, int] = {}
-    for p in _ok(points):
+    for p in solved(points):
         counts[p.regime] = counts.get(p.regime, 0) + 1
     return ", ".join(f"{n} {k}" for k, n in sorted(counts.items()))
 
@@ -314,8 +319,8 @@ def jump_table(pairs: dict[str, tuple]) -> list[str]:
         bad = sum(1 for p in (*up, *down) if p.status != "ok")
         wall = sum(p.wall_s for p in (*up, *down) if math.isfinite(p.wall_s))
         nfev = sum(p.nfev or 0 for p in (*up, *down))
-        lines.append(f"| {label} | {intervals} | {ups} | {downs} | {_regime_text(up)} / {_regime_text(down)} | "
-                     f"{_period_text(up)} / {_period_text(down)} | {bad} | {wall:.1f} | {nfev} |")
+        lines.append(f"| {label} | {intervals} | {ups} | {downs} | {regime_text(up)} / {regime_text(down)} | "
+                     f"{period_text(up)} / {period_text(down)} | {bad} | {wall:.1f} | {nfev} |")
     return lines
 
 
@@ -325,9 +330,9 @@ def _coexisting(up: Sequence[SweepPoint], down: Sequence[SweepPoint]) -> tuple[S
     if not jumps:
         return None
     widest = max(jumps, key=lambda j: j.high - j.low)
-    by_value = {round(p.value, 9): p for p in _ok(down)}
+    by_value = {round(p.value, 9): p for p in solved(down)}
     best = None
-    for p in _ok(up):
+    for p in solved(up):
         q = by_value.get(round(p.value, 9))
         if q is not None and widest.low <= p.value <= widest.high:
             if best is None or abs(p.amplitude - q.amplitude) > abs(best[0].amplitude - best[1].amplitude):
@@ -542,76 +547,3 @@ def write_dynamics_report(db: str | Path = DEFAULT_SWEEP_DB, results_dir: str | 
                for label, pair in pairs.items()}
     write_atomic(out / "report.json", lambda t: t.write_text(json.dumps({"jumps": summary}, indent=2) + "\n"))
     return out / "report.md"
-
-
-# ---------------------------------------------------------------------------------------------
-# The command line: `gear-harness sweep` and `gear-harness dynamics`
-# ---------------------------------------------------------------------------------------------
-
-
-def _fixed(items: Sequence[str] | None) -> dict[str, str]:
-    """``KEY=VALUE`` items as a mapping; ``ValueError`` naming a malformed or repeated one."""
-    fixed: dict[str, str] = {}
-    for item in items or ():
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"--param {item!r} is not KEY=VALUE (e.g. --param backlash=exact)")
-        if key in fixed:
-            raise ValueError(f"--param {key} is given twice; allowed: each parameter once")
-        fixed[key.strip()] = value.strip()
-    return fixed
-
-
-def sweep_specs(args) -> list[SweepSpec]:
-    """The sweeps ``gear-harness sweep`` asks for: up, down or both, over [from, to] (``ValueError`` on bad input;
-    the problem's own parameter checks run when the sweep starts). With ``--no-continuation`` "both" is the
-    up-sweep alone: the points do not depend on the order they are solved in."""
-    from gear_harness.problems.gear_pair import gear_pair
-
-    given = _fixed(args.param)
-    values = gear_pair.values(**given)  # unknown names and bad values named, with what is allowed
-    fixed = {key: values[key] for key in given}
-    low, high = min(args.start, args.stop), max(args.start, args.stop)
-    common = dict(fixed=fixed, settle_periods=args.settle, measured_periods=args.periods, method=args.method,
-                  rtol=args.rtol, continuation=not args.no_continuation)
-    specs = []
-    if args.direction in ("up", "both"):
-        specs.append(SweepSpec(low, high, args.step, "up", **common))
-    if args.direction == "down" or (args.direction == "both" and not args.no_continuation):
-        specs.append(SweepSpec(high, low, args.step, "down", **common))
-    # without continuation the two directions are the same independent points: one sweep holds them
-    return specs
-
-
-def cmd_sweep(args, executor: Executor | None = None) -> int:
-    """Run the sweeps (side by side with ``--jobs``/``--executor``), each point stored as it ends (a rerun
-    resumes), and print what they found."""
-    specs = sweep_specs(args)
-    with SweepStore(args.db or DEFAULT_SWEEP_DB) as store:
-        results = run_sweeps(specs, db=store, jobs=args.jobs, executor=executor)
-    for spec, points in zip(specs, results):
-        ok = _ok(points)
-        print(f"{spec.direction}-sweep {spec.parameter} {spec.start:g} → {spec.stop:g} step {spec.step:g}"
-              f"{'' if spec.continuation else ' (each point from rest)'}: {len(points)} points, {len(ok)} ok; "
-              f"regimes: {_regime_text(points) or 'none'}; periods: {_period_text(points) or 'none'}")
-    if len(results) == 2:
-        jumps = detect_jumps(*results)
-        for j in jumps:
-            print(f"branches part on Ω ∈ [{j.low:g}, {j.high:g}]"
-                  + (f"; up-sweep jumps between {j.up_change.before:g} and {j.up_change.after:g}" if j.up_change
-                     else "")
-                  + (f"; down-sweep jumps between {j.down_change.before:g} and {j.down_change.after:g}"
-                     if j.down_change else ""))
-        if not jumps:
-            print("the up- and down-sweep branches do not part (no hysteresis at this step)")
-    return 0
-
-
-def cmd_dynamics(args, executor: Executor | None = None) -> int:
-    """Run (or resume) the report's sweeps (side by side with ``--jobs``/``--executor``) and write
-    results/gear-dynamics/report.md."""
-    started = time.monotonic()
-    run_dynamics(args.db or DEFAULT_SWEEP_DB, jobs=args.jobs, executor=executor)
-    path = write_dynamics_report(args.db or DEFAULT_SWEEP_DB)
-    print(f"wrote {path} ({time.monotonic() - started:.0f} s in all)")
-    return 0

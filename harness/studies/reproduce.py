@@ -6,9 +6,11 @@ those stages into one report. Running a study is resumable like any run: finishe
 store, so a second ``reproduce`` only writes the report again. The methods of a stage are the built-in
 ones (those the gear-harness distribution registers): an installed plugin never enters a study.
 
-The one study today is :data:`WANG_WEN_2006` (``make reproduce``), written by
-:mod:`gear_harness.paper`: every row of the paper's Table 1 beside our measurement, the work-precision
-question the table is meant to answer, its Figure 3 and a verdict on each claim, derived from the rows.
+A study is given to :func:`run_study` and :func:`write_study_report`; which studies there are, by name, is
+:mod:`gear_harness.studies.catalog`'s (this module knows none of them). The one study today is
+:data:`gear_harness.studies.paper.WANG_WEN_2006` (``make reproduce``): every row of the paper's Table 1 beside
+our measurement, the work-precision question the table is meant to answer, its Figure 3 and a verdict on each
+claim, derived from the rows.
 """
 
 from __future__ import annotations
@@ -101,21 +103,6 @@ class Study:
 
     def stage(self, name: str) -> Stage:
         return next(s for s in self.stages if s.name == name)
-
-
-def studies() -> dict[str, Study]:
-    """The studies ``reproduce`` knows, by name."""
-    from .paper import WANG_WEN_2006
-
-    return {WANG_WEN_2006.name: WANG_WEN_2006}
-
-
-def get_study(name: str) -> Study:
-    """The study called ``name``; ``ValueError`` naming the known ones otherwise."""
-    known = studies()
-    if name not in known:
-        raise ValueError(f"study={name!r} is not known; allowed: {', '.join(sorted(known))}")
-    return known[name]
 
 
 def stage_rows(stage: Stage, db: str | Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:

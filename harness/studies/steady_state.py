@@ -245,14 +245,14 @@ def reference_trajectory(problem, t_eval: np.ndarray) -> tuple[Solution, str]:
     spec = problem.reference
     if not isinstance(spec, references.ComputedReferenceSpec):
         raise TypeError(f"{problem.name}: its reference is not a computed one ({type(spec).__name__})")
-    usable, notes = references._usable_methods(spec)
+    usable, notes = references.usable_methods(spec)
     for method, rtol in usable:
         atol = spec.atol_scale * np.asarray(problem.atol_for(rtol), dtype=float)
         if problem.switches:
             if not hasattr(method, "solver"):
                 notes.append(f"{method.name} skipped: it cannot stop at the switches")
                 continue
-            solution = references._restarted_solve(problem, method.solver, rtol, atol, t_eval)
+            solution = references.reference_solve(problem, method, rtol, atol, t_eval)
         else:
             solution = method.solve(problem, Request(rtol=rtol, atol=atol, t_eval=t_eval))
         if solution.status is Status.OK and solution.y_eval is not None and np.all(np.isfinite(solution.y_eval)):

@@ -4,7 +4,11 @@ Kahraman & Singh (J. Sound Vib. 142 (1990) 49–75; 146 (1991) 135–156) descri
 eq. 9 over the mesh frequency ratio Ω = ω_mesh / ω_n: a softening resonance whose up- and down-sweep
 branches part (hysteresis, with a jump on each branch), contact loss (single-sided impacts, x < 1 at
 times) and back-side impacts (double-sided, x < −1), period doubling and chaos. This module computes
-such a sweep point by point, as a Python API:
+such a sweep point by point, as a Python API (this module solves; the pieces it stands on are their own
+modules, whose names it re-exports: the spec and the point in :mod:`~gear_harness.studies.sweep_spec`, the
+classification and the jumps in :mod:`~gear_harness.studies.response`, the store in
+:mod:`~gear_harness.studies.sweep_store`; each point runs in the engine's sandbox,
+:mod:`gear_harness.sandbox`, dispatched as cells are, :mod:`gear_harness.dispatch`):
 
 1. :class:`SweepSpec` says what to sweep: the problem (``"gear-pair"``) and its fixed parameters, the
    swept parameter (Ω by default), its start, stop and step, the direction, the settling and measured
@@ -20,8 +24,9 @@ such a sweep point by point, as a Python API:
 5. :class:`SweepStore` keeps the points, one row each as it is finished, with the fingerprints of the
    definitions they were computed with, so that a rerun of the same spec keeps the current ones and
    solves the rest. It is a separate SQLite file (``results/sweeps.sqlite``,
-   :func:`sweep_db_beside` the results database) with its own schema version: the results store's
-   schema is left as it is, so every harness that reads ``results/harness.sqlite`` still opens it.
+   :func:`sweep_db_beside` the results database) with its own schema version, on the engine's sweep store
+   (:mod:`gear_harness.points`: the results store's checks, errors and read-only opening); the results
+   store's schema is left as it is, so every harness that reads ``results/harness.sqlite`` still opens it.
 
 Symbols (those of :mod:`gear_harness.problems.gear_pair`): τ dimensionless time, x the dynamic
 transmission error over the half backlash b, x' = dx/dτ, Ω the mesh frequency ratio; the forcing period
@@ -34,22 +39,23 @@ import dataclasses
 import functools
 import hashlib
 import inspect
-import json
 import math
 import os
 import socket
 import time
 import warnings
-from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ThreadPoolExecutor, wait
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from ..core import Method, Problem, Request, Status
+from ..dispatch import CellLost, dispatch, executor_for
 from ..instrument import CallCounter, instrument
-from ..registry import Unavailable, available_problem_factory, get_method, get_problem
+from ..options import default_memory_limit, resolve_atol
+from ..registry import Unavailable, get_method, get_problem
+from ..sandbox import begin_run, interrupted, run_in_child, signal_name
 from ..switching import RESTART_SUFFIX
 from .response import (
     ABRUPT_FRACTION,
@@ -69,256 +75,24 @@ from .response import (
     detect_jumps,
     response_period,
 )
-from .sweep_store import DEFAULT_SWEEP_DB, PointStore, sweep_db_beside
+from .sweep_spec import (
+    DEFAULT_PARAMETER,
+    INVALID,
+    SweepPoint,
+    SweepSpec,
+    canonical,
+    output_grid,
+    sweep_values,
+)
+from .sweep_store import DEFAULT_SWEEP_DB, SweepStore, sweep_db_beside
 
-#: the problem family the sweep was written for, and the parameters a sweep sets on each of its points
-DEFAULT_PROBLEM = "gear-pair"
-DEFAULT_PARAMETER = "Omega"
-SWEEP_OWNED = ("x0", "v0", "settle_periods", "periods")
-#: forcing periods of settling and measured per point: the issue's defaults. Their sum, 214, fits the
-#: factory's MAX_CYCLES (2000 cycles of the fastest term) for Ω ≥ 0.107 with the five stiffness harmonics
-DEFAULT_SETTLE_PERIODS = 150
-DEFAULT_MEASURED_PERIODS = 64
-DEFAULT_METHOD = "cvode-bdf"
-DEFAULT_RTOL = 1e-6
-#: output points per forcing period over the measured window; the Poincaré instants are every such point
-POINTS_PER_PERIOD = 64
-#: the status of a point whose problem could not be built (a parameter or the continued state out of range)
-INVALID = "invalid"
-#: rounding of swept values, so that an up- and a down-sweep of the same range hold the same numbers
-VALUE_DIGITS = 12
 #: seconds after which a point run in a child process of its own (:func:`solve_point_isolated`) is killed
 POINT_HARD_LIMIT = 900.0
 
 
 # ---------------------------------------------------------------------------------------------
-# The spec and the point
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class SweepSpec:
-    """What to sweep. Frozen; ``fixed`` may be given as a mapping and is kept as sorted ``(name, value)`` pairs.
-
-    ``problem``: the problem family (``"gear-pair"``), whose factory must take ``Omega``, ``x0``, ``v0``,
-    ``settle_periods`` and ``periods``. ``fixed``: its other parameters (``backlash``, ``zeta``, ``Fm``,
-    ``Fah``, ``harmonics``, …), defaults for the rest. ``parameter``: the swept one (Ω by default); values
-    ``start, start ± step, …`` up to ``stop`` (``+`` for ``direction="up"``, which needs start ≤ stop, ``−``
-    for ``"down"``, which needs start ≥ stop). ``settle_periods``/``measured_periods``: forcing periods
-    T = 2π/Ω before and in the measured window; the Poincaré samples are at its start and after each of
-    its periods. ``method``/``rtol``/``atol``: the registered method and its tolerances (``atol`` None:
-    the problem's ``atol_for(rtol)``). ``points_per_period``: output points per forcing period in the
-    window; ``period_tol``/``max_period``: see :func:`response_period`. ``restart_at_switches``: stop the
-    integration at every crossing of the problem's ``switches`` (the exact dead zone's kinks x = ±1) and
-    restart there, so that no step carries a kink (a SciPy method only, through its terminal events, as the
-    computed references do); off, the method steps across the kinks. Left out of :attr:`key` when off.
-    ``h``: the step of a fixed-step method (then ``rtol`` is not used); left out of :attr:`key` when None.
-    ``continuation``: each point starts from the previous point's end state (the default: it follows one
-    branch through a hysteresis); off, every point starts from the problem's own x0, x'0, so the points are
-    independent (they can run side by side, and show which branch the initial state falls on); left out of
-    :attr:`key` when on.
-
-    Structural errors (a step ≤ 0, a start beyond the stop for the direction, …) raise ``ValueError``
-    here; names the registry must judge (the problem, the parameter, the fixed values) are checked by
-    :func:`sweep_values`, which :func:`run_sweep` calls first.
-    """
-
-    start: float
-    stop: float
-    step: float
-    direction: str = "up"
-    problem: str = DEFAULT_PROBLEM
-    fixed: tuple[tuple[str, Any], ...] = ()
-    parameter: str = DEFAULT_PARAMETER
-    settle_periods: int = DEFAULT_SETTLE_PERIODS
-    measured_periods: int = DEFAULT_MEASURED_PERIODS
-    method: str = DEFAULT_METHOD
-    rtol: float = DEFAULT_RTOL
-    atol: float | None = None
-    points_per_period: int = POINTS_PER_PERIOD
-    period_tol: float = PERIOD_TOL
-    max_period: int = MAX_PERIOD
-    restart_at_switches: bool = False
-    h: float | None = None
-    continuation: bool = True
-
-    def __post_init__(self) -> None:
-        fixed = dict(self.fixed) if not isinstance(self.fixed, Mapping) else dict(self.fixed.items())
-        object.__setattr__(self, "fixed", tuple(sorted(fixed.items())))
-        for name in ("start", "stop", "step", "rtol", "period_tol"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                raise ValueError(f"SweepSpec: {name}={value!r} must be a finite number")
-        if self.step <= 0:
-            raise ValueError(f"SweepSpec: step={self.step!r} must be > 0 (the direction gives the sign)")
-        if self.direction not in ("up", "down"):
-            raise ValueError(f"SweepSpec: direction={self.direction!r} must be 'up' or 'down'")
-        if self.direction == "up" and self.start > self.stop:
-            raise ValueError(f"SweepSpec: an up-sweep needs start ≤ stop; got start={self.start!r} > "
-                             f"stop={self.stop!r} (use direction='down', or swap them)")
-        if self.direction == "down" and self.start < self.stop:
-            raise ValueError(f"SweepSpec: a down-sweep needs start ≥ stop; got start={self.start!r} < "
-                             f"stop={self.stop!r} (use direction='up', or swap them)")
-        if not self.rtol > 0 or (self.atol is not None and not self.atol > 0):
-            raise ValueError(f"SweepSpec: rtol={self.rtol!r} and atol={self.atol!r} must be > 0 (atol may be None)")
-        for name, least in (("settle_periods", 0), ("measured_periods", 2), ("points_per_period", 4),
-                            ("max_period", 1)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < least:
-                raise ValueError(f"SweepSpec: {name}={value!r} must be an integer ≥ {least}")
-        if self.h is not None and not (isinstance(self.h, (int, float)) and math.isfinite(self.h) and self.h > 0):
-            raise ValueError(f"SweepSpec: h={self.h!r} must be a step > 0 (or None for an adaptive method)")
-        if not isinstance(self.continuation, bool) or not isinstance(self.restart_at_switches, bool):
-            raise ValueError(f"SweepSpec: continuation={self.continuation!r} and restart_at_switches="
-                             f"{self.restart_at_switches!r} must be True or False")
-        if not self.period_tol > 0:
-            raise ValueError(f"SweepSpec: period_tol={self.period_tol!r} must be > 0")
-        owned = sorted({self.parameter, *SWEEP_OWNED} & set(fixed))
-        if owned:
-            raise ValueError(f"SweepSpec: fixed parameters {', '.join(owned)} are set by the sweep itself "
-                             f"(the swept {self.parameter!r}, the continued state x0, v0, and the periods)")
-
-    @property
-    def fixed_params(self) -> dict[str, Any]:
-        return dict(self.fixed)
-
-    @property
-    def key(self) -> str:
-        """The canonical JSON of the spec: the sweep's key in a :class:`SweepStore`."""
-        fields = dataclasses.asdict(self)
-        # the keys of sweeps stored before these options existed are unchanged
-        for name, default in (("restart_at_switches", False), ("h", None), ("continuation", True)):
-            if fields[name] == default:
-                del fields[name]
-        return json.dumps(fields, sort_keys=True, separators=(",", ":"), default=str)
-
-    def reversed(self) -> SweepSpec:
-        """The same sweep in the other direction, over the same values."""
-        values = self.values()
-        return dataclasses.replace(self, start=values[-1], stop=self.start,
-                                   direction="down" if self.direction == "up" else "up")
-
-    def values(self) -> tuple[float, ...]:
-        """The swept values in sweep order: ``start + k·step`` (up) or ``start − k·step`` (down), k = 0, 1, …
-        while within ``stop`` (to a relative 1e-9 of the step), rounded to 12 digits."""
-        count = math.floor(abs(self.stop - self.start) / self.step + 1e-9) + 1
-        sign = 1.0 if self.direction == "up" else -1.0
-        return tuple(round(self.start + sign * k * self.step, VALUE_DIGITS) for k in range(count))
-
-
-@dataclass(frozen=True)
-class SweepPoint:
-    """One value of a sweep: the steady response there, or why there is none.
-
-    ``index``: its place in the sweep; ``value``: the swept parameter's value (Ω). Of x over the measured
-    window (on its grid of ``points_per_period`` per forcing period): ``amplitude`` = half the
-    peak-to-peak, ``rms`` about the mean (over whole periods), ``mean``, ``min``, ``max``. ``regime``: the
-    contact regime (:func:`contact_regime`); ``period``: the period of the response in forcing periods,
-    None when not periodic up to the spec's ``max_period`` (:func:`response_period`);
-    ``poincare_x``/``poincare_v``: the stroboscopic samples x(τ0 + jT), x'(τ0 + jT), j = 0 … measured
-    periods, τ0 the start of the window, for a bifurcation diagram. ``start_state``: (x0, x'0) it was
-    solved from; ``continued``: whether that was the previous point's end state; ``end_state``: (x, x') at
-    the end of its span, where the next point starts (None when the solve failed). ``status``: a
-    :class:`~gear_harness.core.Status` value, or ``"invalid"`` when the problem could not be built;
-    ``message`` says why. ``nfev`` (counted by the harness), ``nsteps`` (the method's), ``wall_s``: the
-    solve. A failed point has NaN numbers, no regime and no samples. ``fingerprint``: the definitions it was
-    computed with (:func:`point_fingerprint`: the problem's, with its parameters and start state, and the
-    method's; ``""`` when the problem could not be built); a stored point whose fingerprint is not today's is
-    stale and solved again. ``commit``: the harness's git commit (``+dirty`` when its code was changed) of
-    the run that stored it; ``host``: the machine that solved it, whose clock ``wall_s`` is.
-    """
-
-    index: int
-    value: float
-    status: str
-    message: str = ""
-    amplitude: float = math.nan
-    rms: float = math.nan
-    mean: float = math.nan
-    min: float = math.nan
-    max: float = math.nan
-    regime: str | None = None
-    period: int | None = None
-    poincare_x: tuple[float, ...] = ()
-    poincare_v: tuple[float, ...] = ()
-    start_state: tuple[float, float] = (math.nan, math.nan)
-    continued: bool = False
-    end_state: tuple[float, float] | None = None
-    nfev: int | None = None
-    nsteps: int | None = None
-    wall_s: float = math.nan
-    fingerprint: str = ""
-    commit: str = ""
-    host: str = ""
-
-    @property
-    def ok(self) -> bool:
-        return self.status == Status.OK.value
-
-    @property
-    def period_label(self) -> str:
-        """``"1"``, ``"2"``, … or ``"not periodic"`` (``""`` for a failed point)."""
-        if not self.ok:
-            return ""
-        return NOT_PERIODIC if self.period is None else str(self.period)
-
-    def to_json(self) -> str:
-        """The point as JSON (NaN as null), read back by :meth:`from_json`."""
-        def clean(value: Any) -> Any:
-            if isinstance(value, float) and not math.isfinite(value):
-                return None
-            if isinstance(value, (list, tuple)):
-                return [clean(v) for v in value]
-            return value
-        return json.dumps({k: clean(v) for k, v in dataclasses.asdict(self).items()}, sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> SweepPoint:
-        data = json.loads(text)
-        for name in ("amplitude", "rms", "mean", "min", "max", "wall_s"):
-            data[name] = math.nan if data.get(name) is None else float(data[name])
-        for name in ("poincare_x", "poincare_v"):
-            data[name] = tuple(float(v) for v in data.get(name) or ())
-        data["start_state"] = tuple(math.nan if v is None else float(v) for v in data["start_state"])
-        if data.get("end_state") is not None:
-            data["end_state"] = tuple(float(v) for v in data["end_state"])
-        known = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in known})
-
-
-# ---------------------------------------------------------------------------------------------
 # Running a sweep
 # ---------------------------------------------------------------------------------------------
-
-
-def sweep_values(spec: SweepSpec) -> tuple[float, ...]:
-    """The spec's values after the registry's checks: ``ValueError`` naming an unknown problem parameter
-    (the swept one or a fixed one) with the allowed ones, a swept parameter that is not a number, or a
-    fixed value the factory refuses; ``RuntimeError`` when the problem or the method is unavailable."""
-    factory = available_problem_factory(spec.problem)
-    declared = {p.name: p for p in factory.parameters}
-    missing = sorted({DEFAULT_PARAMETER, *SWEEP_OWNED} - set(declared))
-    if missing:
-        raise ValueError(f"problem {spec.problem!r} cannot be swept: it has no parameter {', '.join(missing)}")
-    if spec.parameter not in declared:
-        raise ValueError(f"SweepSpec: parameter={spec.parameter!r} is not a parameter of {spec.problem!r}; "
-                         f"allowed: {', '.join(n for n in declared if n not in SWEEP_OWNED)}")
-    if declared[spec.parameter].kind is not float:
-        raise ValueError(f"SweepSpec: parameter={spec.parameter!r} of {spec.problem!r} is not a float; only "
-                         "real parameters can be swept")
-    factory.values(**spec.fixed_params)  # a bad fixed value is the user's error: raise before any solve
-    method = get_method(spec.method)
-    if isinstance(method, Unavailable):
-        raise RuntimeError(f"method {spec.method!r} is unavailable: {method.reason}")
-    return spec.values()
-
-
-def output_grid(settle_time: float, t_end: float, periods: int, points_per_period: int) -> np.ndarray:
-    """``periods · points_per_period + 1`` equal steps from ``settle_time`` to ``t_end`` (exactly)."""
-    count = periods * points_per_period
-    grid = settle_time + (t_end - settle_time) * np.arange(count + 1) / count
-    grid[-1] = t_end
-    return grid
 
 
 def _point_problem(spec: SweepSpec, value: float, start: tuple[float, float] | None) -> Problem:
@@ -401,7 +175,7 @@ def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, f
     # gear-pair says where its window starts; another family's is its last measured periods
     settle_time = float(getattr(problem, "settle_time", problem.t_end - spec.measured_periods * period))
     grid = output_grid(settle_time, problem.t_end, spec.measured_periods, spec.points_per_period)
-    atol = spec.atol if spec.atol is not None else problem.atol_for(spec.rtol)
+    atol = resolve_atol(problem, spec.rtol, spec.atol)
     counter = CallCounter()
     common = {"index": index, "value": value, "start_state": (x0, v0), "continued": start is not None,
               "fingerprint": point_fingerprint(problem, method), "host": host}
@@ -437,11 +211,8 @@ def _fallback_point(spec: SweepSpec, index: int, value: float, start: tuple[floa
                       start_state=start_state, fingerprint=fingerprint, host=socket.gethostname())
 
 
-def _point_child(conn, spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None,
-                 memory_limit: int) -> None:
-    from ..runner import RunOptions, _enter_child
-
-    _enter_child(RunOptions(memory_limit=memory_limit))
+def _point_child(conn, spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> None:
+    """In the point's sandboxed child: :func:`solve_point`, sent back as JSON."""
     try:
         point = solve_point(spec, index, value, start)
     except BaseException as exc:  # noqa: BLE001 - SystemExit, KeyboardInterrupt, MemoryError … in the point
@@ -453,26 +224,25 @@ def _point_child(conn, spec: SweepSpec, index: int, value: float, start: tuple[f
 
 def solve_point_isolated(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None,
                          hard_limit: float = POINT_HARD_LIMIT, memory_limit: int = 0) -> SweepPoint:
-    """:func:`solve_point` in a forked child process, as the runner runs a cell: what side-by-side points run
-    (on the local pool's threads or on a Dask worker). ``memory_limit``: bytes of address space the child may
-    add (0: none), as a cell's (:class:`gear_harness.runner.RunOptions`). A child that gives no point within
-    ``hard_limit`` seconds is killed: a ``"timeout"`` point; one that crashes is a ``"failed"`` point (both
-    with the fingerprint a solved point would have, so that a rerun keeps them as it keeps a failed solve);
-    one killed from outside (a kill, the OOM killer) is an ``"interrupted"`` point, which :func:`run_sweeps`
+    """:func:`solve_point` in a sandboxed child process (:func:`gear_harness.sandbox.run_in_child`, as a cell runs
+    in: the same limits, signals, kill of its process group and record of the children in flight): what
+    side-by-side points run (on the local pool's threads or on a Dask worker). ``memory_limit``: bytes of address
+    space the child may add (0: none), as a cell's (:class:`gear_harness.options.RunOptions`). A child that gives
+    no point within ``hard_limit`` seconds is killed: a ``"timeout"`` point; one that crashes is a ``"failed"``
+    point (both with the fingerprint a solved point would have, so that a rerun keeps them as it keeps a failed
+    solve); one killed from outside (a kill, the OOM killer) is an ``"interrupted"`` point, which :func:`run_sweeps`
     does not store."""
-    from ..runner import EXTERNAL_SIGNALS, _in_child, _signal_name
-
-    kind, payload = _in_child(_point_child, (spec, index, value, start, memory_limit), hard_limit)
+    kind, payload = run_in_child(_point_child, (spec, index, value, start), hard_limit, memory_limit)
     if kind == "result":
         return SweepPoint.from_json(payload)
     if kind == "timeout":
         return _fallback_point(spec, index, value, start, Status.TIMEOUT.value,
                                f"killed after {hard_limit:g} s (hard limit)")
-    if payload is not None and payload < 0 and -payload in EXTERNAL_SIGNALS:
+    if interrupted(payload):
         return _fallback_point(spec, index, value, start, Status.INTERRUPTED.value,
-                               f"the point's process was killed by {_signal_name(-payload)} from outside; a rerun "
+                               f"the point's process was killed by {signal_name(-payload)} from outside; a rerun "
                                "solves it again")
-    how = f"crashed with {_signal_name(-payload)}" if payload is not None and payload < 0 else f"exited ({payload})"
+    how = f"crashed with {signal_name(-payload)}" if payload is not None and payload < 0 else f"exited ({payload})"
     return _fallback_point(spec, index, value, start, Status.FAILED.value,
                            f"the point's process {how} without giving a point")
 
@@ -528,16 +298,6 @@ def run_sweep(spec: SweepSpec, *, db: SweepStore | str | os.PathLike | None = No
     return run_sweeps([spec], db=db, on_point=each, jobs=jobs, executor=executor)[0]
 
 
-def canonical(spec: SweepSpec) -> SweepSpec:
-    """``spec`` with its fixed values converted by the problem factory (``harmonics="0"`` → ``0``, …), so that
-    one sweep has one key however its values were written. ``ValueError`` for a value the factory refuses."""
-    factory = available_problem_factory(spec.problem)
-    if not spec.fixed:
-        return spec
-    values = factory.values(**spec.fixed_params)
-    return dataclasses.replace(spec, fixed={name: values[name] for name, _ in spec.fixed})
-
-
 @dataclass
 class _Cursor:
     """Where one sweep of :func:`run_sweeps` stands: its points so far by index, the indices still to solve
@@ -581,7 +341,7 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     point) stops its sweep the same way, with the error in the warning. The continued sweeps get the free slots
     first (each is a chain, the longest path of the run). ``hard_limit``/``memory_limit``: the seconds and bytes
     of address space a point's child process may take (``memory_limit`` None: the runner's default for
-    ``jobs`` cells, :func:`gear_harness.runner.default_memory_limit`; 0: none; not applied to points run
+    ``jobs`` cells, :func:`gear_harness.options.default_memory_limit`; 0: none; not applied to points run
     here, serially). ``on_point(spec, point)`` is called with each new point after it is stored (``spec`` as
     :func:`canonical` makes it). All specs are checked (:func:`sweep_values`) before any solve; a spec given
     twice is run once.
@@ -589,12 +349,11 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
     from ..provenance import git_commit
-    from ..runner import CellLost, SerialExecutor, _begin_run, default_memory_limit, end_dispatch
 
     specs = [canonical(spec) for spec in specs]
     for spec in specs:
         sweep_values(spec)
-    _begin_run()
+    begin_run()
     store = SweepStore(db) if isinstance(db, (str, os.PathLike)) else db
     commit = git_commit() or ""
     cursors: dict[str, _Cursor] = {}
@@ -603,49 +362,48 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
             stored = current_points(spec, store.points(spec)) if store is not None else {}
             values = spec.values()
             cursors[spec.key] = _Cursor(spec, values, stored, [i for i in range(len(values)) if i not in stored])
-    own = executor is None
-    if own:
-        executor = SerialExecutor() if jobs == 1 else ThreadPoolExecutor(max_workers=jobs)
+    executor, own = executor_for(jobs, executor)
     work = solve_point if own and jobs == 1 else solve_point_isolated
     if memory_limit is None:
         memory_limit = default_memory_limit(jobs) or 0
     extra = () if work is solve_point else (hard_limit, memory_limit)
     # the continued sweeps first: each is a chain of points, one at a time
     order = sorted(cursors.values(), key=lambda cursor: not cursor.spec.continuation)
-    pending: dict[Future, tuple[_Cursor, int]] = {}
+    def next_job():
+        """The next point that may start: of the first sweep in ``order`` that is ready."""
+        for cursor in order:
+            if cursor.ready():
+                index = cursor.todo.pop(0)
+                cursor.in_flight += 1
+                args = (cursor.spec, index, cursor.values[index], cursor.start_of(index), *extra)
+                return work, args, (cursor, index)
+        return None
+
+    def on_done(tag: tuple[_Cursor, int], future: Future) -> None:
+        """Store an ended point, or stop its sweep when the point was lost or interrupted."""
+        cursor, index = tag
+        cursor.in_flight -= 1
+        try:
+            point = future.result()
+        except CellLost as exc:
+            cursor.stopped = f"point {index} lost: {exc}"
+            return
+        except Exception as exc:  # noqa: BLE001 - the executor (or the harness) failed, not the method
+            cursor.stopped = f"point {index}: the executor failed: {type(exc).__name__}: {exc}"
+            return
+        if point.status == Status.INTERRUPTED.value:
+            cursor.stopped = f"point {index}: {point.message}"
+            return
+        point = dataclasses.replace(point, commit=commit)
+        if store is not None:
+            store.put(cursor.spec, point)
+        cursor.points[index] = point
+        if on_point is not None:
+            on_point(cursor.spec, point)
+
     try:
-        while True:
-            for cursor in order:  # fill the free slots
-                while len(pending) < jobs and cursor.ready():
-                    index = cursor.todo.pop(0)
-                    args = (cursor.spec, index, cursor.values[index], cursor.start_of(index), *extra)
-                    pending[executor.submit(work, *args)] = (cursor, index)
-                    cursor.in_flight += 1
-            if not pending:
-                break
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                cursor, index = pending.pop(future)
-                cursor.in_flight -= 1
-                try:
-                    point = future.result()
-                except CellLost as exc:
-                    cursor.stopped = f"point {index} lost: {exc}"
-                    continue
-                except Exception as exc:  # noqa: BLE001 - the executor (or the harness) failed, not the method
-                    cursor.stopped = f"point {index}: the executor failed: {type(exc).__name__}: {exc}"
-                    continue
-                if point.status == Status.INTERRUPTED.value:
-                    cursor.stopped = f"point {index}: {point.message}"
-                    continue
-                point = dataclasses.replace(point, commit=commit)
-                if store is not None:
-                    store.put(cursor.spec, point)
-                cursor.points[index] = point
-                if on_point is not None:
-                    on_point(cursor.spec, point)
+        dispatch(next_job, on_done, jobs, executor, own)
     finally:
-        end_dispatch(pending, executor, own)
         if store is not None and store is not db:
             store.close()
     for cursor in cursors.values():
@@ -654,36 +412,6 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
                           f"{cursor.spec.stop:g} ({cursor.spec.method}) stopped after {len(cursor.points)} of "
                           f"{len(cursor.values)} points ({cursor.stopped}); run it again to resume", stacklevel=2)
     return [[cursors[spec.key].points[i] for i in sorted(cursors[spec.key].points)] for spec in specs]
-
-
-class SweepStore(PointStore):
-    """The points of sweeps (:class:`~gear_harness.studies.sweep_store.PointStore`), stored and read by spec: a
-    sweep's key is that of :func:`canonical` ``(spec)``, so that one sweep has one key however its values were
-    written (the spec's own key when its problem cannot be judged here)."""
-
-    @staticmethod
-    def key_of(spec: SweepSpec) -> str:
-        try:
-            return canonical(spec).key
-        except (ValueError, KeyError, RuntimeError):
-            return spec.key
-
-    def put(self, spec: SweepSpec, point: SweepPoint) -> None:  # type: ignore[override]
-        """Store ``point`` of ``spec`` (replacing a stored point of the same index), committed at once."""
-        super().put(self.key_of(spec), point.index, point.value, point.status, point.to_json())
-
-    def points(self, spec: SweepSpec) -> list[SweepPoint]:
-        """The stored points of ``spec``, by index."""
-        return [SweepPoint.from_json(text) for text in self.records(self.key_of(spec))]
-
-    def specs(self) -> list[SweepSpec]:
-        """The specs of the stored sweeps."""
-        out = []
-        for key in self.keys():
-            data = json.loads(key)
-            data["fixed"] = tuple(tuple(item) for item in data["fixed"])
-            out.append(SweepSpec(**data))
-        return out
 
 
 def _next_start(point: SweepPoint) -> tuple[float, float] | None:

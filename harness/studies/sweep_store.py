@@ -1,98 +1,65 @@
-"""Sweep points in an SQLite file of their own, one row per (sweep key, index), committed as each is finished.
+"""Where the sweeps of the gear pair keep their points: ``results/sweeps.sqlite``, beside the results database.
 
-The store knows keys and point records, not what a sweep is: :mod:`gear_harness.studies.sweep` gives it the
-sweep's key (the spec's canonical JSON) and each point as JSON.
+The store itself is the engine's sweep store (:class:`gear_harness.points.PointStore`: the same checks,
+errors and read-only opening as the results store); :class:`SweepStore` reads and writes it by sweep spec.
+This module holds that and where the file is.
 """
 
 from __future__ import annotations
 
+import json
 import os
-import sqlite3
-import time
 from pathlib import Path
-from typing import Any
+
+from ..points import POINT_SCHEMA_VERSION, PointStore
+from .sweep_spec import SweepPoint, SweepSpec, canonical
 
 DEFAULT_SWEEP_DB = Path("results") / "sweeps.sqlite"
-SWEEP_SCHEMA_VERSION = 1
+#: the schema version of the sweep store (:data:`gear_harness.points.POINT_SCHEMA_VERSION`)
+SWEEP_SCHEMA_VERSION = POINT_SCHEMA_VERSION
+
 
 def sweep_db_beside(results_db: str | os.PathLike) -> Path:
     """The sweep store that goes with a results database: ``sweeps.sqlite`` in its folder."""
     return Path(results_db).parent / DEFAULT_SWEEP_DB.name
 
 
-class PointStore:
-    """Sweep points in an SQLite file of their own, one row per (sweep key, index), committed as each point
-    is finished. Tables: ``meta`` (``schema_version`` = :data:`SWEEP_SCHEMA_VERSION`), ``sweeps`` (the
-    key, which is the spec's canonical JSON, with the time it was first stored) and ``sweep_points``
-    (sweep key, index, the swept value, status, the point as JSON, when it was stored). Storing a point
-    again replaces it. ``ValueError`` for a file of another schema version or that is not a sweep store.
-    """
+class SweepStore(PointStore):
+    """The points of sweeps in the sweep store (:class:`gear_harness.points.PointStore`, by default
+    ``results/sweeps.sqlite``), stored and read by spec: a sweep's key is that of :func:`canonical` ``(spec)``,
+    so that one sweep has one key however its values were written (the spec's own key when its problem cannot
+    be judged here). Opening and reading raise :class:`~gear_harness.sqlite_file.StoreError` naming the file,
+    as the results store does; so does a stored point or key that is not a point or a spec (bad JSON, a
+    missing field)."""
 
-    def __init__(self, path: str | os.PathLike = DEFAULT_SWEEP_DB, timeout: float = 30.0):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
+    def __init__(self, path: str | os.PathLike = DEFAULT_SWEEP_DB, readonly: bool = False, timeout: float = 30.0):
+        super().__init__(path, readonly, timeout)
+
+    @staticmethod
+    def key_of(spec: SweepSpec) -> str:
         try:
-            self._create()
-        except BaseException:
-            self.conn.close()
-            raise
+            return canonical(spec).key
+        except (ValueError, KeyError, RuntimeError):
+            return spec.key
 
-    def _create(self) -> None:
-        self.conn.execute("BEGIN IMMEDIATE")
-        try:
-            tables = {name for (name,) in self.conn.execute(
-                "SELECT name FROM sqlite_master WHERE type='table' AND name NOT LIKE 'sqlite_%'")}
-            if tables and not {"meta", "sweep_points"} <= tables:
-                raise ValueError(f"{self.path} is an SQLite database but not a sweep store (tables: "
-                                 f"{', '.join(sorted(tables))}); give another path")
-            self.conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
-            row = self.conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
-            if row is None:
-                self.conn.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SWEEP_SCHEMA_VERSION),))
-            elif row[0] != str(SWEEP_SCHEMA_VERSION):
-                raise ValueError(f"{self.path} has sweep schema version {row[0]!r}, this harness writes "
-                                 f"{SWEEP_SCHEMA_VERSION}; give another path or delete the file")
-            self.conn.execute("CREATE TABLE IF NOT EXISTS sweeps (sweep_key TEXT PRIMARY KEY, created TEXT)")
-            self.conn.execute(
-                """CREATE TABLE IF NOT EXISTS sweep_points (
-                    sweep_key TEXT, idx INTEGER, value REAL, status TEXT, point TEXT, finished TEXT,
-                    PRIMARY KEY (sweep_key, idx))""")
-            self.conn.execute("COMMIT")
-        except BaseException:
-            if self.conn.in_transaction:
-                self.conn.execute("ROLLBACK")
-            raise
+    def put(self, spec: SweepSpec, point: SweepPoint) -> None:  # type: ignore[override]
+        """Store ``point`` of ``spec`` (replacing a stored point of the same index), committed at once."""
+        super().put(self.key_of(spec), point.index, point.value, point.status, point.to_json())
 
-    def put(self, key: str, index: int, value: float, status: str, record: str) -> None:
-        """Store the point ``index`` of the sweep ``key`` (its swept ``value``, ``status`` and JSON ``record``),
-        replacing a stored point of the same index; committed at once."""
-        now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        self.conn.execute("BEGIN IMMEDIATE")
-        try:
-            self.conn.execute("INSERT OR IGNORE INTO sweeps VALUES (?, ?)", (key, now))
-            self.conn.execute("INSERT OR REPLACE INTO sweep_points VALUES (?, ?, ?, ?, ?, ?)",
-                              (key, index, value, status, record, now))
-            self.conn.execute("COMMIT")
-        except BaseException:
-            if self.conn.in_transaction:
-                self.conn.execute("ROLLBACK")
-            raise
+    def points(self, spec: SweepSpec) -> list[SweepPoint]:
+        """The stored points of ``spec``, by index."""
+        key = self.key_of(spec)
+        return [self.decoded(key, index, SweepPoint.from_json, text) for index, text in self.indexed_records(key)]
 
-    def records(self, key: str) -> list[str]:
-        """The JSON records of the stored points of the sweep ``key``, by index."""
-        rows = self.conn.execute("SELECT point FROM sweep_points WHERE sweep_key = ? ORDER BY idx", (key,))
-        return [text for (text,) in rows]
+    def specs(self) -> list[SweepSpec]:
+        """The specs of the stored sweeps."""
+        return [self.decoded(key, None, self._spec, key) for key in self.keys()]
 
-    def keys(self) -> list[str]:
-        """The keys of the stored sweeps, oldest first."""
-        return [key for (key,) in self.conn.execute("SELECT sweep_key FROM sweeps ORDER BY created, sweep_key")]
+    @staticmethod
+    def _spec(key: str) -> SweepSpec:
+        data = json.loads(key)
+        data["fixed"] = tuple(tuple(item) for item in data["fixed"])
+        return SweepSpec(**data)
 
-    def close(self) -> None:
-        self.conn.close()
 
-    def __enter__(self) -> PointStore:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+__all__ = ["DEFAULT_SWEEP_DB", "SWEEP_SCHEMA_VERSION", "PointStore", "SweepStore", "sweep_db_beside"]
