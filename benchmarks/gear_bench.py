@@ -54,6 +54,8 @@ from gear_harness.report import work_precision_figure  # noqa: E402
 
 OUT_DIR = ROOT / "results" / "benchmarks"
 REPORT = OUT_DIR / "gear.md"
+#: the heading of the section of gear.md that a run keeps as it is (the figures quoted by methods/gear.py)
+CHOICES_HEADING = "## Measurements behind the choices in methods/gear.py"
 DB = OUT_DIR / "gear.sqlite"
 
 PROBLEMS = ("vdpol", "rober", "hires", "orego", "e5", "pollu")
@@ -363,7 +365,9 @@ def write_report(frame: pd.DataFrame, ratios: pd.DataFrame, bruss: pd.DataFrame,
                   "from one cProfile run, which inflates Python-level calls (about 2× the unprofiled time): read them "
                   "as proportions of the Python work. The solves use the problems without the harness's counting "
                   "wrappers.", ""]
-    REPORT.write_text("\n".join(lines) + "\n")
+    # the measurements behind the choices of methods/gear.py are quoted from earlier runs, not made here: kept
+    kept = REPORT.read_text().partition(CHOICES_HEADING)[1:] if REPORT.exists() else ()
+    REPORT.write_text("\n".join(lines) + "\n" + ("".join(kept) if kept and kept[0] else ""))
 
 
 def main(argv=None) -> int:

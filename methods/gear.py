@@ -12,7 +12,8 @@ One step, :meth:`GearBDF._step_impl`, reads like CVODE's ``cvStep``::
     repeat
       predict   zn(0) = P zn (the Pascal triangle)                       nordsieck.predict
       set       gamma = h / l[1], the test quantities tq                 nordsieck.coefficients
-      solve     modified Newton on (I − gamma J) (BDF), or fixed point   _solve_newton / GearAdams._solve_corrector
+      solve     modified Newton on (I − gamma J) (BDF), or fixed point   newton_iteration / fixed_point_iteration
+                (Newton: retried with a fresh M, then a fresh J)          GearBDF._solve_corrector
       on a convergence failure: shrink h by ETA_CONV_FAIL, refresh J, try again
       error     dsm = tq · ‖acor‖ ≤ 1 ?
       on an error-test failure: shrink h, then (after ERR_FAILS_BEFORE_ORDER_DROP failures) drop the
@@ -35,22 +36,21 @@ when the iteration fails with a fresh M but an old J. With an old M the Newton u
 Why these are tighter than CVODE's (J kept 51 steps, M 20) and why the stored convergence rate has a
 floor (CRATE_FLOOR): a step whose first correction is small is accepted on the strength of a
 convergence rate measured steps ago. With an aged J the true rate for the fast (stiff) components can
-be 0.5–0.8 while the stored one has decayed to 0.09; the iteration error left in the fast components
-of y then feeds the history, and some steps later the error test fails at every h (the estimate no
-longer shrinks with h). Measured on the stiff test set (vdpol, rober, hires, orego, e5, pollu at rtol
-1e-3 … 1e-9, 60 solves): with CVODE's rules 5 solves (e5, orego) ended with "the error test failed
-repeatedly"; with MSBJ = 20, MSBP = 10 and the floor none did, with 12 % fewer steps than CVODE's
-(geometric mean) and a Jacobian about every twentieth step. (Measured with CVODE's error constant; with
-the present one, below, e5 fails at 1e-3 as CVODE does, with 6 % fewer steps than CVODE's on the other
-41 solves. The failure mode is not gone at loose tolerances: over 25 tolerances from 1e-2 to 1e-5, e5
-fails at 4 and orego at none, against 5 and 2 with CVODE's constants.)
+be several times the stored one, which may have decayed to CRDOWN² = 0.09; the iteration error left in
+the fast components of y then feeds the history, and some steps later the error test fails at every h
+(the estimate no longer shrinks with h). On the stiff test set, with CVODE's rules some solves (e5,
+orego) ended with "the error test failed repeatedly" and with MSBJ, MSBP and the floor fewer did.
 
 Two departures from CVODE bring the error at a given tolerance to the level of SciPy's BDF and LSODE; with
-CVODE's choices GearBDF missed SciPy's own bound on its rational test problem (5.1 tolerance units
-backwards at rtol 1e-3 against SciPy's < 5; CVODE itself reaches 6.2 there): the error test counts
-what a step adds to the global error, not the local error of y_n alone (``tq``, LSODE's constants,
-l[1] = 1 … 2.28 times CVODE's; see :func:`gear_harness.methods.nordsieck.error_constant_exact`), and the first
-step aims at a hundredth of the tolerance, not a quarter (H0_ERROR).
+CVODE's choices GearBDF missed SciPy's own bound on its rational test problem (backwards at rtol 1e-3):
+the error test counts what a step adds to the global error, not the local error of y_n alone (``tq``,
+LSODE's constants, l[1] = 1 … 2.28 times CVODE's; see
+:func:`gear_harness.methods.nordsieck.error_constant_exact`), and the first step aims at a hundredth of the
+tolerance, not a quarter (H0_ERROR).
+
+The measurements behind these choices (and behind ETA_MAX, H0_ERROR and SPARSE_ORDERING below) are in
+``results/benchmarks/gear.md``, section "Measurements behind the choices in methods/gear.py", with the
+commit that made them.
 
 Step size and order change only every L = q+1 steps (LSODE's rule; ``qwait`` counts down), since the
 fixed-coefficient form is the constant-step formula applied to an interpolated history and must not
@@ -63,8 +63,9 @@ convergence failures), ``nlu`` factorizations of M.
 
 Glossary: see :mod:`gear_harness.methods.nordsieck` (``q``, ``L``, ``h``, ``zn``, ``l``, ``acor``, ``gamma``, ``tq``,
 ``eta``, ``ewt``, ``dsm``); in addition ``qwait`` (steps left before h or q may change),
-``etamax`` (the largest step ratio allowed after this step), ``crate`` (the estimated convergence rate
-of the iteration), ``gamrat`` (gamma over the gamma M was factored with), ``nsteps`` (accepted steps).
+``crate`` (the estimated convergence rate of the iteration), ``gamrat`` (gamma over the gamma M was
+factored with), ``ncf``/``nef`` (convergence and error-test failures of the current step), ``nsteps``
+(accepted steps).
 
 References
 ----------
@@ -81,6 +82,8 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse
@@ -120,7 +123,8 @@ CRDOWN = 0.3
 #: the iteration diverges when a correction grows by more than this factor
 RDIV = 2.0
 #: a step whose first correction already passes is accepted on the rate measured in earlier steps;
-#: that rate is taken as at least this much (CVODE lets it decay to 0.09, 0.03 …, see the module notes)
+#: that rate is taken as at least this much (CVODE lets it decay to CRDOWN² = 0.09, CRDOWN³ …, see the
+#: module notes)
 CRATE_FLOOR = 0.3
 
 # --- reuse of J and of the LU factors of M = I − gamma J ------------------------------------
@@ -148,8 +152,8 @@ LONG_WAIT = 10
 
 # --- step-size and order selection -----------------------------------------------------------
 #: the largest step ratio of a decision, the first one included (CVODE and LSODE allow 1e4 at the first:
-#: from a first step as small as H0_ERROR asks for, that raised the error on 60 variants of SciPy's
-#: rational problem backwards at rtol 1e-3 from 0.95 to 1.27 tolerance units (median), 2.4 to 3.3 at worst)
+#: from a first step as small as H0_ERROR asks for, that raised the error on variants of SciPy's rational
+#: problem backwards at rtol 1e-3; the figures are in results/benchmarks/gear.md)
 ETA_MAX = 10.0
 #: a step ratio below this keeps the step size (successful steps never shrink h)
 ETA_KEEP_BELOW = 1.5
@@ -163,7 +167,8 @@ ETA_ADDON = 1.0e-6
 #: the local error the first step aims at, in tolerance units (the starting rule of Hairer, Nørsett &
 #: Wanner I, II.4, and SciPy's select_initial_step; cvHin aims at 1/4, with H_BIAS = 0.5). The first L = 2
 #: steps are taken at order 1 with this h, and what they commit is carried to the end: aimed at 1/4,
-#: they alone made 0.5 of the 5.1 tolerance units of SciPy's rational problem backwards at rtol 1e-3
+#: they alone made a good part of the error of SciPy's rational problem backwards at rtol 1e-3 (the figures
+#: are in results/benchmarks/gear.md)
 H0_ERROR = 0.01
 H0_ITERS = 4
 #: the trial step is cut by this when f is not finite at it
@@ -177,7 +182,7 @@ MIN_STEP_ULPS = 10.0
 
 #: fill-reducing ordering of the sparse LU: minimum degree on the pattern of Mᵀ + M. Jacobians of PDE
 #: discretizations have (nearly) symmetric patterns, where SuperLU's default (COLAMD, which orders for
-#: MᵀM) fills about twice as much (2-D Brusselator, N = 64: 1.66e6 against 0.78e6 nonzeros in L + U)
+#: MᵀM) fills much more (the 2-D Brusselator's figures are in results/benchmarks/gear.md)
 SPARSE_ORDERING = "MMD_AT_PLUS_A"
 
 #: increments of a finite-difference Jacobian: sqrt(eps) · |y_j|, at least MIN_INC_MULT · |h| eps n ‖f‖ / ewt_j
@@ -185,7 +190,8 @@ MIN_INC_MULT = 1000.0
 
 
 class Outcome(enum.Enum):
-    """The result of one attempt of the corrector, with the message used when it ends a solve."""
+    """The result of one attempt of the corrector (all the runs of its iteration at one step size), with
+    the message used when it ends a solve."""
 
     CONVERGED = "converged"
     NO_CONVERGENCE = "the corrector iteration failed to converge repeatedly"
@@ -349,6 +355,117 @@ class IterationMatrix:
 
 
 # ---------------------------------------------------------------------------------------------
+# The corrector iteration: one run with M (or no matrix) held fixed
+# ---------------------------------------------------------------------------------------------
+
+
+class Stop(enum.Enum):
+    """Why one run of the corrector iteration ended."""
+
+    CONVERGED = "converged"
+    DIVERGING = "a correction grew by more than RDIV times the one before"
+    TOO_SLOW = "not converged within MAX_CORRECTOR_ITERS iterations"
+    NONFINITE_CORRECTION = "a correction was not finite"
+    NONFINITE_RHS = "the last value of the right-hand side was not finite"
+
+
+class Iteration(NamedTuple):
+    """One run of the corrector iteration: whether it ``converged`` and why it ``stop``ped, its last iterate
+    ``y = y_pred + acor`` and correction ``acor``, ``acnrm`` = ‖acor‖ (NaN unless converged), the
+    ``iterations`` it took (solves of the correction equation), and the convergence rate ``crate`` after
+    them, which the caller keeps for the next run."""
+
+    converged: bool
+    stop: Stop
+    y: np.ndarray
+    acor: np.ndarray
+    acnrm: float
+    iterations: int
+    crate: float
+
+
+#: ``_result((converged, stop, y, acor, acnrm, iterations, crate))`` is ``Iteration(…)`` without the
+#: Python-level ``__new__`` of a NamedTuple: the corrector runs at every attempt of a step, and the step loop's
+#: wall time notices a few hundred nanoseconds there
+_result = partial(tuple.__new__, Iteration)
+
+
+def newton_iteration(fun, t_new: float, y_pred: np.ndarray, f_pred: np.ndarray, psi: np.ndarray, gamma: float,
+                     solve, scale: float, ewt: np.ndarray, tol: float, crate: float) -> Iteration:
+    """Modified Newton on ``G(acor) = gamma f(t_new, y_pred + acor) − psi − acor = 0`` from acor = 0, with
+    M = I − gamma_M J fixed: ``acor ← acor + scale · M⁻¹ G(acor)`` at most MAX_CORRECTOR_ITERS times
+    (``solve(r)`` solves M x = r; ``scale = 2 / (1 + gamma/gamma_M)`` corrects for a stale gamma_M;
+    ``psi = zn(0)[1] / l[1]``; ``f_pred = f(t_new, y_pred)``, already evaluated).
+
+    Converged when ‖Δ‖ · min(1, crate) ≤ ``tol`` (CVODE's test); ``crate`` is the rate carried in, raised
+    to at least CRATE_FLOOR for the first iteration and updated from ‖Δ_m‖ / ‖Δ_{m−1}‖ at the later
+    ones. Diverging when a correction grows by more than RDIV. On a failure the stop is NONFINITE_RHS
+    when the last f evaluated was not finite. Pure apart from the calls of ``fun`` and ``solve``."""
+    acor = None
+    y = y_pred
+    f = f_pred
+    delp = 0.0
+    for m in range(MAX_CORRECTOR_ITERS):
+        if m > 0:
+            f = fun(t_new, y)
+        r = gamma * f
+        r -= psi
+        if acor is not None:
+            r -= acor
+        delta = solve(r)
+        if scale != 1.0:
+            delta *= scale
+        acor = delta if acor is None else acor + delta
+        y = y_pred + acor
+        dnorm = wrms_norm(delta, ewt)
+        if not math.isfinite(dnorm):
+            stop = Stop.NONFINITE_CORRECTION
+            break
+        if m > 0:
+            crate = max(CRDOWN * crate, dnorm / delp)
+        rate = crate if m else max(crate, CRATE_FLOOR)
+        if dnorm * min(1.0, rate) <= tol:
+            return _result((True, Stop.CONVERGED, y, acor, dnorm if m == 0 else wrms_norm(acor, ewt), m + 1, crate))
+        if m > 0 and dnorm > RDIV * delp:
+            stop = Stop.DIVERGING
+            break
+        delp = dnorm
+    else:
+        stop = Stop.TOO_SLOW
+    if not np.isfinite(f).all():
+        stop = Stop.NONFINITE_RHS
+    return _result((False, stop, y, acor, math.nan, m + 1, crate))
+
+
+def fixed_point_iteration(fun, t_new: float, y_pred: np.ndarray, psi: np.ndarray, gamma: float, ewt: np.ndarray,
+                          tol: float) -> Iteration:
+    """Fixed-point iteration ``acor ← gamma f(t_new, y_pred + acor) − psi`` from acor = 0, at most
+    MAX_CORRECTOR_ITERS times, with the convergence and divergence tests of :func:`newton_iteration` (the
+    rate starts at 1 and has no floor). Pure apart from the calls of ``fun``."""
+    crate = 1.0
+    acor = np.zeros_like(y_pred)
+    y = y_pred
+    delp = 0.0
+    for m in range(MAX_CORRECTOR_ITERS):
+        acor_new = gamma * fun(t_new, y)
+        acor_new -= psi
+        delta = acor_new - acor
+        acor = acor_new
+        y = y_pred + acor
+        dnorm = wrms_norm(delta, ewt)
+        if not math.isfinite(dnorm):
+            return _result((False, Stop.NONFINITE_CORRECTION, y, acor, math.nan, m + 1, crate))
+        if m > 0:
+            crate = max(CRDOWN * crate, dnorm / delp)
+        if dnorm * min(1.0, crate) <= tol:
+            return _result((True, Stop.CONVERGED, y, acor, dnorm if m == 0 else wrms_norm(acor, ewt), m + 1, crate))
+        if m > 0 and dnorm > RDIV * delp:
+            return _result((False, Stop.DIVERGING, y, acor, math.nan, m + 1, crate))
+        delp = dnorm
+    return _result((False, Stop.TOO_SLOW, y, acor, math.nan, MAX_CORRECTOR_ITERS, crate))
+
+
+# ---------------------------------------------------------------------------------------------
 # The solver
 # ---------------------------------------------------------------------------------------------
 
@@ -356,15 +473,13 @@ class IterationMatrix:
 @dataclass
 class StepControl:
     """What the prepare phase decides and the adjust phase applies: the next step ratio ``eta`` and
-    order ``q_next``; ``qwait`` steps before h or q may change; ``etamax`` the largest ratio allowed
-    at the next decision (1 after a step with failures); ``acor_saved`` (with the ``h_saved`` it was
-    computed with) the correction of the step before a decision, for the order q+1 estimate."""
+    order ``q_next``; ``qwait`` steps before h or q may change; ``acor_saved`` (with the ``h_saved`` it
+    was computed with) the correction of the step before a decision, for the order q+1 estimate."""
 
     h_saved: float
     eta: float = 1.0
     q_next: int = 1
     qwait: int = 2  # L at q = 1
-    etamax: float = ETA_MAX
     acor_saved: np.ndarray | None = None
 
 
@@ -402,6 +517,13 @@ class GearBDF(OdeSolver):
     are solved by sparse LU.
 
     Attributes beyond OdeSolver's: ``order`` (q), ``nsteps``, ``nreject``.
+
+    State between steps: on the solver, the accepted history ``zn`` (``zp`` is the predictor's scratch
+    array), ``h``, ``order``, ``acor`` of the last step and the counters; in ``ctl``
+    (:class:`StepControl`), what the last step decided for the next; in ``nls``
+    (:class:`CorrectorState`), the convergence rate and the ages of J and M; in ``linsys``
+    (:class:`IterationMatrix`), J and the factors of M. The failures of the step under way (``ncf``,
+    ``nef``) are local to :meth:`_step_impl`.
     """
 
     family = Family.BDF
@@ -505,7 +627,8 @@ class GearBDF(OdeSolver):
     # --- the step ----------------------------------------------------------------------------
 
     def _step_impl(self):
-        if (self.ctl.eta != 1.0 or self.ctl.q_next != self.order or (self.nsteps and abs(self.h) > self.max_step)
+        ctl = self.ctl
+        if (ctl.eta != 1.0 or ctl.q_next != self.order or (self.nsteps and abs(self.h) > self.max_step)
                 or self.direction * (self.t + self.h - self.t_bound) > 0):
             self._adjust()
         t = self.t
@@ -522,33 +645,31 @@ class GearBDF(OdeSolver):
                 t_new = self.t_bound
             predict(self.zn, q, self.zp)
             coef = self._coef[q]
-            outcome, y, acor, acnrm = self._solve_corrector(t_new, h * coef.gamma_factor, coef, ewt, previous)
+            outcome, iteration = self._solve_corrector(t_new, h * coef.gamma_factor, coef, ewt, previous)
 
             if outcome is not Outcome.CONVERGED:
                 self.last_rejection = outcome.value
                 ncf += 1
                 self.nreject += 1
-                self.ctl.etamax = 1.0
                 if ncf == MAX_CONV_FAILS:
                     return False, f"{outcome.value} ({ncf} failures in one step at t={t:.8g}, h={h:.3g})"
                 self._rescale(ETA_CONV_FAIL)
                 previous = Previous.CONV_FAIL
                 continue
 
-            dsm = acnrm * coef.tq
+            dsm = iteration.acnrm * coef.tq
             if dsm <= 1.0:
                 break
             self.last_rejection = "the error test failed"
             nef += 1
             self.nreject += 1
-            self.ctl.etamax = 1.0
             if nef == MAX_ERR_FAILS:
                 return False, f"the error test failed repeatedly ({nef} times in one step at t={t:.8g}, h={h:.3g})"
             self._after_error_failure(nef, dsm)
             previous = Previous.ERR_FAIL
 
-        self._complete_step(t_new, y, acor)
-        self._prepare_next_step(dsm)
+        self._complete_step(t_new, iteration.y, iteration.acor)
+        self._prepare_next_step(dsm, had_failures=ncf + nef > 0)
         return True, None
 
     # --- phase: adjust -----------------------------------------------------------------------
@@ -587,80 +708,62 @@ class GearBDF(OdeSolver):
 
     # --- phase: solve --------------------------------------------------------------------------
 
-    def _solve_corrector(self, t_new, gamma, coef, ewt, previous):
-        return self._solve_newton(t_new, gamma, coef, ewt, previous)
+    def _solve_corrector(self, t_new: float, gamma: float, coef, ewt: np.ndarray,
+                         previous: Previous) -> tuple[Outcome, Iteration | None]:
+        """One attempt of the corrector at this step size: :func:`newton_iteration` on
+        ``acor = gamma f(y_pred + acor) − zn(0)[1] / l[1]``, M = I − gamma J, with its retry ladder.
 
-    def _solve_newton(self, t_new: float, gamma: float, coef, ewt: np.ndarray, previous: Previous):
-        """Modified Newton on ``acor = gamma f(y_pred + acor) − zn(0)[1] / l[1]``, M = I − gamma J.
-
-        M is factored again (``setup``) when it is stale; J is evaluated again (``refresh_j``) when it is
-        old or after a convergence failure. An iteration that fails with a stale M is retried with a
-        fresh one, then with a fresh J too. Returns (outcome, y, acor, ‖acor‖)."""
+        Rung 1 uses M and J as the reuse rules leave them: M is factored again when it is stale (after a
+        failed attempt, MSBP steps, or gamma moved by more than DGMAX), J is evaluated again when it is old
+        (MSBJ steps) or after a convergence failure. A run that fails is repeated with M factored again
+        (rung 2, unless rung 1 had a fresh M), then with J evaluated again too (rung 3, unless J was fresh
+        or is constant); a singular M with an old J goes straight to rung 3. Returns the outcome and the
+        last run of the iteration (None when none ran: M singular, or f not finite at the prediction)."""
         linsys = self.linsys
+        nls = self.nls
         zp = self.zp
         y_pred = zp[0]
         psi = zp[1] * coef.gamma_factor
-        setup = (
+        fresh_m = (
             previous is not Previous.FIRST_CALL
             or linsys.lu is None
-            or self.nsteps >= self.nls.nstlp + MSBP
-            or abs(gamma / self.nls.gamma_m - 1.0) > DGMAX
+            or self.nsteps >= nls.nstlp + MSBP
+            or abs(gamma / nls.gamma_m - 1.0) > DGMAX
         )
-        refresh_j = not linsys.constant and (
-            linsys.J is None or previous is Previous.CONV_FAIL or self.nsteps >= self.nls.nstlj + MSBJ
+        fresh_j = not linsys.constant and (
+            linsys.J is None or previous is Previous.CONV_FAIL or self.nsteps >= nls.nstlj + MSBJ
         )
         f_pred = self.fun(t_new, y_pred)
         tol = CORRECTOR_COEF / coef.tq
         while True:
-            if setup and refresh_j and not np.isfinite(f_pred).all():
-                return Outcome.NONFINITE, None, None, 0.0
-            if setup and not self._setup(t_new, y_pred, f_pred, gamma, ewt, refresh_j):
-                if refresh_j or linsys.constant:
-                    return Outcome.SINGULAR, None, None, 0.0
-                refresh_j = True
-                continue
-            gamrat = gamma / self.nls.gamma_m
+            if fresh_m:
+                if fresh_j and not np.isfinite(f_pred).all():
+                    return Outcome.NONFINITE, None
+                if not self._setup(t_new, y_pred, f_pred, gamma, ewt, fresh_j):
+                    if fresh_j or linsys.constant:
+                        return Outcome.SINGULAR, None
+                    fresh_j = True  # M singular with an old J: evaluate J again
+                    continue
+            gamrat = gamma / nls.gamma_m
             scale = 2.0 / (1.0 + gamrat) if gamrat != 1.0 else 1.0
-            acor = None
-            y = y_pred
-            f = f_pred
-            delp = 0.0
-            for m in range(MAX_CORRECTOR_ITERS):
-                if m > 0:
-                    f = self.fun(t_new, y)
-                r = gamma * f
-                r -= psi
-                if acor is not None:
-                    r -= acor
-                delta = linsys.solve(r)
-                if scale != 1.0:
-                    delta *= scale
-                acor = delta if acor is None else acor + delta
-                y = y_pred + acor
-                dnorm = wrms_norm(delta, ewt)
-                if not math.isfinite(dnorm):
-                    break
-                if m > 0:
-                    self.nls.crate = max(CRDOWN * self.nls.crate, dnorm / delp)
-                rate = self.nls.crate if m else max(self.nls.crate, CRATE_FLOOR)
-                if dnorm * min(1.0, rate) <= tol:
-                    return Outcome.CONVERGED, y, acor, (dnorm if m == 0 else wrms_norm(acor, ewt))
-                if m > 0 and dnorm > RDIV * delp:
-                    break
-                delp = dnorm
-            if not np.isfinite(f).all():
-                return Outcome.NONFINITE, None, None, 0.0
-            if not setup:
-                setup = True
-            elif not refresh_j and not linsys.constant:
-                refresh_j = True
+            iteration = newton_iteration(self.fun, t_new, y_pred, f_pred, psi, gamma, linsys.solve, scale, ewt, tol,
+                                         nls.crate)
+            nls.crate = iteration.crate
+            if iteration.converged:
+                return Outcome.CONVERGED, iteration
+            if iteration.stop is Stop.NONFINITE_RHS:
+                return Outcome.NONFINITE, iteration
+            if not fresh_m:  # rung 2: factor M again
+                fresh_m = True
+            elif not fresh_j and not linsys.constant:  # rung 3: evaluate J again too
+                fresh_j = True
             else:  # J and M were fresh: give up on this step size
-                return Outcome.NO_CONVERGENCE, None, None, 0.0
+                return Outcome.NO_CONVERGENCE, iteration
 
-    def _setup(self, t_new, y_pred, f_pred, gamma, ewt, refresh_j: bool) -> bool:
-        """Factor M = I − gamma J, with J evaluated at the predicted point first when ``refresh_j``;
+    def _setup(self, t_new, y_pred, f_pred, gamma, ewt, fresh_j: bool) -> bool:
+        """Factor M = I − gamma J, with J evaluated at the predicted point first when ``fresh_j``;
         False when M is singular."""
-        if refresh_j:
+        if fresh_j:
             self.linsys.evaluate(t_new, y_pred, f_pred, ewt, self.h)
             self.nls.nstlj = self.nsteps
         self.nls.gamma_m = gamma
@@ -708,33 +811,35 @@ class GearBDF(OdeSolver):
         self.y = y
         self.acor = acor
         self.nsteps += 1
-        self.ctl.qwait -= 1
-        if self.ctl.qwait == 1 and q != self.qmax:
-            self.ctl.acor_saved = acor
-            self.ctl.h_saved = self.h
+        ctl = self.ctl
+        ctl.qwait -= 1
+        if ctl.qwait == 1 and q != self.qmax:
+            ctl.acor_saved = acor
+            ctl.h_saved = self.h
 
     # --- phase: prepare the next step ---------------------------------------------------------
 
-    def _prepare_next_step(self, dsm: float) -> None:
+    def _prepare_next_step(self, dsm: float, had_failures: bool) -> None:
         """Choose eta and q for the next step (applied by :meth:`_adjust`).
 
         Nothing changes before L = q+1 steps have been taken with this h and q (``qwait``) or after a
-        step that had failures (``etamax = 1``). Then the step ratios for orders q−1 (from zn[q]), q
-        (from acor) and q+1 (from the change of acor over the last step) are compared and the largest
-        wins (ties: keep the order, then lower it); a ratio below ETA_KEEP_BELOW keeps h and q, and the
-        comparison is made again two steps later."""
+        step that ``had_failures`` (then not before two more steps). Otherwise the step ratios for orders
+        q−1 (from zn[q]), q (from acor) and q+1 (from the change of acor over the last step) are compared
+        and the largest wins (ties: keep the order, then lower it), capped at ETA_MAX; a ratio below
+        ETA_KEEP_BELOW keeps h and q, and the comparison is made again two steps later."""
         q = self.order
-        if self.ctl.etamax == 1.0 or self.ctl.qwait != 0:
-            self.ctl.qwait = max(self.ctl.qwait, 2) if self.ctl.etamax == 1.0 else self.ctl.qwait
-            self.ctl.q_next, self.ctl.eta = q, 1.0
+        ctl = self.ctl
+        if had_failures or ctl.qwait != 0:
+            if had_failures:
+                ctl.qwait = max(ctl.qwait, 2)
+            ctl.q_next, ctl.eta = q, 1.0
         else:
-            self.ctl.q_next, self.ctl.eta = self._choose_order(step_ratio(dsm, q + 1, BIAS_SAME, ETA_ADDON))
-            if self.ctl.eta < ETA_KEEP_BELOW:
-                self.ctl.q_next, self.ctl.eta = q, 1.0
-                self.ctl.qwait = 2
+            ctl.q_next, ctl.eta = self._choose_order(step_ratio(dsm, q + 1, BIAS_SAME, ETA_ADDON))
+            if ctl.eta < ETA_KEEP_BELOW:
+                ctl.q_next, ctl.eta = q, 1.0
+                ctl.qwait = 2
             else:
-                self.ctl.eta = min(self.ctl.eta, self.ctl.etamax)
-        self.ctl.etamax = ETA_MAX
+                ctl.eta = min(ctl.eta, ETA_MAX)
 
     def _choose_order(self, eta_q: float) -> tuple[int, float]:
         q = self.order
@@ -774,33 +879,18 @@ class GearAdams(GearBDF):
     def _make_iteration_matrix(self, jac, jac_sparsity):
         return None
 
-    def _solve_corrector(self, t_new, gamma, coef, ewt, previous):
-        """Fixed-point iteration ``acor ← gamma f(y_pred + acor) − zn(0)[1] / l[1]``."""
+    def _solve_corrector(self, t_new: float, gamma: float, coef, ewt: np.ndarray,
+                         previous: Previous) -> tuple[Outcome, Iteration | None]:
+        """One run of :func:`fixed_point_iteration` on ``acor ← gamma f(y_pred + acor) − zn(0)[1] / l[1]``;
+        a correction that is not finite is NONFINITE, any other failure NO_CONVERGENCE."""
         zp = self.zp
-        y_pred = zp[0]
-        psi = zp[1] * coef.gamma_factor
-        tol = CORRECTOR_COEF / coef.tq
-        crate = 1.0
-        acor = np.zeros_like(y_pred)
-        y = y_pred
-        delp = 0.0
-        for m in range(MAX_CORRECTOR_ITERS):
-            acor_new = gamma * self.fun(t_new, y)
-            acor_new -= psi
-            delta = acor_new - acor
-            acor = acor_new
-            y = y_pred + acor
-            dnorm = wrms_norm(delta, ewt)
-            if not math.isfinite(dnorm):
-                return Outcome.NONFINITE, None, None, 0.0
-            if m > 0:
-                crate = max(CRDOWN * crate, dnorm / delp)
-            if dnorm * min(1.0, crate) <= tol:
-                return Outcome.CONVERGED, y, acor, (dnorm if m == 0 else wrms_norm(acor, ewt))
-            if m > 0 and dnorm > RDIV * delp:
-                break
-            delp = dnorm
-        return Outcome.NO_CONVERGENCE, None, None, 0.0
+        iteration = fixed_point_iteration(self.fun, t_new, zp[0], zp[1] * coef.gamma_factor, gamma, ewt,
+                                          CORRECTOR_COEF / coef.tq)
+        if iteration.converged:
+            return Outcome.CONVERGED, iteration
+        if iteration.stop is Stop.NONFINITE_CORRECTION:
+            return Outcome.NONFINITE, iteration
+        return Outcome.NO_CONVERGENCE, iteration
 
 
 # ---------------------------------------------------------------------------------------------
