@@ -98,7 +98,9 @@ def test_an_existing_scheduler_runs_the_cells_through_the_command_line(tmp_path,
 
 
 def test_a_killed_worker_loses_only_its_running_cell_and_a_rerun_completes_it(tmp_path, dask):
-    # two fast cells, then two slow ones (a few seconds each) running on both workers when one worker is killed
+    # two fast cells, then two slow ones (a few seconds each) running on both workers when one worker is killed;
+    # the slow cells take ten times longer on a loaded machine: their own time limit keeps them from timing out
+    options = RunOptions(repeats=1, time_budget=0.05, time_limit=300)
     matrix = Matrix(problems=["pendulum:t_end=1"], methods=["rk4"], steps=(0.01, 0.005, 1e-5, 1.2e-5))
     db = tmp_path / "killed.sqlite"
     fast_done = threading.Event()
@@ -119,7 +121,7 @@ def test_a_killed_worker_loses_only_its_running_cell_and_a_rerun_completes_it(tm
 
     killer = threading.Thread(target=kill_a_busy_worker, daemon=True)
     killer.start()
-    first = run_matrix(matrix, db=db, options=OPTIONS, jobs=2, executor=dask, progress=False,
+    first = run_matrix(matrix, db=db, options=options, jobs=2, executor=dask, progress=False,
                        on_progress=lambda done, total: done >= 2 and fast_done.set())
     killer.join(5)
     assert killed, "no worker was killed"
@@ -130,7 +132,7 @@ def test_a_killed_worker_loses_only_its_running_cell_and_a_rerun_completes_it(tm
     assert "worker" in lost["message"] and "resumed run" in lost["message"]
 
     dask.client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed worker
-    second = run_matrix(matrix, db=db, options=OPTIONS, jobs=2, executor=dask, progress=False)
+    second = run_matrix(matrix, db=db, options=options, jobs=2, executor=dask, progress=False)
     assert second.attrs["ran"] == [lost["key"]]  # only the lost cell runs again
     assert (second["status"] == "ok").all()
 
