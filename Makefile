@@ -88,4 +88,4 @@ install-cvode:
 	bash scripts/bootstrap.sh
 
 clean:
-	rm -rf $(VENV) results/harness.sqlite* results/.cache
+	rm -rf $(VENV) results/harness.sqlite* results/stiff.sqlite* results/gear-pair.sqlite* results/.cache
