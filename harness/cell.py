@@ -112,7 +112,12 @@ def _run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailu
     except Exception as exc:  # noqa: BLE001
         return {**row, "status": str(Status.FAILED), "message": short(f"{type(exc).__name__}: {exc}")}
     if not isinstance(method, Unavailable):
-        row.update(method_hash=method.fingerprint, method_description=short(method.description))
+        try:
+            row.update(method_hash=method.fingerprint, method_description=short(method.description))
+        except Exception as exc:  # noqa: BLE001 - a plugin's property that raises costs its own rows only
+            return {**row, "status": str(Status.FAILED),
+                    "message": short(f"method {cell.method!r}: its fingerprint or description raised "
+                                     f"{type(exc).__name__}: {exc}")}
     try:
         problem = get_problem(cell.problem, **dict(cell.params))
     except Exception as exc:  # noqa: BLE001 - a factory that raises costs its own rows only
@@ -129,10 +134,17 @@ def _run_cell(cell: Cell, options: RunOptions, reference_failure: ReferenceFailu
 
     if isinstance(method, Unavailable):
         return ended(Status.UNAVAILABLE, method.reason)
-    reason = method.availability()
+    try:
+        reason = method.availability()
+    except Exception as exc:  # noqa: BLE001 - a plugin's hook that raises costs its own rows only
+        return ended(Status.FAILED, f"method {cell.method!r}: its availability() raised {type(exc).__name__}: {exc}")
     if reason:
         return ended(Status.UNAVAILABLE, reason)
-    reason = method.unsupported_reason(problem)
+    try:
+        reason = method.unsupported_reason(problem)
+    except Exception as exc:  # noqa: BLE001
+        return ended(Status.FAILED, f"method {cell.method!r}: its unsupported_reason() raised "
+                                    f"{type(exc).__name__}: {exc}")
     if reason:
         return ended(Status.UNSUPPORTED, reason)
     setting = cell.setting
@@ -225,6 +237,8 @@ def _accuracy(problem: Problem, reference: Reference | None, method: Method, sol
         else:
             solution, out["qoi_source"] = _events_without_method(problem, solution, grid)
     out.update(metrics.accuracy(problem, reference, solution, setting.rtol, atol))
+    if "metrics_message" in out:
+        out["metrics_message"] = short(out["metrics_message"])
     if reference is not None and math.isfinite(out.get("err_final", math.nan)):
         out["at_reference_accuracy"] = bool(reference.kind != "exact" and out["err_final"] <= reference.error)
     return out
@@ -247,6 +261,9 @@ def _counters(solution: Solution, counter: CallCounter, method: Method | None = 
 
 
 def _child(conn, cell: Cell, options: RunOptions, reference_failure: ReferenceFailure | None) -> None:
+    """In the child: the row of ``cell`` as JSON text, and the references it computed that the cache could not
+    take (:func:`gear_harness.references.uncached`), for the parent to keep for the cells after it."""
+    inherited = set(references.uncached())
     try:
         row = run_cell(cell, options, reference_failure)
     except BaseException as exc:  # noqa: BLE001 - SystemExit, KeyboardInterrupt … raised by a plugin
@@ -255,7 +272,8 @@ def _child(conn, cell: Cell, options: RunOptions, reference_failure: ReferenceFa
         text = json.dumps(row, default=_jsonable)
     except Exception as exc:  # noqa: BLE001 - a value that cannot be stored
         text = json.dumps(fallback_row(cell, Status.FAILED, f"the cell's row cannot be stored: {exc}"))
-    conn.send(text)
+    computed = {path: entry for path, entry in references.uncached().items() if path not in inherited}
+    conn.send((text, computed))
     conn.close()
 
 
@@ -282,12 +300,16 @@ def fallback_row(cell: Cell, status: Status, message: str) -> dict[str, Any]:
 
 def run_cell_isolated(cell: Cell, options: RunOptions,
                       reference_failure: ReferenceFailure | None = None) -> dict[str, Any]:
-    """Run one cell in a sandboxed child process; a crash, a kill or a hang past the hard limit becomes a row."""
+    """Run one cell in a sandboxed child process; a crash, a kill or a hang past the hard limit becomes a row.
+    A reference the child computed and the cache could not take is kept here for the cells after it
+    (:func:`gear_harness.references.adopt`): they are forked from this process and do not compute it again."""
     pools()  # found here, once, for the children to inherit
     kind, payload = run_in_child(_child, (cell, options, reference_failure), options.hard_limit,
                                  options.memory_limit or 0)
     if kind == "result":
-        return json.loads(payload)
+        text, computed = payload
+        references.adopt(computed)
+        return json.loads(text)
     if kind == "timeout":
         return fallback_row(cell, Status.TIMEOUT, f"killed after {options.hard_limit:g} s (hard limit)")
     return fallback_row(cell, *death(payload, options.memory_limit or 0))

@@ -170,9 +170,10 @@ class Problem:
 
     Contract:
 
-    1. ``rhs(t, y)`` returns a new 1-D float array of the shape of ``y0``; it has no side effects.
-    2. ``jac(t, y)``, when given, returns ``df/dy`` as a dense array or a ``scipy.sparse`` matrix
-       (then ``jac_sparsity`` may give its pattern).
+    1. ``rhs(t, y)`` returns a new 1-D float array of the shape of ``y0``; it has no side effects and never
+       writes into ``y`` (the method's state; the runner checks, see :class:`gear_harness.instrument.ProblemBreach`).
+    2. ``jac(t, y)``, when given, returns ``df/dy`` of shape ``(n, n)`` as a dense array or a ``scipy.sparse``
+       matrix (then ``jac_sparsity`` may give its pattern), and never writes into ``y`` either.
     3. ``reference`` (see :class:`Reference`) is what the errors are measured against; ``None`` means
        errors are not computed.
     4. ``atol_for(rtol)`` is the absolute tolerance the problem suggests for a relative tolerance

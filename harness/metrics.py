@@ -70,24 +70,54 @@ def qoi_value(qoi: QuantityOfInterest, solution: Solution, index: int) -> float:
     return float(qoi.value(float(solution.t_events[index][0]), solution.y_events[index][0]))
 
 
+def reference_defect(values: np.ndarray | None, shape: tuple[int, ...], what: str) -> str | None:
+    """Why the reference values ``values`` (``what`` they are: "final value", "values on the grid") cannot
+    measure an error, or ``None``: not of ``shape``, not numbers, or not finite (NaN, Inf)."""
+    if values is None:
+        return None
+    values = np.asarray(values)
+    if values.shape != shape:
+        return f"the reference's {what} has shape {values.shape}, expected {shape}"
+    if values.dtype.kind not in "fiuc":
+        return f"the reference's {what} does not hold numbers ({values.dtype})"
+    finite = np.isfinite(values)
+    if not finite.all():
+        bad = np.unique(np.nonzero(~finite)[-1])
+        listed = ", ".join(str(int(i)) for i in bad[:5]) + (", …" if bad.size > 5 else "")
+        return f"the reference's {what} is not finite (NaN or Inf) in component{'s' if bad.size > 1 else ''} {listed}"
+    return None
+
+
 def accuracy(
     problem: Problem,
     reference: Reference | None,
     solution: Solution,
     rtol: float | None,
     atol: float | np.ndarray | None,
-) -> dict[str, float]:
-    """All metrics of one accuracy run, as a flat dict of fixed names (NaN where not computable)."""
-    out: dict[str, float] = {"err_final": math.nan, "scd": math.nan, "mescd": math.nan, "err_traj": math.nan}
+) -> dict[str, float | str]:
+    """All metrics of one accuracy run, as a flat dict of fixed names (NaN where not computable); when the
+    reference is to blame for a NaN (:func:`reference_defect`), ``metrics_message`` says why."""
+    out: dict[str, float | str] = {"err_final": math.nan, "scd": math.nan, "mescd": math.nan, "err_traj": math.nan}
+    defects: list[str] = []
     if reference is not None and solution.y_final is not None and solution.t_final == problem.t_end:
         ref = reference.final()
-        out["err_final"] = err_final(solution.y_final, ref)
-        out["scd"] = digits(out["err_final"])
-        if rtol is not None and atol is not None:
-            out["mescd"] = mescd(solution.y_final, ref, rtol, atol)
-        ref_grid = reference.values(trajectory_grid(problem))
-        if ref_grid is not None and solution.y_eval is not None:
+        defect = reference_defect(ref, (problem.n,), "final value")
+        if defect:
+            defects.append(f"err_final, scd and mescd not computed: {defect}")
+        else:
+            out["err_final"] = err_final(solution.y_final, ref)
+            out["scd"] = digits(out["err_final"])
+            if rtol is not None and atol is not None:
+                out["mescd"] = mescd(solution.y_final, ref, rtol, atol)
+        grid = trajectory_grid(problem)
+        ref_grid = reference.values(grid)
+        defect = reference_defect(ref_grid, (grid.size, problem.n), "values on the trajectory grid")
+        if defect:
+            defects.append(f"err_traj not computed: {defect}")
+        elif ref_grid is not None and solution.y_eval is not None:
             out["err_traj"] = err_traj(solution.y_eval, ref_grid)
+    if defects:
+        out["metrics_message"] = "; ".join(defects)
     for index, qoi in enumerate(problem.qoi):
         value = qoi_value(qoi, solution, index)
         out[f"{qoi.name}_value"] = value

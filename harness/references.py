@@ -26,8 +26,15 @@ How a computed reference is made:
 5. The result is cached as a NumPy ``.npz`` file (no pickle) in ``$GEAR_HARNESS_CACHE/references``
    (default ``results/.cache/references``, relative to the working directory), under a key made of
    the problem's fingerprint, the spec's solvers and atol scale, the fingerprints of the usable methods
-   and :data:`CACHE_FORMAT`. A changed problem, parameter or method is computed afresh; an unreadable
-   cache file is recomputed and replaced.
+   and :data:`CACHE_FORMAT`, written atomically (:mod:`gear_harness.atomic`: whole or not at all, no temporary
+   file left) with a checksum of its arrays (:data:`CHECKSUM_FIELD`). A changed problem, parameter or method is
+   computed afresh. A file is verified when it is read (:func:`cache_mismatch`): readable in full, computed for
+   this problem (its ``problem_fingerprint``), arrays of the shapes the problem gives (the trajectory grid, ``n``
+   unknowns), finite values, and its checksum when it has one (files written before the checksum have none); one
+   that fails is not used, a warning line names it and the reason (once per process), and it is recomputed and
+   replaced. A reference the cache cannot take (a read-only folder, a full disk, a file where the folder should
+   be) is used all the same, kept in this process (:func:`uncached`, :func:`adopt`), and its ``source`` and a
+   warning line say that it is not cached.
 6. Its identity, stored with every row measured against it (see :mod:`gear_harness.fingerprint`), is the cache
    key and a hash of the stored arrays (:func:`identity`): rows measured against another reference are stale.
    The identities of all references (exact, published, computed, none) are made here
@@ -40,15 +47,16 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import tempfile
+import sys
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import metrics
+from .atomic import write_atomic
 from .core import Method, Problem, Reference, Request, Solution, Status
 from .hashing import definition_hash
 from .registry import Unavailable, UnknownNameError, get_method
@@ -64,8 +72,14 @@ DEFAULT_SOLVERS: tuple[tuple[str, float], ...] = (("scipy-radau", 1e-13), ("cvod
 GRID_MATCH = 1e-12
 #: cache files are readable by all, like the results next to them (a temporary file starts as 0600)
 CACHE_FILE_MODE = 0o644
-#: the arrays of a cache file (``problem_fingerprint`` records what it was computed from)
-STORED_FIELDS = ("t", "y", "y_end", "error", "grid_error", "solvers", "notes", "problem_fingerprint")
+#: the data arrays of a cache file (``problem_fingerprint`` records what it was computed from); their hash is the
+#: reference's data hash (:func:`identity`)
+DATA_FIELDS = ("t", "y", "y_end", "error", "grid_error", "solvers", "notes", "problem_fingerprint")
+#: the array beside them holding that hash, to tell an edited or damaged file (not part of the data hash itself,
+#: so that the identities of files written before it stay as they were; such files are read without it)
+CHECKSUM_FIELD = "data_hash"
+#: the arrays of a cache file
+STORED_FIELDS = (*DATA_FIELDS, CHECKSUM_FIELD)
 #: the registered form of a method restarted at the switches (``gear_harness.switching.RESTART_SUFFIX``; this
 #: module reaches it through the registry, as the switching module stands above the fingerprints)
 RESTARTED = "+restart"
@@ -85,6 +99,20 @@ class ReferenceLimited(ReferenceUnavailable):
 
 #: the suffix of a cache file recording that a reference cannot be computed (see :func:`record_failure`)
 FAILURE_SUFFIX = ".failed.txt"
+
+#: references computed in this process that the cache could not take, by cache file: ``(arrays, why)``; a
+#: process forked after they were computed (a cell) inherits them
+_UNCACHED: dict[str, tuple[dict[str, np.ndarray], str]] = {}
+#: the warnings said in this process (and in the one it was forked from, before the fork), each said once
+_WARNED: set[str] = set()
+
+
+def _warn(message: str) -> None:
+    """Say ``message`` on stderr as one warning line, once per process."""
+    if message in _WARNED:
+        return
+    _WARNED.add(message)
+    print(f"gear-harness: warning: {message}", file=sys.stderr, flush=True)
 
 
 @dataclass(frozen=True)
@@ -168,7 +196,7 @@ def is_cached(problem: Problem) -> bool:
     if not isinstance(spec, ComputedReferenceSpec):
         return True
     _, path, _, _ = _cache_entry(problem, spec)
-    return _load(path) is not None or _failure_path(path).exists()
+    return _kept(path, problem) is not None or _load(path, problem) is not None or _failure_path(path).exists()
 
 
 def _failure_path(path: Path) -> Path:
@@ -179,18 +207,19 @@ def record_failure(problem: Problem, message: str) -> None:
     """Record in the cache that ``problem``'s computed reference cannot be computed with today's definitions
     (its solvers failed, or crashed the process computing it), so that a resumed run does not try again: the
     record has the cache key of the reference, so a changed problem or method tries afresh. Failures caused by
-    the caller's limits (:class:`ReferenceLimited`) are never recorded."""
+    the caller's limits (:class:`ReferenceLimited`) are never recorded. ``OSError`` when the cache cannot take
+    the record (no temporary file is left)."""
     spec = problem.reference
     if not isinstance(spec, ComputedReferenceSpec):
         return
     _, path, _, _ = _cache_entry(problem, spec)
     target = _failure_path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=target.parent, prefix=target.stem, suffix=".tmp",
-                                     delete=False) as handle:
-        handle.write(message)
-    os.chmod(handle.name, CACHE_FILE_MODE)
-    os.replace(handle.name, target)
+
+    def write(temp: Path) -> None:
+        temp.write_text(message, encoding="utf-8")
+        os.chmod(temp, CACHE_FILE_MODE)
+
+    _write_cache_file(target, write)
 
 
 def cache_dir() -> Path:
@@ -223,7 +252,8 @@ def identity(problem: Problem) -> str:
     if not isinstance(spec, ComputedReferenceSpec):
         return reference_identity(spec)
     key, path, _, _ = _cache_entry(problem, spec)
-    stored = _load(path)
+    kept = _kept(path, problem)
+    stored = kept[0] if kept is not None else _load(path, problem)
     return computed_reference_identity(key, _data_hash(stored) if stored is not None else "")
 
 
@@ -231,7 +261,11 @@ def computed_reference(problem: Problem, spec: ComputedReferenceSpec, guard: Gua
     """The reference ``spec`` describes for ``problem``, read from :func:`cache_dir` or computed (each solve
     through ``guard``, see :data:`Guard`) and stored there."""
     key, path, usable, notes = _cache_entry(problem, spec)
-    stored = _load(path)
+    kept = _kept(path, problem)
+    if kept is not None:
+        stored, why = kept
+        return _as_reference(stored, spec, computed_reference_identity(key, _data_hash(stored)), why)
+    stored = _load(path, problem)
     if stored is None:
         failed = _failure_path(path)
         if failed.exists():
@@ -242,10 +276,62 @@ def computed_reference(problem: Problem, spec: ComputedReferenceSpec, guard: Gua
         except ReferenceLimited:
             raise
         except ReferenceUnavailable as exc:
-            record_failure(problem, str(exc))
+            try:
+                record_failure(problem, str(exc))
+            except OSError as written:
+                _warn(f"the failure of the reference of {problem.name!r} could not be recorded in {failed} "
+                      f"({type(written).__name__}: {written}); a later run tries it again")
             raise
-        _save(path, stored)
+        try:
+            _save(path, stored)
+        except OSError as exc:
+            why = f"{type(exc).__name__}: {exc}"
+            _warn(f"the reference of {problem.name!r} could not be written to the cache {path} ({why}); it is used "
+                  "for this run only, not cached")
+            _UNCACHED[str(path)] = (stored, why)
+            return _as_reference(stored, spec, computed_reference_identity(key, _data_hash(stored)), why)
     return _as_reference(stored, spec, computed_reference_identity(key, _data_hash(stored)))
+
+
+def uncached() -> dict[str, tuple[dict[str, np.ndarray], str]]:
+    """The computed references this process keeps because the cache could not take them (computed here or
+    :func:`adopt`-ed), by cache file: their arrays and why the cache could not take them. For a child process
+    that computed a reference for its parent, to hand back (:func:`adopt` there)."""
+    return dict(_UNCACHED)
+
+
+def adopt(entries: Mapping[str, tuple[Mapping[str, np.ndarray], str]]) -> int:
+    """Keep in this process the computed references another process made and the cache could not take
+    (``entries`` from :func:`uncached` there), so that this process and the cells it forks use them instead of
+    computing them again. An entry that is not of that form, or whose file this process already keeps, is left
+    out; each is verified against its problem when it is used (:func:`cache_mismatch`). Returns how many were
+    kept."""
+    kept = 0
+    for path, entry in dict(entries).items():
+        try:
+            stored, why = entry
+            fields = {name: np.asarray(stored[name]) for name in DATA_FIELDS}
+            _data_hash(fields)
+        except Exception:  # noqa: BLE001 - not what uncached() gives: left out
+            continue
+        if isinstance(path, str) and isinstance(why, str) and path not in _UNCACHED:
+            _UNCACHED[path] = (fields, why)
+            kept += 1
+    return kept
+
+
+def _kept(path: Path, problem: Problem) -> tuple[dict[str, np.ndarray], str] | None:
+    """The arrays this process keeps for the cache file ``path`` (the cache could not take them) and why, when
+    they fit ``problem``; ``None`` otherwise."""
+    entry = _UNCACHED.get(str(path))
+    try:
+        fits = entry is None or cache_mismatch(entry[0], problem) is None
+    except Exception:  # noqa: BLE001 - arrays of an unforeseen kind
+        fits = False
+    if not fits:
+        del _UNCACHED[str(path)]  # not this problem's after all: computed afresh
+        return None
+    return entry
 
 
 def _cache_entry(problem: Problem, spec: ComputedReferenceSpec) -> tuple[str, Path, list[tuple[Method, float]],
@@ -268,7 +354,7 @@ def _data_hash(stored: dict[str, np.ndarray]) -> str:
     """A hash of the stored arrays (their names, types, shapes and bytes), the same before and after a
     round trip through the cache file."""
     digest = hashlib.sha256()
-    for name in STORED_FIELDS:
+    for name in DATA_FIELDS:
         array = np.asarray(stored[name])
         digest.update(f"{name}:{array.dtype.str}:{array.shape}:".encode())
         digest.update(array.tobytes())
@@ -376,30 +462,96 @@ def reference_solve(problem: Problem, method: Method, rtol: float, atol, t_eval:
 
 
 def _save(path: Path, stored: dict[str, np.ndarray]) -> None:
-    """Write atomically, so that a parallel reader never sees half a file."""
+    """Write the arrays and their checksum atomically (:func:`gear_harness.atomic.write_atomic`), so that a
+    parallel reader never sees half a file and a failure leaves no temporary file; ``OSError`` when the cache
+    cannot take it."""
+
+    def write(temp: Path) -> None:
+        with open(temp, "wb") as handle:
+            np.savez(handle, **stored, **{CHECKSUM_FIELD: np.array(_data_hash(stored))})
+        os.chmod(temp, CACHE_FILE_MODE)
+
+    _write_cache_file(path, write)
+
+
+def _write_cache_file(path: Path, write: Callable[[Path], None]) -> None:
+    """Make the cache file ``path`` with ``write(temporary_path)``, atomically, its folder made when missing;
+    ``OSError`` when the cache cannot take it, a target that cannot take a file (``ValueError``:
+    :class:`gear_harness.atomic.TargetError`, a folder where the file goes) included."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.stem, suffix=".tmp", delete=False) as handle:
-        try:
-            np.savez(handle, **stored)
-        except BaseException:
-            os.unlink(handle.name)
-            raise
-    os.chmod(handle.name, CACHE_FILE_MODE)
-    os.replace(handle.name, path)
-
-
-def _load(path: Path) -> dict[str, np.ndarray] | None:
-    """The stored arrays, or ``None`` when there is no file or it cannot be read in full."""
-    if not path.exists():
-        return None
     try:
+        write_atomic(path, write)
+    except ValueError as exc:
+        raise OSError(str(exc)) from exc
+
+
+def _load(path: Path, problem: Problem) -> dict[str, np.ndarray] | None:
+    """The stored arrays, verified against ``problem`` (:func:`cache_mismatch`), or ``None`` when there is no
+    file, or it cannot be read in full or does not fit (then a warning line names the file and why)."""
+    try:
+        if not path.is_file():
+            return None
         with np.load(path, allow_pickle=False) as data:
-            return {name: data[name] for name in STORED_FIELDS}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            stored = {name: data[name] for name in DATA_FIELDS}
+            checksum = str(data[CHECKSUM_FIELD]) if CHECKSUM_FIELD in data.files else None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        reason = f"it cannot be read in full ({type(exc).__name__}: {exc})"
+    else:
+        try:
+            reason = cache_mismatch(stored, problem, checksum)
+        except Exception as exc:  # noqa: BLE001 - arrays of an unforeseen kind: not this problem's reference
+            reason = f"its arrays cannot be checked ({type(exc).__name__}: {exc})"
+    if reason is not None:
+        _warn(f"the cached reference {path} is not used: {reason}; the reference is recomputed")
         return None
+    return stored
 
 
-def _as_reference(stored: dict[str, np.ndarray], spec: ComputedReferenceSpec, identity: str) -> ComputedReference:
+def cache_mismatch(stored: dict[str, np.ndarray], problem: Problem, checksum: str | None = None) -> str | None:
+    """Why the arrays of a cache file cannot be ``problem``'s computed reference, or ``None``: computed for
+    another problem (its ``problem_fingerprint``), arrays of other types or shapes than the problem gives
+    (``t`` its trajectory grid, ``y`` of shape ``(len(t), n)``, ``y_end`` of ``(n,)``), values that are not
+    finite, error estimates that are neither NaN (unknown) nor a finite number ≥ 0, unreadable solvers, or
+    arrays that do not match ``checksum`` (edited or damaged; ``None``: the file has none)."""
+    fingerprint = str(stored["problem_fingerprint"])
+    if fingerprint != problem.fingerprint:
+        return (f"it was computed for another problem (problem fingerprint {fingerprint[:40]!r}, this problem's is "
+                f"{problem.fingerprint!r})")
+    grid = metrics.trajectory_grid(problem)
+    shapes = {"t": grid.shape, "y": (grid.size, problem.n), "y_end": (problem.n,), "error": (), "grid_error": ()}
+    for name, shape in shapes.items():
+        array = stored[name]
+        if array.dtype.kind != "f":
+            return f"its {name} holds {array.dtype} values, not floats"
+        if array.shape != shape:
+            return f"its {name} has shape {array.shape}, expected {shape} for this problem"
+    for name in ("t", "y", "y_end"):
+        if not np.all(np.isfinite(stored[name])):
+            return f"its {name} is not finite (NaN or Inf)"
+    for name in ("error", "grid_error"):
+        value = float(stored[name])
+        if not (math.isnan(value) or (math.isfinite(value) and value >= 0)):
+            return f"its {name}={value!r} is neither unknown (NaN) nor a finite number ≥ 0"
+    span = problem.t_end - problem.t0
+    if np.max(np.abs(stored["t"] - grid)) > GRID_MATCH * span:
+        return "its time grid t is not this problem's trajectory grid"
+    for name in ("solvers", "notes"):
+        if stored[name].dtype.kind != "U" or stored[name].ndim != 1:
+            return f"its {name} is not a list of text"
+    try:
+        solvers = [float(text.rsplit("@", 1)[1]) for text in stored["solvers"].tolist()]
+    except (IndexError, ValueError):
+        return f"its solvers {stored['solvers'].tolist()!r} are not of the form name@rtol"
+    if not 1 <= len(solvers) <= 2:
+        return f"it names {len(solvers)} solvers, expected 1 or 2"
+    if checksum is not None and checksum != _data_hash(stored):
+        return "its arrays do not match the checksum stored with them (the file was edited or damaged)"
+    return None
+
+
+def _as_reference(stored: dict[str, np.ndarray], spec: ComputedReferenceSpec, identity: str,
+                  not_cached: str | None = None) -> ComputedReference:
+    """The reference the arrays give; ``not_cached``: why the cache could not take them (said in its source)."""
     solvers = tuple((text.rsplit("@", 1)[0], float(text.rsplit("@", 1)[1])) for text in stored["solvers"].tolist())
     parts = [f"computed with {solvers[0][0]} at rtol {solvers[0][1]:g} (values)"]
     if len(solvers) > 1:
@@ -407,6 +559,8 @@ def _as_reference(stored: dict[str, np.ndarray], spec: ComputedReferenceSpec, id
     parts += stored["notes"].tolist()
     if spec.source:
         parts.append(spec.source)
+    if not_cached is not None:
+        parts.append(f"not cached ({not_cached})")
     return ComputedReference(
         t=stored["t"],
         y=stored["y"],

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .core import Counters, Method, Problem, Request, Solution, Status
-from .instrument import CallCounter, CellTimeout
+from .instrument import CallCounter, CellTimeout, ProblemBreach
 from .sandbox import memory_limit, memory_text
 from .text import clean_text
 
@@ -33,6 +33,8 @@ if TYPE_CHECKING:
 
 #: the longest message kept in a row (a plugin may return megabytes)
 MAX_MESSAGE = 2000
+#: a complex state is taken as real when no imaginary part exceeds this fraction of the largest magnitude
+IMAGINARY_TOLERANCE = 1e-14
 
 
 def short(message: object) -> str:
@@ -98,6 +100,8 @@ def guarded_solve(method: Method, problem: Problem, counter: CallCounter, reques
     except CellTimeout:
         return timed_out(limit)
     except Exception as exc:  # noqa: BLE001 - a failing method is a row, never a crash
+        if isinstance(counter.error, ProblemBreach):
+            return problem_breach(counter.error)
         cause = counter.error or exc
         # the alarm may ring inside a C extension's callback, which turns it into another exception (Cython:
         # "SystemError: … returned a result with an exception set"): the cell timed out all the same
@@ -114,6 +118,8 @@ def guarded_solve(method: Method, problem: Problem, counter: CallCounter, reques
         counters = solution.counters if isinstance(solution, Solution) and isinstance(solution.counters, Counters) \
             else Counters()
         return timed_out(limit, counters)
+    if isinstance(counter.error, ProblemBreach):  # whatever the method made of it (it may have gone on)
+        return problem_breach(counter.error)
     if isinstance(solution, Solution) and solution.message is None:  # taken as no message
         solution = dataclasses.replace(solution, message="")
     if (isinstance(solution, Solution) and solution.status is Status.OK and solution.y_final is not None
@@ -128,7 +134,21 @@ def guarded_solve(method: Method, problem: Problem, counter: CallCounter, reques
         counters = solution.counters if isinstance(solution, Solution) and isinstance(solution.counters, Counters) \
             and not counter_breach(solution.counters) else Counters()
         return Solution.failure(Status.FAILED, f"{method.name} broke its contract: {broken}", counters=counters)
-    return solution
+    return real_states(solution)
+
+
+def problem_breach(breach: ProblemBreach) -> Solution:
+    """The failed solution of a solve stopped because the problem's functions broke its contract (``breach``
+    names the problem and how)."""
+    return Solution.failure(Status.FAILED, f"the problem broke its contract: {breach}")
+
+
+def real_states(solution: Solution) -> Solution:
+    """``solution`` with a complex ``y_final``/``y_eval`` whose imaginary parts are negligible (which
+    :func:`contract_breach` lets pass) as their real parts, so that the metrics measure what was computed."""
+    changes = {name: np.real(value) for name in ("y_final", "y_eval")
+               if isinstance(value := getattr(solution, name), np.ndarray) and np.iscomplexobj(value)}
+    return dataclasses.replace(solution, **changes) if changes else solution
 
 
 def as_number(value: Any) -> float:
@@ -141,7 +161,7 @@ def as_number(value: Any) -> float:
 
 def _non_finite(values: Any) -> bool:
     try:
-        return not bool(np.all(np.isfinite(np.asarray(values, dtype=float))))
+        return not bool(np.all(np.isfinite(np.asarray(values))))  # complex too, without a cast
     except (TypeError, ValueError):
         return False  # not numbers: the contract check says so
 
@@ -161,7 +181,11 @@ def counter_breach(counters: Any) -> str | None:
 
 
 def contract_breach(problem: Problem, request: Request, solution: Solution, y0_before: np.ndarray) -> str | None:
-    """What is wrong with a returned solution, or ``None`` (the contract of :class:`gear_harness.core.Method`)."""
+    """What is wrong with a returned solution, or ``None`` (the contract of :class:`gear_harness.core.Method`).
+
+    A state (``y_final``, ``y_eval``) is a NumPy array of real numbers: a complex one passes only when its
+    imaginary parts are negligible (:data:`IMAGINARY_TOLERANCE`; :func:`real_states` then drops them).
+    ``setup_seconds`` is ``None`` or a finite number ≥ 0."""
     if not isinstance(solution, Solution):
         return f"solve() returned a {type(solution).__name__}, not a Solution"
     if not isinstance(solution.status, Status):
@@ -170,29 +194,62 @@ def contract_breach(problem: Problem, request: Request, solution: Solution, y0_b
         return "it wrote into problem.y0 (a method must not change the problem)"
     if not isinstance(solution.message, str):
         return f"message {solution.message!r} is not a str"
-    broken = counter_breach(solution.counters)
+    broken = counter_breach(solution.counters) or _setup_breach(solution.setup_seconds)
     if broken:
         return broken
     if solution.status is not Status.OK:
         if not solution.message.strip():
             return f"status {solution.status} with an empty message (a failure must say why)"
         return None
-    if solution.y_final is None or np.shape(solution.y_final) != (problem.n,):
-        return f"y_final has shape {np.shape(solution.y_final)}, expected ({problem.n},)"
+    broken = _state_breach("y_final", solution.y_final, (problem.n,))
+    if broken:
+        return broken
     if not isinstance(solution.t_final, (int, float, np.floating, np.integer)) or isinstance(solution.t_final, bool):
         return f"t_final={solution.t_final!r} is not a number"
     if not math.isclose(solution.t_final, problem.t_end, rel_tol=1e-12, abs_tol=1e-300):
         return f"status ok but t_final={solution.t_final!r} is not t_end={problem.t_end!r}"
     if request.t_eval is not None:
-        expected = (len(request.t_eval), problem.n)
-        if solution.y_eval is None or np.shape(solution.y_eval) != expected:
-            return f"y_eval has shape {np.shape(solution.y_eval)}, expected {expected}"
-        try:
-            finite = bool(np.all(np.isfinite(np.asarray(solution.y_eval, dtype=float))))
-        except (TypeError, ValueError):
-            return "y_eval does not hold numbers"
-        if not finite and np.all(np.isfinite(solution.y_final)):
+        broken = _state_breach("y_eval", solution.y_eval, (len(request.t_eval), problem.n))
+        if broken:
+            return broken
+        if not np.all(np.isfinite(solution.y_eval)) and np.all(np.isfinite(solution.y_final)):
             return "status ok but y_eval holds NaN or Inf (a method that diverged must say so)"
+    return None
+
+
+def _setup_breach(seconds: Any) -> str | None:
+    """What is wrong with ``setup_seconds`` (``None`` or a finite number ≥ 0), or ``None``."""
+    if seconds is None:
+        return None
+    if isinstance(seconds, (bool, np.bool_)) or not isinstance(seconds, (int, float, np.integer, np.floating)):
+        return (f"setup_seconds={seconds!r} is a {type(seconds).__name__}, not a number (allowed: a finite number "
+                "≥ 0, or None for no set-up)")
+    try:
+        allowed = math.isfinite(seconds) and seconds >= 0
+    except OverflowError:  # an int beyond any float
+        allowed = False
+    if not allowed:
+        return f"setup_seconds={seconds!r} is not allowed (allowed: a finite number ≥ 0, or None for no set-up)"
+    return None
+
+
+def _state_breach(name: str, values: Any, shape: tuple[int, ...]) -> str | None:
+    """What is wrong with the state ``values`` (a NumPy array of real numbers of ``shape``), or ``None``; NaN
+    and Inf are another check's (:func:`guarded_solve` calls a non-finite ``y_final`` diverged)."""
+    if not isinstance(values, np.ndarray):
+        return (f"{name} is a {type(values).__name__}, not a NumPy array" if values is not None
+                else f"{name} is None, expected an array of shape {shape}")
+    if np.shape(values) != shape:
+        return f"{name} has shape {np.shape(values)}, expected {shape}"
+    kind = values.dtype.kind
+    if kind == "c":
+        imaginary = float(np.max(np.abs(values.imag), initial=0.0))
+        largest = float(np.max(np.abs(values), initial=0.0))
+        if not imaginary <= IMAGINARY_TOLERANCE * largest:  # NaN parts are not negligible either
+            return (f"{name} is complex with imaginary parts up to {imaginary:.3g} (a state is real; imaginary parts "
+                    f"within {IMAGINARY_TOLERANCE:g} of the largest magnitude are dropped)")
+    elif kind not in "fiu":
+        return f"{name} holds {values.dtype} values, not real numbers"
     return None
 
 

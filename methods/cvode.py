@@ -254,6 +254,12 @@ def slope_callback(rhs, raised: list[BaseException]) -> tuple[Callable[[float, n
     return rhs_inplace, check_last_slope
 
 
+def _check_jacobian_shape(shape: tuple, n: int) -> None:
+    """Raise ``ValueError`` naming ``shape`` unless it is ``(n, n)``, the shape of df/dy."""
+    if tuple(shape) != (n, n):
+        raise ValueError(f"the Jacobian has shape {tuple(shape)}, expected {(n, n)}")
+
+
 # ---------------------------------------------------------------------------------------------
 # The linear solvers of the Newton iteration
 # ---------------------------------------------------------------------------------------------
@@ -306,7 +312,9 @@ class SparseLUPreconditioner:
             return -1
         try:
             if not jok or self.J is None:
-                self.J = scipy.sparse.csc_matrix(self.jac(t, y))
+                matrix = self.jac(t, y)
+                _check_jacobian_shape(np.shape(matrix), self.n)  # before csc_matrix makes (n,) a (1, n)
+                self.J = scipy.sparse.csc_matrix(matrix)
                 jcur.value = True
             else:
                 jcur.value = False
@@ -384,11 +392,19 @@ class CVODE(Method):
                 options.update(precond_type="left", prec_setupfn=preconditioner.setup,
                                prec_solvefn=preconditioner.solve)
         elif problem.jac is not None:
-            jac = problem.jac
+            jac, n = problem.jac, problem.n
 
             def jacfn(t, y, fy, J):
-                matrix = jac(t, y)
-                J[:, :] = matrix.toarray() if scipy.sparse.issparse(matrix) else matrix
+                if raised:
+                    return -1  # CVODE may call again after a fatal error; do no more work
+                try:
+                    matrix = jac(t, y)
+                    dense = matrix.toarray() if scipy.sparse.issparse(matrix) else np.asarray(matrix)
+                    _check_jacobian_shape(np.shape(dense), n)  # J[:, :] = … would broadcast a row over J
+                    J[:, :] = dense
+                except Exception as exc:  # noqa: BLE001 - reported with the solution (-1: CVODE stops)
+                    raised.append(exc)
+                    return -1
                 return 0
 
             options["jacfn"] = jacfn
