@@ -50,7 +50,7 @@ from typing import Any, NamedTuple
 # their source is part of fingerprints (the adapters' of every method built on them, switching's of every
 # "+restart" method), so editing their import lines would mark stored rows stale
 from .hashing import definition_hash
-from .options import problem_key
+from .options import BuildFailure, build_problem, problem_key
 from .references import COMPUTED, NO_REFERENCE, computed_reference_identity, reference_identity
 
 __all__ = [
@@ -94,12 +94,11 @@ class Fingerprints(NamedTuple):
 def problem_fingerprints(problem: str, params: Any) -> tuple[str | None, str | None]:
     """The fingerprint of a problem (its name and parameters, a mapping or ``(key, value)`` pairs) and the
     identity of its reference. Nothing is solved: a computed reference missing from the cache has no data
-    hash (the runner computes missing references first, :func:`gear_harness.prepare.prepare_references`)."""
-    from .registry import get_problem
-
-    try:
-        built = get_problem(problem, **dict(params))
-    except Exception:  # noqa: BLE001 - a problem that cannot be built here: see unbuilt_fingerprint
+    hash (the runner computes missing references first, :func:`gear_harness.prepare.prepare_references`). The
+    problem is built by :func:`gear_harness.options.build_problem`: a factory that hangs, crashes or raises
+    ``SystemExit`` gives the :func:`unbuilt_fingerprint`, as one that raises."""
+    built = build_problem(problem, params)  # a plugin's factory judged in a sandboxed child first
+    if isinstance(built, BuildFailure):  # a problem that cannot be built here: see unbuilt_fingerprint
         return unbuilt_fingerprint(problem, params), None
     return built.fingerprint, reference_identity_of(built)
 

@@ -44,7 +44,7 @@ def _reference_child(conn, problem: Problem, options: RunOptions) -> None:
         message = (outcome.status, outcome.message) if isinstance(outcome, ReferenceFailure) else ("ok", "")
     except BaseException as exc:  # noqa: BLE001 - whatever a reference does, the run goes on
         message = (str(Status.FAILED), short(f"{type(exc).__name__}: {exc}"))
-    conn.send(message)
+    conn.send((*message, references.uncached()))  # a reference the cache could not take, for the parent
     conn.close()
 
 
@@ -64,7 +64,7 @@ def prepare_references(cells: Iterable[Cell], options: RunOptions,
     failures: dict[str, ReferenceFailure] = {}
     seen: set[str] = set()
     options = with_memory_limit(options, 1)
-    built = built if built is not None else BuiltProblems()
+    built = built if built is not None else BuiltProblems(options.time_limit, options.memory_limit or 0)
     for cell in cells:
         key = cell.problem_key
         if key in seen:
@@ -85,7 +85,8 @@ def prepare_references(cells: Iterable[Cell], options: RunOptions,
         kind, payload = run_in_child(_reference_child, (problem, options), limit,
                                      options.memory_limit or 0)
         if kind == "result":
-            status, message = payload
+            status, message, computed = payload
+            references.adopt(computed)  # the cells forked from here use it instead of computing it again
             if status != "ok":
                 failures[key] = ReferenceFailure(status, message)
         elif kind == "timeout":

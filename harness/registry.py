@@ -17,7 +17,10 @@ another form, made on first use and not listed; the package registers ``"+restar
 
 Entry points are loaded lazily, on first use. A plugin that fails to import is kept as an
 :class:`Unavailable` entry with its error, so that listing the others still works and runs show it as
-a row with status ``unavailable``.
+a row with status ``unavailable``: an exception, and also a ``SystemExit`` or a ``KeyboardInterrupt`` its
+module raises (``"its import raised SystemExit(0)"``, with what it printed meanwhile; a real interrupt of the
+user, a SIGINT during the import, still stops the command), and a method whose ``capabilities`` raises when
+it is read (``"its capabilities raised …"``).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from importlib.metadata import entry_points
 from types import MappingProxyType
 from typing import Any
 
-from .core import Method, Problem, ProblemFactory
+from .core import Capabilities, Method, Problem, ProblemFactory
 
 #: what a method or problem name may be: it becomes part of cache and figure file names
 NAME_PATTERN = re.compile(r"\A[A-Za-z0-9][A-Za-z0-9._-]{0,79}\Z")
@@ -77,6 +80,98 @@ def _clash(kind: str, name: str, eps: list) -> str:
     return (f"the {kind} name {name!r} is registered by {len(eps)} distributions: "
             f"{'; '.join(label(ep) for ep in eps)}; none is used until you choose one with "
             f"{PREFER_ENV}={name}=<distribution>")
+
+
+class ImportRaised(Exception):
+    """A plugin's module raised a ``BaseException`` that is not an ``Exception`` (``SystemExit``, a
+    ``KeyboardInterrupt`` of its own, …) while it was imported; the message says which, and what it printed."""
+
+
+#: how much of what a failing plugin printed while it was imported its reason quotes
+PRINTED_CHARS = 300
+
+
+def _import_entry_point(ep: Any) -> Any:
+    """``ep.load()``, with what the plugin prints meanwhile held back: quoted in the reason of a bad import,
+    printed on stderr after a good one. A ``BaseException`` that is not an ``Exception`` becomes
+    :class:`ImportRaised` (``"its import raised SystemExit(0)"``), except a ``KeyboardInterrupt`` from a real
+    interrupt (a SIGINT that came during the import, when this is the main thread): that one stops the command, as
+    any interrupt does."""
+    import contextlib
+    import io
+    import signal
+    import sys
+
+    printed = io.StringIO()
+    interrupted: list[bool] = []
+    previous: dict[int, Any] = {}
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        def on_interrupt(signum: int, frame: Any) -> None:
+            interrupted.append(True)
+            raise KeyboardInterrupt
+
+        def on_terminate(signum: int, frame: Any) -> None:
+            """A SIGTERM during the import: recorded, then handled as the command handles it."""
+            interrupted.append(True)
+            handler = previous.get(signal.SIGTERM)
+            if callable(handler):
+                handler(signum, frame)
+            elif handler != signal.SIG_IGN:
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        try:
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, on_interrupt)
+            previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, on_terminate)
+        except (ValueError, OSError):
+            main = False
+    ok = False
+    try:
+        with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+            obj = ep.load()
+        ok = True
+        return obj
+    except Exception:
+        raise
+    except KeyboardInterrupt:
+        if interrupted or not main:  # the user's interrupt (or one that cannot be told from it): stop
+            raise
+        raise ImportRaised(_raised_text(KeyboardInterrupt(), printed.getvalue())) from None
+    except BaseException as exc:  # noqa: BLE001 - SystemExit & co. of a plugin cost its entries only
+        if interrupted:  # what the command's own signal handler raised: it stops the command
+            raise
+        raise ImportRaised(_raised_text(exc, printed.getvalue())) from None
+    finally:
+        for signum, handler in previous.items():
+            try:
+                signal.signal(signum, handler if handler is not None else
+                              signal.default_int_handler if signum == signal.SIGINT else signal.SIG_DFL)
+            except (ValueError, OSError, TypeError):
+                pass
+        if ok and printed.getvalue():
+            try:
+                sys.stderr.write(printed.getvalue())
+            except (OSError, ValueError):
+                pass
+
+
+def _raised_text(exc: BaseException, printed: str) -> str:
+    """``"its import raised SystemExit(2) (it printed: 'usage: …')"``."""
+    args = ", ".join(repr(arg) for arg in exc.args)
+    text = f"its import raised {type(exc).__name__}({args})"
+    printed = " ".join(printed.split())
+    if printed:
+        quoted = printed if len(printed) <= PRINTED_CHARS else "…" + printed[-(PRINTED_CHARS - 1):]
+        text += f" (it printed: {quoted!r})"
+    return text
+
+
+class HookRaised(Exception):
+    """A method's hook read when it is registered (its ``capabilities``) raised; the message says what."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 class UnknownNameError(KeyError):
@@ -129,8 +224,10 @@ class _Registry:
 
     def _load(self, name: str, ep: Any) -> None:
         try:
-            obj = ep.load()
+            obj = _import_entry_point(ep)
             self.entries[name] = self.check(name, obj, f"entry point {ep.value}")
+        except (ImportRaised, HookRaised) as exc:  # SystemExit … raised by the plugin's module; a hook that raised
+            self.entries[name] = Unavailable(name, str(exc), ep.value)
         except Exception as exc:  # noqa: BLE001 - a broken plugin must not break the others
             hint = getattr(exc, "install_hint", "")
             reason = f"{type(exc).__name__}: {exc}" + (f" ({hint})" if hint else "")
@@ -139,6 +236,7 @@ class _Registry:
             dist = ep.dist
             if dist is not None:
                 self.distributions[name] = (self.entries[name], f"{dist.metadata['Name']} {dist.version}")
+                _DISTRIBUTION_NAMES[(self.kind, name)] = _normalized(dist.metadata["Name"])
         except Exception:  # noqa: BLE001 - unreadable metadata costs the provenance, not the plugin
             pass
 
@@ -153,6 +251,13 @@ class _Registry:
                 raise TypeError(f"{origin} is a {type(obj).__name__}, not a gear_harness.Method instance")
             if obj.name != name:
                 raise ValueError(f"{origin} registers the name {name!r} for a method named {obj.name!r}")
+            try:  # read by the runner and the listing in this process: a hook that raises makes it unusable
+                capabilities = obj.capabilities
+            except Exception as exc:  # noqa: BLE001
+                raise HookRaised(f"its capabilities raised {type(exc).__name__}: {exc}") from None
+            if not isinstance(capabilities, Capabilities):
+                raise TypeError(f"{origin}: the capabilities of method {name!r} must be a gear_harness.Capabilities, "
+                                f"got a {type(capabilities).__name__}")
             aliases = getattr(obj, "aliases", ())
             if not isinstance(aliases, tuple):
                 raise TypeError(f"{origin}: the aliases of method {name!r} must be a tuple of names, got {aliases!r}")
@@ -204,6 +309,8 @@ class _Registry:
         return MappingProxyType(self.entries)
 
 
+#: (kind, name) -> the normalized name of the distribution whose entry point registered it
+_DISTRIBUTION_NAMES: dict[tuple[str, str], str] = {}
 _METHODS = _Registry("method", METHOD_GROUP, {})
 _PROBLEMS = _Registry("problem", PROBLEM_GROUP, {})
 
@@ -247,6 +354,24 @@ def distribution(kind: str, name: str) -> str | None:
         return dist if entry is not None and registry.entries.get(name) is entry else None
 
 
+#: the distribution of this package: what it registers (the built-in methods and problems) is not a plugin's
+OWN_DISTRIBUTION = "gear-harness"
+
+
+def from_plugin(kind: str, name: str) -> bool:
+    """Whether the method or problem ``name`` was registered by the entry point of another distribution than
+    this package's (:data:`OWN_DISTRIBUTION`): a third-party plugin, whose code the harness does not vouch for.
+    A run-time registration (:func:`register_method`, :func:`register_problem`) is not: it is the caller's own."""
+    registry = {"method": _METHODS, "problem": _PROBLEMS}[kind]
+    registry.load_entry_points()
+    with registry.lock:
+        entry, _ = registry.distributions.get(name, (None, None))
+        if entry is None or registry.entries.get(name) is not entry:
+            return False
+    ep_dist = _DISTRIBUTION_NAMES.get((kind, name))
+    return ep_dist != _normalized(OWN_DISTRIBUTION)
+
+
 def methods() -> Mapping[str, Method | Unavailable]:
     """All registered methods by name, read-only; unloadable plugins appear as :class:`Unavailable`."""
     return _METHODS.view()
@@ -276,8 +401,19 @@ class Variant:
 
     def bases(self) -> list[str]:
         """The names of the registered methods that can take this form (those with the ``trait``), sorted."""
-        return sorted(name for name, method in methods().items()
-                      if isinstance(method, Method) and getattr(method.capabilities, self.trait))
+        return sorted(name for name, method in methods().items() if has_trait(method, self.trait))
+
+
+def has_trait(method: Any, trait: str) -> bool:
+    """Whether ``method`` is a :class:`~gear_harness.core.Method` whose capabilities have ``trait`` (a field of
+    :class:`~gear_harness.core.Capabilities`) set; ``False`` for an :class:`Unavailable` entry and for a method
+    whose ``capabilities`` raises (its rows and its listing say why)."""
+    if not isinstance(method, Method):
+        return False
+    try:
+        return bool(getattr(method.capabilities, trait))
+    except Exception:  # noqa: BLE001 - a plugin's hook that raises costs its own rows only
+        return False
 
 
 #: suffix -> the variant it names (see :func:`register_variant`)
@@ -324,7 +460,7 @@ def _derived(variant: Variant, base_name: str) -> Method | Unavailable:
                                f"{', '.join(variant.bases()) or 'none'}") from None
     if isinstance(base, Unavailable):
         return Unavailable(name, base.reason, base.origin)
-    if not getattr(base.capabilities, variant.trait):
+    if not has_trait(base, variant.trait):
         raise UnknownNameError(f"unknown method {name!r}: {variant.refusal(base_name)}")
     with _METHODS.lock:
         cached = _DERIVED.get(name)
@@ -336,8 +472,7 @@ def _derived(variant: Variant, base_name: str) -> Method | Unavailable:
 def terminal_event_methods() -> list[str]:
     """The names of the registered methods with the ``terminal_events`` trait (those that can stop at an
     event, and so restart there: ``"<name>+restart"``, see :func:`get_method`), sorted."""
-    return sorted(name for name, method in methods().items()
-                  if isinstance(method, Method) and method.capabilities.terminal_events)
+    return sorted(name for name, method in methods().items() if has_trait(method, "terminal_events"))
 
 
 def get_problem_factory(name: str) -> ProblemFactory | Unavailable:

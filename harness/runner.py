@@ -224,16 +224,18 @@ def run_matrix(
     (a refused claim). ``on_progress(done, total)``, when given, is called as each cell round to run ends (or
     is refused), ``total`` the number of cell rounds planned (the number of cells with one round).
 
-    Each problem is built once in this process (:class:`gear_harness.options.BuiltProblems`) for the cells, the
-    references and the fingerprints; each cell builds its own in its process. Computed references missing from the
-    cache are computed first, each in its own process (:func:`gear_harness.prepare.prepare_references`). Each cell
-    is claimed in the store just before each of its rounds starts (:meth:`gear_harness.store.Store.claim`): a
-    concurrent run on the same database skips the cells this one holds or has finished, and takes over those whose
-    owner died."""
+    Each problem is built once in this process (:class:`gear_harness.options.BuiltProblems`, under the cells' time
+    and memory limits, :func:`gear_harness.options.build_problem`) for the cells, the references and the
+    fingerprints; each cell builds its own in its process. The cells of a problem whose factory hung, crashed or
+    raised ``SystemExit`` or the like are not run: their rows have its status and message. Computed references
+    missing from the cache are computed first, each in its own process
+    (:func:`gear_harness.prepare.prepare_references`). Each cell is claimed in the store just before each of its
+    rounds starts (:meth:`gear_harness.store.Store.claim`): a concurrent run on the same database skips the cells
+    this one holds or has finished, and takes over those whose owner died."""
     from .provenance import provenance
     from .store import DEFAULT_DB, RETRY_STATUSES, Store
 
-    built = BuiltProblems()
+    built = BuiltProblems(options.time_limit, with_memory_limit(options, 1).memory_limit or 0)
     cells = matrix.cells(built)
     begin_run()
     with Store(db or DEFAULT_DB) as store:
@@ -247,6 +249,10 @@ def run_matrix(
             if force or stored is None or stored[1] in RETRY_STATUSES or _is_stale(stored[0], current[cell.key]):
                 todo.append(cell)
         todo_keys = {c.key for c in todo}
+        # a problem whose factory hung, crashed or raised SystemExit & co. here: its cells are not run (each would
+        # do it again), they get its failure as their rows
+        broken = {c.key: failure for c in todo if (failure := built.failure(c.problem, c.params)) is not None
+                  and failure.fatal}
         kept_ok = [c.key for c in cells if c.key not in todo_keys and done[c.key][1] == str(Status.OK)]
         partial = {key: row for key, row in store.rows(kept_ok).items() if rounds_left(row) > 0}
         since = store.last_run_id()
@@ -266,7 +272,11 @@ def run_matrix(
             return False
 
         try:
-            execute([c for c in cells if c.key in todo_keys or c.key in partial], options, put, jobs=jobs,
+            for cell in todo:
+                if cell.key in broken and claim(cell):
+                    put(fallback_row(cell, Status(broken[cell.key].status), broken[cell.key].message))
+            execute([c for c in cells if (c.key in todo_keys or c.key in partial) and c.key not in broken], options,
+                    put, jobs=jobs,
                     executor=executor, progress=progress, claim=claim, reference_failures=failures,
                     partial=partial, on_progress=on_progress)
         except BaseException:

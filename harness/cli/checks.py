@@ -29,6 +29,8 @@ EXIT_INTERRUPTED = 130
 JOBS_PER_CPU = 4
 #: the largest ``--memory-limit`` in GiB (1 PiB): any machine's memory, and a value RLIMIT_AS can hold
 MAX_MEMORY_GIB = 2**20
+#: seconds a built-in or run-time registered problem may take to build for :func:`check_steps` without a time limit
+DEFAULT_CHECK_LIMIT = 120.0
 #: the shortest ``--time-limit`` in seconds: the smallest problems take about a millisecond to solve
 MIN_TIME_LIMIT = 1e-3
 
@@ -138,14 +140,26 @@ def _bound_text(value: float, *, up: bool) -> str:
 
 
 def check_steps(problems: Sequence[str], steps: Sequence[float], max_steps: int | None,
-                fixed_step: Sequence[str]) -> None:
+                fixed_step: Sequence[str], time_limit: float | None = None, memory_limit: int = 0) -> None:
     """Each step h fits each problem's span: h ≤ span, and at most ``max_steps`` steps (what a solve may take;
     ``None``: not checked, the runner's rows say so). ``fixed_step``: the methods that take the steps, named
-    in the message."""
+    in the message.
+
+    The problems are built by :func:`gear_harness.options.build_problem` (a plugin's factory judged in a sandboxed
+    child first, under ``time_limit`` seconds and ``memory_limit`` bytes): one that cannot be built is not checked
+    (the cells' rows say why). Without ``time_limit`` a plugin's problem is not built here at all (its cells' rows
+    say when a step does not fit): only the run knows how long a factory may take."""
+    from ..options import BuildFailure, build_problem
+
     for spec in problems:
         try:
-            problem = registry.get_problem(spec)
-        except Exception:  # noqa: BLE001 - valid parameters whose build fails: the cells' rows say why
+            name, params = registry.parse_spec(spec)
+            if time_limit is None and registry.from_plugin("problem", name):
+                continue
+        except Exception:  # noqa: BLE001 - a bad spec is check_spec's to refuse
+            continue
+        problem = build_problem(name, params, time_limit=time_limit or DEFAULT_CHECK_LIMIT, memory_limit=memory_limit)
+        if isinstance(problem, BuildFailure):  # valid parameters whose build fails: the cells' rows say why
             continue
         span = problem.t_end - problem.t0
         from ..runner import RunOptions

@@ -11,9 +11,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import registry
+from ..options import BuildFailure, build_problem, default_memory_limit
 from ..registry import Unavailable
 from .checks import one_line
 
+#: seconds a problem's factory may take to build for ``list problems`` (a plugin's is built in a sandboxed child
+#: first, :func:`gear_harness.options.build_problem`): past it, the problem is listed as unavailable
+LIST_BUILD_LIMIT = 10.0
 #: the narrowest a listing is made, whatever the terminal says
 MIN_LIST_WIDTH = 60
 #: the widest a wrapped middle column of a listing may be
@@ -22,18 +26,23 @@ MAX_COLUMN_WIDTH = 24
 
 def list_command(args: argparse.Namespace) -> int:
     """``gear-harness list``: the methods (status, capabilities, description) or the problems (size, tags,
-    suggested atol, parameters with defaults, summary and citation)."""
+    suggested atol, parameters with defaults, summary and citation). A plugin's hook or factory that fails (raises
+    anything, hangs past :data:`LIST_BUILD_LIMIT`, crashes) lists its entry as unavailable with the reason."""
     if args.what == "methods":
         rows = []
         for name, method in sorted(registry.methods().items()):
             if isinstance(method, Unavailable):
                 rows.append((name, "unavailable", "", method.reason))
                 continue
-            reason = method.availability()
-            traits = ", ".join(
-                f"{k}={v}" if not isinstance(v, bool) else k for k, v in method.capabilities.as_dict().items() if v
-            )
-            rows.append((name, "unavailable" if reason else "available", traits, reason or method.description))
+            try:  # the plugin's hooks, in this process: one that raises is listed as unavailable with its error
+                reason = method.availability()
+                traits = ", ".join(f"{k}={v}" if not isinstance(v, bool) else k
+                                   for k, v in method.capabilities.as_dict().items() if v)
+                description = str(method.description)
+            except Exception as exc:  # noqa: BLE001
+                rows.append((name, "unavailable", "", f"its hooks raised {type(exc).__name__}: {exc}"))
+                continue
+            rows.append((name, "unavailable" if reason else "available", traits, str(reason or description)))
         _print_table(("method", "status", "capabilities", "description"), rows)
     else:
         blocks = []
@@ -41,17 +50,19 @@ def list_command(args: argparse.Namespace) -> int:
             if isinstance(factory, Unavailable):
                 blocks.append((f"{name}: unavailable", [factory.reason]))
                 continue
+            problem = build_problem(name, time_limit=LIST_BUILD_LIMIT, memory_limit=default_memory_limit(1) or 0)
+            if isinstance(problem, BuildFailure):  # a broken plugin is listed with its error
+                blocks.append((f"{name}: unavailable", [problem.message]))
+                continue
             try:
-                problem = factory()
+                params = ", ".join(f"{p.name}={p.default:.6g}" if isinstance(p.default, float)
+                                   else f"{p.name}={p.default}" for p in factory.parameters)
+                blocks.append((f"{name} (n={problem.n}; {', '.join(sorted(problem.tags))})",
+                               [f"suggested atol: {_atol_rule(problem)}", f"parameters (defaults): {params or 'none'}",
+                                f"{shorten(str(factory.summary or problem.description), 200)} "
+                                f"[{shorten(str(problem.citation), 120)}]"]))
             except Exception as exc:  # noqa: BLE001 - a broken plugin is listed with its error
                 blocks.append((f"{name}: unavailable", [f"{type(exc).__name__}: {exc}"]))
-                continue
-            params = ", ".join(f"{p.name}={p.default:.6g}" if isinstance(p.default, float) else f"{p.name}={p.default}"
-                               for p in factory.parameters)
-            blocks.append((f"{name} (n={problem.n}; {', '.join(sorted(problem.tags))})",
-                           [f"suggested atol: {_atol_rule(problem)}", f"parameters (defaults): {params or 'none'}",
-                            f"{shorten(factory.summary or problem.description, 200)} "
-                            f"[{shorten(problem.citation, 120)}]"]))
         _print_blocks(blocks)
     return 0
 
