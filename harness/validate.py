@@ -156,24 +156,41 @@ def _number(value) -> float:
         return math.nan
 
 
+def check_rtol(rtol: float) -> None:
+    """Raise ``ValueError`` for an rtol outside [:data:`MIN_RTOL`, 1) or NaN: the rule of every command that takes
+    one (``run``, ``sweep``, :class:`gear_harness.studies.sweep_spec.SweepSpec`)."""
+    r = _number(rtol)
+    if not (MIN_RTOL <= r < 1.0):
+        raise ValueError(f"rtol={rtol!r} is not allowed: rtol must be a number with {number_text(MIN_RTOL)} ≤ "
+                         "rtol < 1 (below it a double-precision solve cannot meet the tolerance)")
+
+
+def check_step(h: float) -> None:
+    """Raise ``ValueError`` for a fixed step h ≤ 0 or non-finite."""
+    s = _number(h)
+    if not (s > 0.0 and math.isfinite(s)):
+        raise ValueError(f"h={h!r} is not allowed: the step h must be a finite number > 0")
+
+
+def check_atol(atol: float | None) -> None:
+    """Raise ``ValueError`` for an atol that is not one finite number ≥ 0 (``None``: the problem's own)."""
+    if atol is None:
+        return
+    if np.ndim(atol) != 0:
+        raise ValueError(f"atol={atol!r} is not allowed: give one number (per-component absolute tolerances "
+                         "come from the problem's atol_for)")
+    a = _number(atol)
+    if not (a >= 0.0 and math.isfinite(a)):
+        raise ValueError(f"atol={atol!r} is not allowed: atol must be a finite number ≥ 0")
+
+
 def check_settings(rtols: Iterable[float], steps: Iterable[float], atol: float | None, repeats: int) -> None:
-    """Raise ``ValueError`` for an rtol outside [1e-14, 1) or NaN; an h ≤ 0 or non-finite; an atol < 0 or
-    non-finite; repeats < 1."""
+    """Raise ``ValueError`` for an rtol outside [1e-14, 1) or NaN (:func:`check_rtol`); an h ≤ 0 or non-finite
+    (:func:`check_step`); an atol < 0 or non-finite (:func:`check_atol`); repeats < 1."""
     for rtol in rtols:
-        r = _number(rtol)
-        if not (MIN_RTOL <= r < 1.0):
-            raise ValueError(f"rtol={rtol!r} is not allowed: rtol must be a number with {number_text(MIN_RTOL)} ≤ "
-                             "rtol < 1 (below it a double-precision solve cannot meet the tolerance)")
+        check_rtol(rtol)
     for h in steps:
-        s = _number(h)
-        if not (s > 0.0 and math.isfinite(s)):
-            raise ValueError(f"h={h!r} is not allowed: the step h must be a finite number > 0")
-    if atol is not None:
-        if np.ndim(atol) != 0:
-            raise ValueError(f"atol={atol!r} is not allowed: give one number (per-component absolute tolerances "
-                             "come from the problem's atol_for)")
-        a = _number(atol)
-        if not (a >= 0.0 and math.isfinite(a)):
-            raise ValueError(f"atol={atol!r} is not allowed: atol must be a finite number ≥ 0")
+        check_step(h)
+    check_atol(atol)
     if not (isinstance(repeats, int) and not isinstance(repeats, bool) and repeats >= 1):
         raise ValueError(f"repeats={repeats!r} is not allowed: repeats must be an integer ≥ 1")

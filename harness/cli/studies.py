@@ -5,6 +5,7 @@ frequency-response report). They read the options and print; the studies do the 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -81,29 +82,46 @@ def reproduce_command(args: argparse.Namespace) -> int:
 def sweep_command(args: argparse.Namespace) -> int:
     """``gear-harness sweep``: run the sweeps of :func:`sweep_specs` (side by side with ``--jobs``/``--executor``),
     each point stored as it ends (a rerun resumes), and print what they found: per sweep its points, regimes and
-    periods; with both directions, where the branches part. Bad input (a ``ValueError``): exit 2, one line."""
+    periods, and what the points not solved say; with both directions, where the branches part. Bad input (a
+    ``ValueError``: a value out of range, too many points, :func:`sweep_specs`): exit 2, one line, before the
+    store is opened. A sweep that ends without all its points (a point's process killed, a worker lost) is named
+    with its missing points, no conclusion is drawn from the branches, and the exit code is 1; a rerun solves only
+    the missing points."""
     check_names([], [args.method])  # an unknown name is bad input, with the closest names
     check_jobs(args.jobs)
     check_executor(args)
     try:
+        specs = sweep_specs(args)
         with executor_for(args) as executor:
-            return _sweep(args, executor)
+            return _sweep(args, specs, executor)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
 
 
-def _sweep(args: argparse.Namespace, executor: Executor | None) -> int:
-    from ..studies.dynamics import period_text, regime_text, solved
-    from ..studies.sweep import DEFAULT_SWEEP_DB, SweepStore, detect_jumps, run_sweeps
+def _sweep(args: argparse.Namespace, specs: Sequence[SweepSpec], executor: Executor | None) -> int:
+    from ..studies.dynamics import failure_text, period_text, regime_text, solved
+    from ..studies.sweep import DEFAULT_SWEEP_DB, SweepStore, Unfinished, detect_jumps, run_sweeps
 
-    specs = sweep_specs(args)
+    unfinished: list[Unfinished] = []
     with SweepStore(args.db or DEFAULT_SWEEP_DB) as store:
-        results = run_sweeps(specs, db=store, jobs=args.jobs, executor=executor)
+        results = run_sweeps(specs, db=store, jobs=args.jobs, executor=executor, on_unfinished=unfinished.append)
     for spec, points in zip(specs, results):
         ok = solved(points)
+        total = len(spec.values())
+        count = f"{len(points)} points" if len(points) == total else f"{len(points)} of {total} points (incomplete)"
         print(f"{spec.direction}-sweep {spec.parameter} {spec.start:g} → {spec.stop:g} step {spec.step:g}"
-              f"{'' if spec.continuation else ' (each point from rest)'}: {len(points)} points, {len(ok)} ok; "
+              f"{'' if spec.continuation else ' (each point from rest)'}: {count}, {len(ok)} ok; "
               f"regimes: {regime_text(points) or 'none'}; periods: {period_text(points) or 'none'}")
+        failures = failure_text(points, spec.parameter)
+        if failures:  # what a failed point's message says (a breach of the method contract, …), not just a count
+            print(f"  not solved: {failures}")
+    if unfinished:
+        # a partial branch says nothing of where the branches part: no comparison, and the run has failed
+        stopped = "; ".join(f"the {s.spec.direction}-sweep has {s.total - len(s.missing)} of {s.total} points "
+                            f"({s.reason}), missing {s.missing_text()}" for s in unfinished)
+        compared = ", so the branches are not compared" if len(results) == 2 else ""
+        return error(f"incomplete: {stopped}{compared}; run the same command again to solve the missing points "
+                     "(the stored ones are kept)", EXIT_FAILED)
     if len(results) == 2:
         jumps = detect_jumps(*results)
         for j in jumps:
@@ -131,16 +149,32 @@ def _fixed(items: Sequence[str] | None) -> dict[str, str]:
 
 
 def sweep_specs(args: argparse.Namespace) -> list[SweepSpec]:
-    """The sweeps ``gear-harness sweep`` asks for: up, down or both, over [from, to] (``ValueError`` on bad input;
-    the problem's own parameter checks run when the sweep starts). With ``--no-continuation`` "both" is the
+    """The sweeps ``gear-harness sweep`` asks for: up, down or both, over [from, to]. ``ValueError`` naming the
+    value and what is allowed: the parameters, ``--from`` and ``--to`` with the periods (the factory's checks, as
+    ``run`` checks a problem's parameters), the spec's rules (:class:`SweepSpec`: rtol as ``run`` allows it, at
+    most MAX_POINTS points, …) and the factory's checks of the last Ω swept
+    (:func:`~gear_harness.studies.sweep_spec.check_ends`). With ``--no-continuation`` "both" is the
     up-sweep alone: the points do not depend on the order they are solved in."""
     from gear_harness.problems.gear_pair import gear_pair
 
     from ..studies.sweep import SweepSpec
+    from ..studies.sweep_spec import DEFAULT_PARAMETER, check_ends
 
     given = _fixed(args.param)
     values = gear_pair.values(**given)  # unknown names and bad values named, with what is allowed
     fixed = {key: values[key] for key in given}
+    periods = {"settle_periods": args.settle, "periods": args.periods}
+    gear_pair.values(**fixed, **periods)  # the periods alone first: their own message, not one of an end's
+    if args.periods < 2:  # the factory allows 1; a sweep's period detection needs two (SweepSpec.measured_periods)
+        raise ValueError(f"periods={args.periods!r} is not allowed: a sweep measures at least 2 forcing periods a "
+                         "point (--periods ≥ 2), to tell the period of the response")
+    for name, value in (("from", args.start), ("to", args.stop)):
+        if not math.isfinite(value):  # before min() and max(), which would drop a NaN
+            raise ValueError(f"{name}={value!r} is not allowed: give a finite Omega > 0")
+        try:  # the range's ends as run checks a parameter (Ω and the span it gives), before the spec counts points
+            gear_pair.values(**{**fixed, DEFAULT_PARAMETER: value, **periods})
+        except ValueError as exc:
+            raise ValueError(f"--{name} {value!r}: {exc}") from None
     low, high = min(args.start, args.stop), max(args.start, args.stop)
     common = dict(fixed=fixed, settle_periods=args.settle, measured_periods=args.periods, method=args.method,
                   rtol=args.rtol, continuation=not args.no_continuation)
@@ -150,20 +184,27 @@ def sweep_specs(args: argparse.Namespace) -> list[SweepSpec]:
     if args.direction == "down" or (args.direction == "both" and not args.no_continuation):
         specs.append(SweepSpec(high, low, args.step, "down", **common))
     # without continuation the two directions are the same independent points: one sweep holds them
+    for spec in specs:
+        check_ends(spec)  # Ω, the periods and the span as run checks a problem's parameters: before any solve
     return specs
 
 
 def dynamics_command(args: argparse.Namespace) -> int:
     """``gear-harness dynamics``: run (or resume) the report's sweeps (side by side with ``--jobs``/``--executor``)
-    and write results/gear-dynamics/report.md."""
+    and write results/gear-dynamics/report.md; when a sweep ends without all its points, no report, its missing
+    points named and exit 1 (a rerun solves them)."""
     from ..studies.dynamics import run_dynamics, write_dynamics_report
-    from ..studies.sweep import DEFAULT_SWEEP_DB
+    from ..studies.sweep import DEFAULT_SWEEP_DB, Unfinished
 
     check_jobs(args.jobs)
     check_executor(args)
+    unfinished: list[Unfinished] = []
     with executor_for(args) as executor:
         started = time.monotonic()
-        run_dynamics(args.db or DEFAULT_SWEEP_DB, jobs=args.jobs, executor=executor)
+        run_dynamics(args.db or DEFAULT_SWEEP_DB, jobs=args.jobs, executor=executor, on_unfinished=unfinished.append)
+        if unfinished:  # the report needs every point of every sweep
+            return error(f"incomplete: {'; '.join(s.describe() for s in unfinished)}; no report written; run the "
+                         "same command again to solve the missing points (the stored ones are kept)", EXIT_FAILED)
         path = write_dynamics_report(args.db or DEFAULT_SWEEP_DB)
         print(f"wrote {path} ({time.monotonic() - started:.0f} s in all)")
         return 0

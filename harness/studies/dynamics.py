@@ -32,6 +32,7 @@ from .sweep import (
     SweepPoint,
     SweepSpec,
     SweepStore,
+    Unfinished,
     current_points,
     detect_jumps,
     output_grid,
@@ -108,14 +109,17 @@ def comparison_pairs() -> list[tuple[str, SweepSpec, SweepSpec]]:
 
 def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
                  on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, *, jobs: int = 1,
-                 executor: Executor | None = None) -> dict[str, tuple[list, list]]:
+                 executor: Executor | None = None,
+                 on_unfinished: Callable[[Unfinished], None] | None = None) -> dict[str, tuple[list, list]]:
     """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` and of the solver comparison into the sweep store
-    ``db``, side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.studies.sweep.run_sweeps`);
-    the points of each pair by label, ``(up, down)``."""
+    ``db``, side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.studies.sweep.run_sweeps`, which
+    gives ``on_unfinished`` each sweep that ended without all its points); the points of each pair by label,
+    ``(up, down)``."""
     pairs = [*DYNAMICS_SWEEPS, *comparison_pairs()]
     specs = [spec for _, up, down in pairs for spec in (up, down)]
     with SweepStore(db) as store:
-        branches = run_sweeps(specs, db=store, on_point=on_point, jobs=jobs, executor=executor)
+        branches = run_sweeps(specs, db=store, on_point=on_point, jobs=jobs, executor=executor,
+                              on_unfinished=on_unfinished)
     return {label: (branches[2 * i], branches[2 * i + 1]) for i, (label, _, _) in enumerate(pairs)}
 
 
@@ -303,6 +307,32 @@ def regime_text(points: Sequence[SweepPoint]) -> str:
     for p in solved(points):
         counts[p.regime] = counts.get(p.regime, 0) + 1
     return ", ".join(f"{n} {k}" for k, n in sorted(counts.items()))
+
+
+#: the most kinds of failure :func:`failure_text` lists, and the characters of each message it shows
+FAILURE_KINDS, FAILURE_CHARS = 3, 300
+
+
+def failure_text(points: Sequence[SweepPoint], parameter: str = "Omega") -> str:
+    """The points that are not solved (:func:`solved`), grouped by status and message in sweep order:
+    ``"2 failed (Omega 0.7, 0.72): <message>"``, the groups joined by ``"; "``; at most :data:`FAILURE_KINDS`
+    groups (then how many more), each message cut at :data:`FAILURE_CHARS` characters; ``""`` when every point
+    is solved."""
+    ok = {id(p) for p in solved(points)}
+    groups: dict[tuple[str, str], list[SweepPoint]] = {}
+    for p in points:
+        if id(p) not in ok:
+            groups.setdefault((p.status, p.message or "no message"), []).append(p)
+    parts = []
+    for (status, message), members in list(groups.items())[:FAILURE_KINDS]:
+        values = [f"{p.value:g}" for p in members]
+        shown = ", ".join(values) if len(values) <= 4 else f"{', '.join(values[:3])} … {values[-1]}"
+        if len(message) > FAILURE_CHARS:
+            message = message[:FAILURE_CHARS] + " …"
+        parts.append(f"{len(members)} {status} ({parameter} {shown}): {message}")
+    if len(groups) > FAILURE_KINDS:
+        parts.append(f"and {len(groups) - FAILURE_KINDS} more kinds of failure (see the sweep store)")
+    return "; ".join(parts)
 
 
 def jump_table(pairs: dict[str, tuple]) -> list[str]:

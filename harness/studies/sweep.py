@@ -56,6 +56,7 @@ from ..instrument import CallCounter, instrument
 from ..options import default_memory_limit, resolve_atol
 from ..registry import Unavailable, get_method, get_problem
 from ..sandbox import begin_run, interrupted, run_in_child, signal_name
+from ..solve import guarded_solve
 from ..switching import RESTART_SUFFIX
 from .response import (
     ABRUPT_FRACTION,
@@ -150,8 +151,12 @@ def _fingerprint_at(spec: SweepSpec, value: float,
 def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> SweepPoint:
     """One point: the problem at ``value`` from ``start`` = (x0, x'0) (None: the problem's own x0, v0),
     solved and classified. A problem the factory refuses (a value or the continued state out of its
-    range, a span above its MAX_CYCLES) is an ``"invalid"`` point with the factory's message; a failed
-    solve is a point with the solve's status and message. Never raises for either. The point carries its
+    range, a span above its MAX_CYCLES) is an ``"invalid"`` point with the factory's message. The solve is the
+    runner's guarded call (:func:`gear_harness.solve.guarded_solve`, with :data:`POINT_HARD_LIMIT` seconds), so a
+    point is held to the method contract as a cell is: a method that raises, times out or returns a solution that
+    breaks the contract (:func:`gear_harness.solve.contract_breach`: not a Solution, ``y_eval`` of another shape,
+    not an array of real numbers, …) is a ``"failed"`` point whose message says so; another failed solve
+    is a point with the solve's status and message. Never raises for any of them. The point carries its
     :func:`point_fingerprint` and the host that solved it (the caller that stores it adds the commit)."""
     host = socket.gethostname()
     try:
@@ -179,21 +184,23 @@ def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, f
     counter = CallCounter()
     common = {"index": index, "value": value, "start_state": (x0, v0), "continued": start is not None,
               "fingerprint": point_fingerprint(problem, method), "host": host}
+    request = (Request(h=spec.h, t_eval=grid) if spec.h is not None
+               else Request(rtol=spec.rtol, atol=atol, t_eval=grid))
     began = time.perf_counter()
-    try:
-        request = (Request(h=spec.h, t_eval=grid) if spec.h is not None
-                   else Request(rtol=spec.rtol, atol=atol, t_eval=grid))
-        solution = method.solve(instrument(problem, counter), request)
-    except Exception as exc:  # a method that raises is a failed point, as the runner makes it a failed cell
-        return SweepPoint(status=Status.FAILED.value, message=f"{type(exc).__name__}: {exc}", nfev=counter.nfev,
-                          wall_s=time.perf_counter() - began, **common)
+    # the runner's guarded call: exceptions, a time-out, a non-finite state and breaches of the method contract
+    # (gear_harness.solve.contract_breach: y_eval not a real array of shape (len(grid), n), …) are a failed
+    # solution, as they are a failed cell; an ok solution's y_eval is then real (negligible imaginary parts dropped)
+    solution = guarded_solve(method, instrument(problem, counter), counter, request, POINT_HARD_LIMIT)
     common.update(nfev=counter.nfev, nsteps=solution.counters.nsteps, wall_s=time.perf_counter() - began)
-    y = solution.y_eval
-    if solution.status is not Status.OK or y is None or not np.all(np.isfinite(y)):
-        status = solution.status if solution.status is not Status.OK else Status.DIVERGED
-        return SweepPoint(status=str(status), message=solution.message or "the solution is not finite", **common)
-    summary = classify_response(y[:, 0], y[:, 1], spec.points_per_period, tol=spec.period_tol,
-                                max_period=spec.max_period)
+    if solution.status is not Status.OK:
+        return SweepPoint(status=solution.status.value, message=solution.message, **common)
+    y = np.asarray(solution.y_eval, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):  # finite states so large that their sums overflow: below
+        summary = classify_response(y[:, 0], y[:, 1], spec.points_per_period, tol=spec.period_tol,
+                                    max_period=spec.max_period)
+    if not all(math.isfinite(getattr(summary, name)) for name in ("amplitude", "rms", "mean")):
+        return SweepPoint(status=Status.DIVERGED.value, message=f"the response overflows: |x| reaches "
+                          f"{float(np.max(np.abs(y[:, 0]))):.3g}, its mean or RMS is not a finite number", **common)
     return SweepPoint(status=Status.OK.value, message=solution.message, end_state=(float(y[-1, 0]), float(y[-1, 1])),
                       **dataclasses.asdict(summary), **common)
 
@@ -298,6 +305,47 @@ def run_sweep(spec: SweepSpec, *, db: SweepStore | str | os.PathLike | None = No
     return run_sweeps([spec], db=db, on_point=each, jobs=jobs, executor=executor)[0]
 
 
+@dataclass(frozen=True)
+class Unfinished:
+    """A sweep of :func:`run_sweeps` that ended without all its points: ``spec``, why it stopped (``reason``: a
+    point lost with its worker, a point's process killed from outside, a failure of the executor), and the indices
+    of the points it does not have (``missing``, in sweep order) of its ``total``. Its points so far are stored;
+    a rerun of the same spec keeps them and solves the missing ones. Nothing is to be concluded from it that needs
+    the whole branch (where an up- and a down-sweep part)."""
+
+    spec: SweepSpec
+    reason: str
+    missing: tuple[int, ...]
+    total: int
+
+    def missing_text(self) -> str:
+        """``"point 2 (Omega 0.74)"``, ``"points 2–10 (Omega 0.44 … 0.6)"``, ``"points 1, 4–5 (Omega 0.42, …)"``."""
+        values = self.spec.values()
+        runs: list[list[int]] = []
+        for index in self.missing:
+            if runs and index == runs[-1][-1] + 1:
+                runs[-1].append(index)
+            else:
+                runs.append([index])
+        indices = ", ".join(f"{run[0]}" if len(run) == 1 else f"{run[0]}–{run[-1]}" for run in runs)
+        shown = [f"{values[i]:g}" for i in self.missing]
+        if len(runs) == 1 and len(shown) > 1:
+            shown_text = f"{shown[0]} … {shown[-1]}"
+        elif len(shown) > 6:
+            shown_text = f"{', '.join(shown[:3])} … {shown[-1]}"
+        else:
+            shown_text = ", ".join(shown)
+        noun = "point" if len(self.missing) == 1 else "points"
+        return f"{noun} {indices} ({self.spec.parameter} {shown_text})"
+
+    def describe(self) -> str:
+        """One line: which sweep, how many of its points it has, why it stopped and which points it misses."""
+        spec = self.spec
+        return (f"sweep {spec.direction} {spec.parameter} {spec.start:g} → {spec.stop:g} ({spec.method}) stopped "
+                f"after {self.total - len(self.missing)} of {self.total} points ({self.reason}); missing: "
+                f"{self.missing_text()}")
+
+
 @dataclass
 class _Cursor:
     """Where one sweep of :func:`run_sweeps` stands: its points so far by index, the indices still to solve
@@ -324,7 +372,8 @@ class _Cursor:
 def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike | None = None,
                on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, jobs: int = 1,
                executor: Executor | None = None, hard_limit: float = POINT_HARD_LIMIT,
-               memory_limit: int | None = None) -> list[list[SweepPoint]]:
+               memory_limit: int | None = None,
+               on_unfinished: Callable[[Unfinished], None] | None = None) -> list[list[SweepPoint]]:
     """The points of several sweeps, each in sweep order (one list per spec, as :func:`run_sweep` gives it),
     run side by side.
 
@@ -338,7 +387,9 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     as it comes back, with this checkout's commit, so that a lost worker loses only its points in flight:
     a sweep whose point was lost (or interrupted) stops, the others go on, and a rerun resumes it.
     A call of the executor that fails otherwise (not the method: :func:`solve_point` makes a failing method a
-    point) stops its sweep the same way, with the error in the warning. The continued sweeps get the free slots
+    point) stops its sweep the same way. A sweep that ends without all its points is an :class:`Unfinished`, given
+    to ``on_unfinished`` when there is one and a warning (its :meth:`Unfinished.describe`) otherwise; its list then
+    holds the points it has. The continued sweeps get the free slots
     first (each is a chain, the longest path of the run). ``hard_limit``/``memory_limit``: the seconds and bytes
     of address space a point's child process may take (``memory_limit`` None: the runner's default for
     ``jobs`` cells, :func:`gear_harness.options.default_memory_limit`; 0: none; not applied to points run
@@ -407,10 +458,14 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
         if store is not None and store is not db:
             store.close()
     for cursor in cursors.values():
-        if cursor.stopped:
-            warnings.warn(f"sweep {cursor.spec.direction} {cursor.spec.parameter} {cursor.spec.start:g} → "
-                          f"{cursor.spec.stop:g} ({cursor.spec.method}) stopped after {len(cursor.points)} of "
-                          f"{len(cursor.values)} points ({cursor.stopped}); run it again to resume", stacklevel=2)
+        missing = tuple(i for i in range(len(cursor.values)) if i not in cursor.points)
+        if not missing:
+            continue
+        unfinished = Unfinished(cursor.spec, cursor.stopped or "not every point was run", missing, len(cursor.values))
+        if on_unfinished is not None:
+            on_unfinished(unfinished)
+        else:
+            warnings.warn(f"{unfinished.describe()}; run it again to resume", stacklevel=2)
     return [[cursors[spec.key].points[i] for i in sorted(cursors[spec.key].points)] for spec in specs]
 
 
@@ -422,8 +477,8 @@ def _next_start(point: SweepPoint) -> tuple[float, float] | None:
 __all__ = [
     "ABRUPT_FRACTION", "DEFAULT_SWEEP_DB", "DOUBLE_SIDED", "INVALID", "MAX_PERIOD", "NOT_PERIODIC", "NO_IMPACT",
     "PERIOD_TOL", "POINT_HARD_LIMIT", "REL_TOL", "RESTART_SUFFIX", "SINGLE_SIDED", "AbruptChange", "Jump",
-    "ResponseSummary", "SweepPoint", "SweepSpec", "SweepStore", "abrupt_changes", "canonical", "classify_response",
-    "contact_regime", "current_fingerprint", "current_points", "detect_jumps", "output_grid", "point_fingerprint",
-    "response_period", "run_sweep", "run_sweeps", "solve_point", "solve_point_isolated", "sweep_db_beside",
-    "sweep_values",
+    "ResponseSummary", "SweepPoint", "SweepSpec", "SweepStore", "Unfinished", "abrupt_changes", "canonical",
+    "classify_response", "contact_regime", "current_fingerprint", "current_points", "detect_jumps", "output_grid",
+    "point_fingerprint", "response_period", "run_sweep", "run_sweeps", "solve_point", "solve_point_isolated",
+    "sweep_db_beside", "sweep_values",
 ]

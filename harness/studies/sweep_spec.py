@@ -18,6 +18,7 @@ import numpy as np
 
 from ..core import Status
 from ..registry import Unavailable, available_problem_factory, get_method
+from ..validate import check_atol, check_rtol, check_step, number_text
 from .response import MAX_PERIOD, NOT_PERIODIC, PERIOD_TOL
 
 #: the problem family the sweep was written for, and the parameters a sweep sets on each of its points
@@ -36,6 +37,12 @@ POINTS_PER_PERIOD = 64
 INVALID = "invalid"
 #: rounding of swept values, so that an up- and a down-sweep of the same range hold the same numbers
 VALUE_DIGITS = 12
+#: swept values are told apart to 9 decimal places (a stored point is matched to its value so, and the points of
+#: an up- and a down-sweep are paired so): a step, and a start or stop other than 0, must be at least this
+MIN_STEP = 1e-8
+#: the most points of one sweep: at the defaults (214 forcing periods a point) about a second each, so hours of
+#: solving; a finer step is a narrower range
+MAX_POINTS = 10_000
 
 
 # ---------------------------------------------------------------------------------------------
@@ -92,7 +99,7 @@ class SweepSpec:
     def __post_init__(self) -> None:
         fixed = dict(self.fixed) if not isinstance(self.fixed, Mapping) else dict(self.fixed.items())
         object.__setattr__(self, "fixed", tuple(sorted(fixed.items())))
-        for name in ("start", "stop", "step", "rtol", "period_tol"):
+        for name in ("start", "stop", "step", "period_tol"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValueError(f"SweepSpec: {name}={value!r} must be a finite number")
@@ -106,15 +113,36 @@ class SweepSpec:
         if self.direction == "down" and self.start < self.stop:
             raise ValueError(f"SweepSpec: a down-sweep needs start ≥ stop; got start={self.start!r} < "
                              f"stop={self.stop!r} (use direction='up', or swap them)")
-        if not self.rtol > 0 or (self.atol is not None and not self.atol > 0):
-            raise ValueError(f"SweepSpec: rtol={self.rtol!r} and atol={self.atol!r} must be > 0 (atol may be None)")
+        count = self.point_count()
+        if count > MAX_POINTS:
+            # a short step text that is ≥ the least step allowed (4 digits, rounded up by the 1e-3 added)
+            least = float(f"{abs(self.stop - self.start) / (MAX_POINTS - 1) * (1 + 1e-3):.4g}")
+            counted = f"{count:.4g} points" if math.isfinite(count) else "more than 1e308 points"
+            raise ValueError(f"SweepSpec: start={self.start!r} to stop={self.stop!r} at step={self.step!r} is "
+                             f"{counted}; allowed: at most {MAX_POINTS} points a sweep (MAX_POINTS), here "
+                             f"step ≥ {number_text(least)}, or a narrower range")
+        if self.step < MIN_STEP:
+            raise ValueError(f"SweepSpec: step={self.step!r} is too small; allowed: step ≥ {number_text(MIN_STEP)} "
+                             "(swept values are told apart to 9 decimal places)")
+        for name in ("start", "stop"):
+            value = getattr(self, name)
+            omega = self.parameter == DEFAULT_PARAMETER  # the forcing period is 2π/Ω: Ω > 0
+            if omega and not value > 0:
+                raise ValueError(f"SweepSpec: {name}={value!r} is not allowed: {self.parameter} must be > 0 (the "
+                                 f"forcing period is 2π/{self.parameter})")
+            if value != 0 and abs(value) < MIN_STEP:
+                allowed = f"{self.parameter} ≥ " if omega else "0 or a magnitude ≥ "
+                raise ValueError(f"SweepSpec: {name}={value!r} rounds to 0 at the 9 decimal places swept values are "
+                                 f"told apart by; allowed: {allowed}{number_text(MIN_STEP)}")
+        check_rtol(self.rtol)
+        check_atol(self.atol)
         for name, least in (("settle_periods", 0), ("measured_periods", 2), ("points_per_period", 4),
                             ("max_period", 1)):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ValueError(f"SweepSpec: {name}={value!r} must be an integer ≥ {least}")
-        if self.h is not None and not (isinstance(self.h, (int, float)) and math.isfinite(self.h) and self.h > 0):
-            raise ValueError(f"SweepSpec: h={self.h!r} must be a step > 0 (or None for an adaptive method)")
+        if self.h is not None:
+            check_step(self.h)
         if not isinstance(self.continuation, bool) or not isinstance(self.restart_at_switches, bool):
             raise ValueError(f"SweepSpec: continuation={self.continuation!r} and restart_at_switches="
                              f"{self.restart_at_switches!r} must be True or False")
@@ -145,12 +173,18 @@ class SweepSpec:
         return dataclasses.replace(self, start=values[-1], stop=self.start,
                                    direction="down" if self.direction == "up" else "up")
 
+    def point_count(self) -> int | float:
+        """The number of :meth:`values`, from start, stop and step alone (no list is built): ``inf`` when it
+        overflows."""
+        steps = abs(self.stop - self.start) / self.step + 1e-9
+        return math.floor(steps) + 1 if math.isfinite(steps) else math.inf
+
     def values(self) -> tuple[float, ...]:
         """The swept values in sweep order: ``start + k·step`` (up) or ``start − k·step`` (down), k = 0, 1, …
-        while within ``stop`` (to a relative 1e-9 of the step), rounded to 12 digits."""
-        count = math.floor(abs(self.stop - self.start) / self.step + 1e-9) + 1
+        while within ``stop`` (to a relative 1e-9 of the step), rounded to 12 digits; at most
+        :data:`MAX_POINTS` (the spec refuses more)."""
         sign = 1.0 if self.direction == "up" else -1.0
-        return tuple(round(self.start + sign * k * self.step, VALUE_DIGITS) for k in range(count))
+        return tuple(round(self.start + sign * k * self.step, VALUE_DIGITS) for k in range(self.point_count()))
 
 
 @dataclass(frozen=True)
@@ -253,6 +287,19 @@ def sweep_values(spec: SweepSpec) -> tuple[float, ...]:
     if isinstance(method, Unavailable):
         raise RuntimeError(f"method {spec.method!r} is unavailable: {method.reason}")
     return spec.values()
+
+
+def check_ends(spec: SweepSpec) -> None:
+    """The problem factory's checks of the first and the last value of ``spec``, with its fixed parameters and
+    periods (``ValueError`` with the factory's message, naming the value and what is allowed): what ``gear-harness
+    sweep`` refuses before any solve, as ``run`` refuses a bad problem parameter. For a factory whose ranges are
+    intervals and whose span check is monotone in the swept value (the gear pair's), every value between passes
+    too; a value the factory still refuses when the point is built (its continued state out of range) is an
+    ``"invalid"`` point."""
+    factory = available_problem_factory(spec.problem)
+    for value in (spec.start, spec.values()[-1]):
+        factory.values(**{**spec.fixed_params, spec.parameter: value, "settle_periods": spec.settle_periods,
+                          "periods": spec.measured_periods})
 
 
 def output_grid(settle_time: float, t_end: float, periods: int, points_per_period: int) -> np.ndarray:
