@@ -36,7 +36,7 @@ def load(db: str | os.PathLike | None = None, problems: Sequence[str] | None = N
     from .sqlite_file import open_readonly
     from .store import DEFAULT_DB, Store
 
-    with open_readonly(db or DEFAULT_DB, (Store, PointStore)) as store:
+    with open_readonly(DEFAULT_DB if db is None else db, (Store, PointStore)) as store:
         frame = store.frame()
     return select(frame, problems, methods).reset_index(drop=True)
 
@@ -72,13 +72,14 @@ def parquet_engine() -> str:
 
 def export(frame: pd.DataFrame, path: str | os.PathLike, fmt: str = "csv") -> Path:
     """Write ``frame`` to ``path`` as ``fmt`` (csv, json or parquet), atomically: a temporary file beside
-    it, then renamed over it, so that a reader never sees half a file. Returns the path."""
+    it, then renamed over it, so that a reader never sees half a file. Returns the path.
+    :class:`gear_harness.atomic.TargetError` (a ``ValueError``) when no file can be put at ``path``."""
     if fmt not in FORMATS:
         raise ValueError(f"format={fmt!r} is not one of {', '.join(FORMATS)}")
-    from .atomic import write_atomic
+    from .atomic import check_file_target, write_atomic
 
     engine = parquet_engine() if fmt == "parquet" else None
-    path = Path(path)
+    path = check_file_target(path, "the output")  # a folder, a FIFO or an empty name: TargetError, nothing made
     path.parent.mkdir(parents=True, exist_ok=True)
 
     def write(target: Path) -> None:

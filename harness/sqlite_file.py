@@ -8,20 +8,21 @@ row holds an integer and by its kind's tables; nothing else is written to mark i
 given where another is wanted is refused with a message naming what it is (:class:`OtherKindError`);
 :func:`open_readonly` opens a file as whichever of the given kinds it is.
 
-Opening checks the file before anything is written to it or beside it: a path that is a folder, a file
+Opening checks the file before anything is written to it or beside it: a target that is not a file (SQLite's
+``:memory:``, a ``file:`` URI, an empty path: nothing would be kept) is refused, as is a path that is a folder, a file
 that is not an SQLite database, is truncated, damaged (SQLite's ``quick_check``, before a write), or is an
 SQLite database written by something else (or a store of another kind), is refused with a
 :class:`StoreError` and left exactly as it was. Every failure opening or using a store is a
 :class:`StoreError` naming the file; its ``exit_code`` is 2 when the user can fix the input (another
 ``--db``) and 1 when the environment is at fault (read-only, disk full, locked by another process).
 
-While a store is open for writing it is in SQLite's write-ahead-log mode, each write one transaction
-(:meth:`SQLiteFile._transaction`, committed at its end), so a process killed outright loses only what was
-in flight. The last writer to close it returns it to a rollback journal, so that a database at rest is one
-file and a read-only open (``readonly=True``, SQLite's ``mode=ro``) creates nothing beside it. A database
-left in write-ahead-log mode with no log beside it (closed by an older harness) is read with
-``immutable=1`` (it needs no log, and creates none), reopened with ``mode=ro`` as soon as a writer's log
-appears.
+While a store is open for writing it is in SQLite's write-ahead-log mode from its first write on (a store opened
+for writing and only read, say by a command that then stops at a damaged record, is left byte for byte as it was),
+each write one transaction (:meth:`SQLiteFile._transaction`, committed at its end), so a process killed outright
+loses only what was in flight. The last writer to close it returns it to a rollback journal, so that a database at
+rest is one file and a read-only open (``readonly=True``, SQLite's ``mode=ro``) creates nothing beside it. A
+database left in write-ahead-log mode with no log beside it (closed by an older harness) is read with
+``immutable=1`` (it needs no log, and creates none), reopened with ``mode=ro`` as soon as a writer's log appears.
 """
 
 from __future__ import annotations
@@ -42,9 +43,10 @@ DEFAULT_TIMEOUT = 30.0
 
 _MAGIC = b"SQLite format 3\x00"
 # SQLite's primary result codes (the low byte of an extended code)
-_ERROR, _PERM, _BUSY, _LOCKED, _READONLY, _CORRUPT, _FULL, _CANTOPEN, _AUTH, _NOTADB = 1, 3, 5, 6, 8, 11, 13, 14, 23, 26
+_ERROR, _PERM, _BUSY, _LOCKED, _READONLY, _IOERR, _CORRUPT, _FULL, _CANTOPEN, _AUTH, _NOTADB = (
+    1, 3, 5, 6, 8, 10, 11, 13, 14, 23, 26)
 _CODES_BY_TEXT = (("file is not a database", _NOTADB), ("malformed", _CORRUPT), ("disk is full", _FULL),
-                  ("locked", _BUSY), ("readonly", _READONLY), ("unable to open", _CANTOPEN),
+                  ("locked", _BUSY), ("readonly", _READONLY), ("unable to open", _CANTOPEN), ("i/o error", _IOERR),
                   ("no such", _ERROR))
 
 
@@ -111,6 +113,10 @@ def store_error(path: Path, exc: BaseException, doing: str, timeout: float) -> S
         if code == _FULL:
             return StoreError(f"{path}: cannot {doing}, the disk is full ({text}); free some space and run "
                               "again (the rows stored so far are kept)", 1)
+        if code == _IOERR:  # a write past a file-size limit (EFBIG), a device that fails
+            return StoreError(f"{path}: cannot {doing}, the system failed to write or read it ({text}: a full "
+                              "disk, a file-size limit or a failing device); free some space and run again (the rows "
+                              "stored so far are kept)", 1)
         if code in (_BUSY, _LOCKED):
             return StoreError(f"{path} is locked by another process ({text}) for more than {timeout:g} s; "
                               "cannot " + doing + "; wait for it to finish or use another --db", 1)
@@ -132,6 +138,23 @@ def store_error(path: Path, exc: BaseException, doing: str, timeout: float) -> S
                               "path in a folder", 2)
         return StoreError(f"{path}: cannot {doing} ({reason})", 1)
     return StoreError(f"{path}: cannot {doing} ({type(exc).__name__}: {exc})", 1)
+
+
+def check_target(path: str | os.PathLike, kind: Kind) -> Path:
+    """``path`` as a :class:`~pathlib.Path`, when it names a file SQLite keeps; a :class:`StoreError` (exit code 2)
+    naming it otherwise: an empty path, SQLite's ``:memory:`` (a database in memory, gone when the command ends)
+    or a ``file:`` URI (which SQLite reads as one, in memory with ``mode=memory``; write ``./file:…`` for a file
+    of that name), since a store that keeps nothing would lose every row it is given."""
+    raw = os.fsdecode(os.fspath(path))
+    if not raw.strip():
+        raise StoreError(f"db={raw!r} is empty: give the path of a {kind.name} file, e.g. results/{kind.file_name}", 2)
+    if raw == ":memory:":
+        raise StoreError(f"db={raw!r} is SQLite's in-memory database: nothing would be kept once the command ends; "
+                         f"give the path of a {kind.name} file, e.g. results/{kind.file_name}", 2)
+    if raw.lower().startswith("file:"):
+        raise StoreError(f"db={raw!r} is an SQLite URI, not a file path (SQLite may keep it in memory, and nothing "
+                         f"would be kept); give the path of a {kind.name} file (./{raw} for a file of that name)", 2)
+    return Path(raw)
 
 
 def _sibling(path: Path, suffix: str) -> Path:
@@ -160,7 +183,7 @@ class SQLiteFile:
     MIGRATIONS: ClassVar[dict[int, Callable[[Any], None]]] = {}
 
     def __init__(self, path: str | os.PathLike, readonly: bool = False, timeout: float = DEFAULT_TIMEOUT):
-        self.path = Path(path)
+        self.path = check_target(path, self.KIND)
         self.readonly = readonly
         self.timeout = timeout
         self.conn: sqlite3.Connection | None = None
@@ -168,6 +191,7 @@ class SQLiteFile:
         self._immutable = False
         self._wal_header = False
         self._stamp: tuple | None = None
+        self._wal = False  # the connection (opened for writing) is in write-ahead-log mode
         try:
             self._open()
         except BaseException:
@@ -204,7 +228,8 @@ class SQLiteFile:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         with self._errors("open it"):
             self.conn = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None)
-            self.conn.execute("PRAGMA journal_mode=WAL")
+            # write-ahead-log mode at the first write (:meth:`_transaction`): a file only read stays as it was
+            self._wal = self.conn.execute("PRAGMA journal_mode").fetchone()[0].lower() == "wal"
             self.conn.execute("PRAGMA synchronous=NORMAL")
         self._create()
 
@@ -327,8 +352,9 @@ class SQLiteFile:
                              f"{path.name}-wal beside it); make it writable or use another --db", 1)
 
     def _create(self) -> None:
-        # one write transaction: two processes opening an old file at once migrate it once
-        with self._transaction("create its tables"):
+        # one write transaction: two processes opening an old file at once migrate it once; a file with every
+        # table already there is not changed (the log mode is set at the first write)
+        with self._transaction("create its tables", wal=False):
             self.conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
             row = self.conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
             if row is None:
@@ -362,11 +388,14 @@ class SQLiteFile:
             raise self._error(exc, doing) from exc
 
     @contextlib.contextmanager
-    def _transaction(self, doing: str) -> Iterator[None]:
-        """One write transaction (``BEGIN IMMEDIATE``), committed at the end, rolled back on any error."""
+    def _transaction(self, doing: str, wal: bool = True) -> Iterator[None]:
+        """One write transaction (``BEGIN IMMEDIATE``), committed at the end, rolled back on any error; the
+        first one with ``wal`` puts the database in write-ahead-log mode (readers then read while it writes)."""
         if self.readonly:
             raise StoreError(f"{self.path} is open read-only: cannot {doing}", 2)
         with self._errors(doing):
+            if wal and not self._wal:
+                self._wal = self.conn.execute("PRAGMA journal_mode=WAL").fetchone()[0].lower() == "wal"
             self.conn.execute("BEGIN IMMEDIATE")
             try:
                 yield
@@ -420,7 +449,7 @@ class SQLiteFile:
         """Close the database; the last writer to close it returns it to a rollback journal (one file at rest)."""
         if self.conn is None:
             return
-        if not self.readonly:
+        if not self.readonly and self._wal:
             # fails at once (busy) while another connection is open: the last one to close does it
             with contextlib.suppress(sqlite3.Error):
                 self.conn.execute("PRAGMA busy_timeout=0")

@@ -2,7 +2,9 @@
 
 Exit codes: 0 success; 1 a run or report could not be made (an empty store, a store the environment keeps
 from being used, an unavailable problem) or an internal error; 2 bad input (an unknown name, with the closest
-names suggested, or an invalid number or option, named in the message with what is allowed); 130 interrupted.
+names suggested, or an invalid number or option, named in the message with what is allowed; a ``--db`` that
+is not a store file, such as ``:memory:``; a Dask scheduler that cannot be used); 130 interrupted (SIGINT);
+143 terminated (SIGTERM: ended as an interrupt is, the finished cells stored and this run's claims released).
 Every error is one line on stderr, ``gear-harness: error: …``; ``--debug`` shows the traceback of an
 unexpected error instead.
 
@@ -18,12 +20,15 @@ readers and checks of the input), :mod:`~gear_harness.cli.listing` (``list``), :
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 from typing import Any
 
-from ..store import StoreError
+from ..sqlite_file import RESULTS, SWEEPS, Kind, StoreError, check_target
 from ..validate import number_text, parse_int
 from .checks import (
     EXIT_BAD_INPUT,
@@ -47,7 +52,8 @@ from .run import DEFAULT_STEPS, run_command
 from .studies import DEFAULT_STUDY, dynamics_command, reproduce_command, sweep_command
 
 __all__ = ["DEFAULT_STEPS", "DEFAULT_STUDY", "EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "JOBS_PER_CPU",
-           "MAX_MEMORY_GIB", "MIN_TIME_LIMIT", "PROG", "BadInput", "build_parser", "main"]
+           "EXIT_TERMINATED", "MAX_MEMORY_GIB", "MIN_TIME_LIMIT", "PROG", "BadInput", "Terminated", "build_parser",
+           "main"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,6 +67,22 @@ class _Parser(argparse.ArgumentParser):
 # ---------------------------------------------------------------------------------------------
 # The parser: the option groups the commands share, then every command
 # ---------------------------------------------------------------------------------------------
+
+
+def _db_path(kind: Kind) -> Callable[[str], str]:
+    """The ``type`` of a ``--db`` option: the path as given, when it can name a store file of ``kind``
+    (:func:`~gear_harness.sqlite_file.check_target`: not empty, not ``:memory:``, not a ``file:`` URI, since
+    nothing would be kept); bad input naming it otherwise, before anything runs."""
+
+    def db_path(text: str) -> str:
+        try:
+            check_target(text, kind)
+        except StoreError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return text
+
+    db_path.__name__ = "db"
+    return db_path
 
 
 def _common_run_options(p: argparse.ArgumentParser) -> None:
@@ -87,7 +109,8 @@ def _dispatch_options(p: argparse.ArgumentParser) -> None:
                         "memory shared by the jobs)")
     p.add_argument("--jobs", type=number("jobs", parse_int), default=1,
                    help=f"cells run at once, 1 to {JOBS_PER_CPU} × the CPUs (default 1, best for timing)")
-    p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
+    p.add_argument("--db", type=_db_path(RESULTS), default=None,
+                   help="results database file, not :memory: (default results/harness.sqlite)")
     p.add_argument("--force", action="store_true",
                    help="rerun cells that are already in the database (default: finished cells are kept)")
 
@@ -97,7 +120,8 @@ def _sweep_dispatch_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--jobs", type=number("jobs", parse_int), default=1,
                    help=f"points run at once, 1 to {JOBS_PER_CPU} × the CPUs: the sweeps side by side, and the points "
                         "of a sweep without continuation (default 1)")
-    p.add_argument("--db", default=None, help="sweep database (default results/sweeps.sqlite)")
+    p.add_argument("--db", type=_db_path(SWEEPS), default=None,
+                   help="sweep store file, not :memory: (default results/sweeps.sqlite)")
     _executor_options(p)
 
 
@@ -109,6 +133,11 @@ def _executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="with --executor dask: the address of an existing Dask scheduler, e.g. tcp://host:8786; "
                         "--jobs cells are in flight at once (default: a LocalCluster of --jobs workers)")
+    p.add_argument("--scheduler-timeout", type=number("scheduler-timeout", any_float), default=None,
+                   metavar="SECONDS",
+                   help="with --scheduler: seconds the scheduler has to accept the connection and answer Dask's "
+                        "handshake, > 0; one that does not is an error naming it, before anything is stored "
+                        "(default 30)")
 
 
 def _report_options(p: argparse.ArgumentParser) -> None:
@@ -173,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only these methods (repeatable; default: the methods of the query recorded in "
                         "results/<name>/report.json, else all)")
     p.add_argument("--title", default=None, help="the report's title (default 'gear-harness report: <name>')")
-    p.add_argument("--db", default=None, help="results database (default results/harness.sqlite)")
+    p.add_argument("--db", type=_db_path(RESULTS), default=None,
+                   help="results database file (default results/harness.sqlite)")
     p.add_argument("--replace", action="store_true",
                    help="replace a report of another query in results/<name>/ (default: refuse)")
     _report_options(p)
@@ -185,8 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the file to write (replaced atomically; required)")
     p.add_argument("--problem", "-p", action="append", help="only these problems (repeatable; default: all)")
     p.add_argument("--method", "-m", action="append", help="only these methods (repeatable; default: all)")
-    p.add_argument("--db", default=None, help="results database or sweep store (results/sweeps.sqlite), read only "
-                   "(default results/harness.sqlite)")
+    p.add_argument("--db", type=_db_path(RESULTS), default=None,
+                   help="results database or sweep store (results/sweeps.sqlite), read only "
+                        "(default results/harness.sqlite)")
     p.set_defaults(func=export_command)
 
     p = sub.add_parser("reproduce", help="a paper's study, run and reported: results/<study>/report.md",
@@ -236,6 +267,79 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: the exit code of a command ended by SIGTERM (128 + the signal, as a shell reports it)
+EXIT_TERMINATED = 128 + signal.SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM received by the command: raised in the main thread, it ends the command as an interrupt does (the
+    cells in flight killed, the finished ones stored, the claims released), with :data:`EXIT_TERMINATED`."""
+
+
+_HANDLER_PID: list[int] = []  # the process whose SIGTERM handler is :func:`_terminate` (not its forked children)
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    if _HANDLER_PID and os.getpid() != _HANDLER_PID[0]:  # a forked child that kept the handler: die as before
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
+    raise Terminated()  # each time: one caught on the way (say, inside a plugin's import) must not make it immune
+
+
+def _unraisable(previous: Callable[[Any], None]) -> Callable[[Any], None]:
+    """A ``sys.unraisablehook`` that delivers SIGTERM again when :class:`Terminated` was raised where Python can
+    only print an exception and go on (an at-fork callback, a ``__del__``): the command must still end, so the
+    signal is sent anew, from another thread a moment later (sent from here, it would be raised inside this hook,
+    and dropped again), and raised in the main thread. Every other one goes to ``previous``."""
+
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_type, type) and issubclass(unraisable.exc_type, Terminated):
+            again = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGTERM))
+            again.daemon = True
+            again.start()
+            return
+        previous(unraisable)
+
+    return hook
+
+
+def _default_in_child() -> None:
+    """After a fork: the child dies of SIGTERM at once, as it did before :func:`_on_sigterm` (no Python handler
+    that would wait for the child's C code to return)."""
+    with contextlib.suppress(ValueError, OSError):
+        if signal.getsignal(signal.SIGTERM) is _terminate:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def _on_sigterm():
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread, so that the command ends through
+    its ``finally`` blocks (a run releases its claims) instead of dying where it stands; raised where Python drops
+    it (an at-fork callback of the fork that starts a cell), it is delivered again (:func:`_unraisable`). Nothing
+    changes outside the main thread or when SIGTERM already has a handler other than the default."""
+    try:
+        installed = signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+        if installed:
+            previous = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread
+        installed = False
+    if not installed:
+        yield
+        return
+    if not _HANDLER_PID:
+        os.register_at_fork(after_in_child=_default_in_child)
+    _HANDLER_PID[:] = [os.getpid()]
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable(previous_hook)
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous_hook
+        with contextlib.suppress(ValueError):
+            signal.signal(signal.SIGTERM, previous)
+
+
 def _silence_stdout() -> None:
     """Point stdout at /dev/null, so that the interpreter's last flush into a closed pipe stays quiet."""
     try:
@@ -256,9 +360,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SystemExit as exc:  # --help: argparse has printed it
             return exc.code if isinstance(exc.code, int) else 0
         debug = bool(getattr(args, "debug", False))
-        return args.func(args)
+        with _on_sigterm():
+            return args.func(args)
     except BadInput as exc:
         return error(str(exc), EXIT_BAD_INPUT)
+    except Terminated:
+        print(f"{PROG}: terminated (SIGTERM); finished cells are stored, run again to finish the rest", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; finished cells are stored, run again to finish the rest", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -272,6 +380,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RuntimeError, OSError) as exc:  # an unavailable problem, a file the system refuses
         if debug:
             raise
+        code = getattr(exc, "exit_code", None)  # an error that knows its exit code says what is wrong itself
+        if isinstance(code, int):
+            return error(str(exc), code)
         return error(f"{type(exc).__name__}: {exc}", EXIT_FAILED)
     except Exception as exc:  # noqa: BLE001 - the last resort: one line, never a traceback
         if debug:

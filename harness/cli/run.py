@@ -48,17 +48,31 @@ def run_command(args: argparse.Namespace) -> int:
 @contextlib.contextmanager
 def executor_for(args: argparse.Namespace):
     """The executor of ``--executor``: ``None`` (the runner's own: serial, or ``--jobs`` threads with a child
-    process each) for local; for dask, a Dask executor (its cluster starts at the first cell it runs)."""
+    process each) for local; for dask, a Dask executor (its cluster starts at the first cell it runs; an existing
+    scheduler of ``--scheduler`` is checked first, within ``--scheduler-timeout`` seconds). Bad input (exit 2,
+    before anything is stored): dask.distributed missing, a ``--scheduler-timeout`` that is not > 0, a scheduler
+    that cannot be used (a malformed address, nothing listening, no answer to Dask's handshake in time, another
+    protocol: :class:`~gear_harness.executors.SchedulerUnavailable`)."""
+    timeout = getattr(args, "scheduler_timeout", None)
+    if timeout is not None and (args.executor != "dask" or args.scheduler is None):
+        raise BadInput(f"scheduler-timeout={timeout!r} needs --executor dask --scheduler ADDRESS (executor="
+                       f"{args.executor!r}, scheduler={args.scheduler!r}); allowed: --scheduler-timeout only with "
+                       "the address of an existing scheduler")
     if args.executor != "dask":
         yield None
         return
-    from ..executors import ExecutorUnavailable, check_available, dask_executor
+    from ..executors import CONNECT_TIMEOUT, ExecutorUnavailable, check_available, check_timeout, dask_executor
 
     try:
-        check_available()
-    except ExecutorUnavailable as exc:
+        timeout = check_timeout(CONNECT_TIMEOUT if timeout is None else timeout)
+    except ValueError as exc:
         raise BadInput(str(exc)) from None
-    with dask_executor(args.scheduler, args.jobs) as executor:
+    with contextlib.ExitStack() as stack:
+        try:
+            check_available()
+            executor = stack.enter_context(dask_executor(args.scheduler, args.jobs, timeout))
+        except ExecutorUnavailable as exc:
+            raise BadInput(str(exc)) from None
         yield executor
 
 
@@ -91,10 +105,10 @@ def _run(args: argparse.Namespace, problems: Sequence[str], methods: Sequence[st
     check_db(args.db)
     options = _run_options(args)
     check_names(problems, methods)
-    fixed_step = [m for m in methods if getattr(registry.get_method(m), "capabilities", None)
-                  and registry.get_method(m).capabilities.fixed_step]
+    fixed_step = [m for m in methods if registry.has_trait(registry.get_method(m), "fixed_step")]
     if fixed_step:
-        check_steps(problems, steps, options.max_steps if check_count else None, fixed_step)
+        check_steps(problems, steps, options.max_steps if check_count else None, fixed_step,
+                    time_limit=options.time_limit, memory_limit=options.memory_limit or 0)
     matrix = runner.Matrix(problems=list(problems), methods=list(methods), rtols=list(rtols), steps=list(steps),
                            atol=args.atol)
     tty = sys.stderr.isatty()
@@ -173,9 +187,7 @@ def _with_restarted(methods: Sequence[str]) -> list[str]:
     out = []
     for name in methods:
         out.append(name)
-        method = registry.get_method(name)
-        caps = getattr(method, "capabilities", None)
-        if caps is not None and caps.terminal_events and not name.endswith(RESTART_SUFFIX):
+        if registry.has_trait(registry.get_method(name), "terminal_events") and not name.endswith(RESTART_SUFFIX):
             out.append(name + RESTART_SUFFIX)
     if len(out) == len(methods):
         allowed = ", ".join(registry.terminal_event_methods())
