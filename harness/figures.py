@@ -11,6 +11,12 @@ The public pieces:
 - :func:`method_style` is the colour and marker of a method, the same in every figure of every report.
 - :func:`validate_axes` checks an error column and cost columns before plotting (for the command line);
   :data:`COST_LABELS` and :func:`error_columns` name what may be chosen.
+
+No single row can break a figure: every text that comes from a row (a method's or a problem's name, a
+parameter value, a setting, a status) passes :func:`figure_text`, so that matplotlib draws it as written and
+never parses it as mathtext (``$x^$`` would raise), and every value on a log axis is clamped to
+:data:`PLOT_RANGE`, so that no limit overflows (an error of 1e308 is drawn at the top of what an axis holds;
+the report's tables keep the value).
 """
 
 from __future__ import annotations
@@ -97,6 +103,29 @@ PANEL_WIDTH, LEGEND_WIDTH = 4.6, 2.4
 TITLE_CHARS_PER_INCH = 11
 #: the longest parameter text in a title before it is cut with "…"
 TITLE_PARAMS_LIMIT = 360
+#: the longest other text from a row (a method's name, a status, a setting …) a figure writes, cut with "…"
+FIGURE_TEXT_LIMIT = 120
+#: the magnitudes a log axis places: a finite positive value beyond is drawn at the bound it passes
+PLOT_RANGE = (1e-300, 1e300)
+#: the widest limits of a log axis, as powers of ten: 10**±307 are normal floats, so no limit overflows
+AXIS_EXPONENT_LIMIT = 307
+
+
+def figure_text(text: object, limit: int | None = FIGURE_TEXT_LIMIT) -> str:
+    """Row text as a figure draws it literally: one line for a reader (:func:`gear_harness.text.one_line`:
+    clean, no bidirectional control), cut at ``limit`` characters (None: never) with "…", and each ``$``
+    written ``\\$`` (:func:`literal`)."""
+    text = one_line(text)
+    if limit is not None and len(text) > limit:
+        text = text[: limit - 1] + "…"
+    return literal(text)
+
+
+def literal(text: str) -> str:
+    """``text`` that matplotlib draws as written: each ``$`` escaped as ``\\$``, so that no pair of dollars
+    starts mathtext (matplotlib parses a text as mathtext only when it holds an even number, more than
+    none, of unescaped ``$``, and shows ``\\$`` as ``$``)."""
+    return text.replace("$", "\\$")
 
 
 def error_column(frame: pd.DataFrame) -> str:
@@ -205,7 +234,7 @@ def setting_label(row: pd.Series) -> str:
         return short_number(rtol)
     if math.isfinite(h):
         return f"h={short_number(h)}"
-    return one_line(row.get("setting"))
+    return figure_text(row.get("setting"))
 
 
 def _float(value: object) -> float:
@@ -218,8 +247,8 @@ def _float(value: object) -> float:
 def figure_title(frame: pd.DataFrame, problem: str, width: int = 100) -> str:
     """The default title: the problem and, when ``frame`` has one parameter set, its ``key=value`` pairs
     (numbers in 4 significant digits; wrapped at ``width`` characters, and cut with "…" past
-    :data:`TITLE_PARAMS_LIMIT`); with several sets, how many."""
-    head = f"{one_line(problem)}: work-precision (lower left is better)"
+    :data:`TITLE_PARAMS_LIMIT`); with several sets, how many. Drawn literally (:func:`figure_text`)."""
+    head = f"{figure_text(problem)}: work-precision (lower left is better)"
     values = frame["params"].dropna().unique() if "params" in frame else []
     if len(values) > 1:
         return f"{head}\n{len(values)} parameter sets"
@@ -237,7 +266,7 @@ def figure_title(frame: pd.DataFrame, problem: str, width: int = 100) -> str:
         return head
     if len(text) > TITLE_PARAMS_LIMIT:
         text = text[: TITLE_PARAMS_LIMIT - 1] + "…"
-    return head + "\n" + "\n".join(textwrap.wrap(text, width))
+    return head + "\n" + "\n".join(literal(line) for line in textwrap.wrap(text, width))
 
 
 def _param_text(value: object) -> str:
@@ -248,7 +277,7 @@ def _param_text(value: object) -> str:
 
 def _edge_reason(row: pd.Series, error: float) -> str:
     """Why a row is not on the error scale (its status; for an ok row what is wrong with its error)."""
-    status = one_line(row.get("status")) or "no status"
+    status = figure_text(row.get("status")) or "no status"
     if status != "ok":
         return status
     if math.isnan(error):
@@ -278,6 +307,8 @@ def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None 
        the panels.
     6. Log axes: at most about :data:`MAX_LOG_TICKS` labelled major ticks (see :func:`_fix_log_ticks`),
        no label on a minor tick.
+    7. Row text is drawn literally (:func:`figure_text`: never mathtext) and values are clamped to
+       :data:`PLOT_RANGE` on the axes, whose limits stay within 10**±:data:`AXIS_EXPONENT_LIMIT`.
 
     None when no row has a point on the error scale in any panel (edge markers alone have no scale)."""
     import matplotlib
@@ -295,7 +326,8 @@ def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None 
     rows = rows.sort_values(["method", "_order_rtol", "_order_h"], ascending=[True, False, False],
                             na_position="last", kind="stable")
     on_scale = (rows["status"].astype(object) == "ok") & np.isfinite(rows["_err"]) & (rows["_err"] > 0)
-    costs_of = {cost: numeric(rows, cost) for cost in costs}
+    rows["_err"] = _clamped(rows["_err"])
+    costs_of = {cost: _clamped(numeric(rows, cost)) for cost in costs}
     placeable = [on_scale & np.isfinite(c) & (c > 0) for c in costs_of.values()]
     if not any(p.any() for p in placeable):
         return None
@@ -314,21 +346,23 @@ def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None 
         ax.set_xlabel(axis_label(cost))
         ax.grid(True, which="major", alpha=0.35)
         ax.grid(True, which="minor", alpha=0.12)
+        limits = _cost_limits(costs_of[cost])
+        if limits is not None:  # before the curves: autoscaling data near 1e300 would overflow its margins
+            ax.set_xlim(*limits)
+            _fix_log_ticks(ax.xaxis, *limits)  # before the first draw: matplotlib's own ticks may overflow
         _draw_curves(ax, rows, on_scale, costs_of[cost])
         _draw_edge_markers(ax, rows, on_scale, costs_of[cost])
-        limits = _cost_limits(costs_of[cost])
-        if limits is not None:
-            ax.set_xlim(*limits)
+        _fix_log_ticks(ax.yaxis, y_low, y_high)
     axes[0].set_ylabel(axis_label(error))
-    handles = [Line2D([], [], linestyle="-", label=one_line(m), **method_style(m)) for m in methods]
+    handles = [Line2D([], [], linestyle="-", label=figure_text(m), **method_style(m)) for m in methods]
     if has_edge:
         handles.append(Line2D([], [], linestyle="none", marker=EDGE_MARKER, color="black",
                               label="not ok / no error (top edge,\nstatus beside it)"))
     fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False,
                ncols=1 if len(handles) <= 22 else 2)
     title_width = int(TITLE_CHARS_PER_INCH * (PANEL_WIDTH * len(costs) - 0.6))
-    heading = fig.suptitle(one_line(title) if title is not None else figure_title(frame, problem, title_width),
-                           fontsize=10)
+    heading = fig.suptitle(figure_text(title, limit=None) if title is not None
+                           else figure_title(frame, problem, title_width), fontsize=10)
     edge_top = math.log10(y_high) - EDGE_BAND * (math.log10(y_high) - math.log10(y_low))
     fig.draw_without_rendering()  # the layout and the limits fixed before labels are measured
     heading.set_x((axes[0].get_position().x0 + axes[-1].get_position().x1) / 2)  # over the panels
@@ -348,6 +382,18 @@ def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None 
     return fig
 
 
+def _clamped(values: pd.Series) -> pd.Series:
+    """``values`` with each finite positive value clamped to :data:`PLOT_RANGE` (the others as they are)."""
+    plotted = np.isfinite(values) & (values > 0)
+    return values.where(~plotted, values.clip(*PLOT_RANGE))
+
+
+def _log_limits(low: float, high: float) -> tuple[float, float]:
+    """``10**low, 10**high`` with both exponents within ±:data:`AXIS_EXPONENT_LIMIT` (never an overflow)."""
+    bound = AXIS_EXPONENT_LIMIT
+    return 10.0 ** min(max(low, -bound), bound), 10.0 ** min(max(high, -bound), bound)
+
+
 def _cost_limits(cost: pd.Series) -> tuple[float, float] | None:
     """x limits holding every positive cost of the panel (points and edge markers alike) with a margin,
     at least one decade wide (a single point or a narrow curve is centred); None when there is no cost."""
@@ -360,17 +406,18 @@ def _cost_limits(cost: pd.Series) -> tuple[float, float] | None:
     if high - low < 1.0:
         middle = (low + high) / 2
         low, high = middle - 0.5, middle + 0.5
-    return 10**low, 10**high
+    return _log_limits(low, high)
 
 
 def _error_limits(errors: np.ndarray, edge_band: bool) -> tuple[float, float]:
-    """The y limits: the errors with a margin below and above, and (``edge_band``) a band on top for the
-    edge markers, :data:`EDGE_BAND` of the height."""
+    """The y limits: the errors (within :data:`PLOT_RANGE`) with a margin below and above, and (``edge_band``)
+    a band on top for the edge markers, :data:`EDGE_BAND` of the height; within 10**±:data:`AXIS_EXPONENT_LIMIT`
+    (the band is narrower where the errors reach so far)."""
     low, high = math.log10(errors.min()), math.log10(errors.max())
     margin = max(0.08 * (high - low), 0.25)
     low, high = low - margin, high + margin
     top = high + EDGE_BAND / (1 - EDGE_BAND) * (high - low) if edge_band else high
-    return 10**low, 10**top
+    return _log_limits(low, top)
 
 
 def _draw_curves(ax, rows: pd.DataFrame, on_scale: pd.Series, cost: pd.Series) -> None:
@@ -389,13 +436,27 @@ def _fix_log_ticks(axis, low: float, high: float) -> None:
 
     decades = math.floor(math.log10(high)) - math.ceil(math.log10(low)) + 1
     if decades >= 2:
-        axis.set_major_locator(ticker.LogLocator(base=10, numticks=MAX_LOG_TICKS))
+        axis.set_major_locator(_finite_log_locator(numticks=MAX_LOG_TICKS))
         axis.set_major_formatter(ticker.LogFormatterSciNotation(labelOnlyBase=True))
     else:
-        axis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0), numticks=MAX_LOG_TICKS))
+        axis.set_major_locator(_finite_log_locator(subs=(1.0, 2.0, 5.0), numticks=MAX_LOG_TICKS))
         axis.set_major_formatter(ticker.FuncFormatter(_sub_decade_label))
-    axis.set_minor_locator(ticker.LogLocator(base=10, subs=tuple(range(2, 10)), numticks=12))
+    axis.set_minor_locator(_finite_log_locator(subs=tuple(range(2, 10)), numticks=12))
     axis.set_minor_formatter(ticker.NullFormatter())
+
+
+def _finite_log_locator(**options):
+    """A base-10 ``LogLocator(**options)`` whose ticks are all finite: matplotlib's puts a tick one stride
+    beyond each limit, which near 1e308 is inf and breaks the tick formatter (``OverflowError``)."""
+    from matplotlib import ticker
+
+    class FiniteLogLocator(ticker.LogLocator):
+        def tick_values(self, vmin, vmax):
+            with np.errstate(over="ignore"):
+                ticks = np.asarray(super().tick_values(vmin, vmax), dtype=float)
+            return ticks[np.isfinite(ticks)]
+
+    return FiniteLogLocator(base=10, **options)
 
 
 def _sub_decade_label(value: float, _pos=None) -> str:
@@ -517,7 +578,7 @@ def _note_unplaced(ax, rows: pd.DataFrame, cost: pd.Series, column: str) -> None
     if len(methods) > 80:
         methods = methods[:79] + "…"
     plural = "s" if len(missing) != 1 else ""
-    text = f"not shown, no {column}: {len(missing)} row{plural} ({methods})"
+    text = literal(f"not shown, no {column}: {len(missing)} row{plural} ({methods})")
     note = ax.text(0.01, 0.01, text, transform=ax.transAxes, fontsize=LABEL_FONT, ha="left", va="bottom",
                    color="0.3", gid="note:unplaced", wrap=True)
     note.set_in_layout(False)

@@ -3,10 +3,11 @@
 A report reads stored rows only; it never runs a solver, and it opens the store read-only (a missing
 database is an error, never created). ``write_report(name)`` writes ``results/<name>/report.md``, the
 PNG figures beside it, and ``report.json``: the query that made it (problems, methods, title, database,
-error column, cost columns, error targets), the harness version and the files written. The query, and the
-rule that a report never silently replaces another (``replace=True``, ``--replace``, to do so), are
-:mod:`gear_harness.report_query`'s; replacing removes the figures the old ``report.json`` lists and the new
-report does not write, and no other file.
+error column, cost columns, error targets), the harness version, the files written and the SHA-256 of each.
+The query, and the rule that a report never silently replaces another (``replace=True``, ``--replace``, to do
+so), are :mod:`gear_harness.report_query`'s; replacing removes the files the old ``report.json`` lists and the
+new report does not write, and only those the old report provably wrote (their recorded SHA-256 unchanged):
+any other listed file is kept and said so (:class:`KeptFileWarning`), and no unlisted file is touched.
 
 What a report shows, per problem and parameter set: the work-precision figure (the chosen error against
 each chosen cost), the summary table (one time unit for the whole report, chosen by its median time; the
@@ -20,13 +21,19 @@ changed, and the commands that compute the stale ones again), puts the sections 
 
 Safety of what it writes:
 
+- no single row can break a report: row text reaches a figure literally (never as mathtext), extreme values
+  are clamped onto its axes (:mod:`gear_harness.figures`), and a figure that still cannot be drawn is left out
+  with its reason, in the report and as a :class:`FigureWarning`;
+- a bad place to write (``results/<name>`` a file, ``report.md`` or a figure's name a folder) is a
+  :class:`TargetError` (a ``ValueError``) naming it, found before any file is put in place;
 - every file is written under a temporary name in its own folder and put in place by ``os.replace``
   once the whole report is made, figures first, then report.md, report.json last: a report that fails
   part-way leaves the previous one whole, and leaves no temporary file behind;
 - all text that comes from the store (a method's message, a plugin's description …) passes
   :func:`~gear_harness.markdown.escape` or :func:`~gear_harness.markdown.plain`
-  (:mod:`gear_harness.markdown`): :func:`gear_harness.text.clean_text` (no lone surrogate, NUL or control
-  character), no HTML, no markdown link or image, no live ``javascript:``/``vbscript:``/``data:`` scheme.
+  (:mod:`gear_harness.markdown`): :func:`gear_harness.text.one_line` (no lone surrogate, NUL, control or
+  bidirectional control character), no HTML, no markdown link or image, no live ``javascript:``/``vbscript:``/
+  ``data:`` scheme, and each bare URL a code span (shown, never a link).
 """
 
 from __future__ import annotations
@@ -36,12 +43,14 @@ import json
 import math
 import re
 import shlex
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pandas as pd
 
-from .atomic import Staged, write_atomic
+from .atomic import Staged, check_file_target, check_folder_target, write_atomic
+from .atomic import TargetError as TargetError  # re-exported: the CLI catches it from here
 from .export import select
 from .figures import closing, error_column, numeric, save_png, work_precision_plot
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
@@ -53,12 +62,16 @@ from .report_query import (
     check_name,
     check_options,
     check_replace,
-    listed_files,
+    kept_text,
+    orphaned_files,
     previous_report,
     report_command,
     resolve_query,
 )
+from .report_query import FigureWarning as FigureWarning  # re-exported, as the other warnings and errors
+from .report_query import KeptFileWarning as KeptFileWarning
 from .report_query import ReportOptionError as ReportOptionError  # re-exported: the CLI catches it from here
+from .report_query import ReportWarning as ReportWarning
 from .report_sections import (
     ReportOptions,
     cost_section,
@@ -74,7 +87,7 @@ from .report_sections import (
 from .report_sections import lock_text as lock_text  # re-exported: tests and callers read it from here
 from .store import DEFAULT_DB, Store
 from .tables import DEFAULT_COSTS, time_unit
-from .text import clean_text
+from .text import clean_text, display_text
 
 #: an extra section of a report: ``section(problem, rows, options, level) -> lines`` gets a problem's name,
 #: the current rows of one of its parameter sets, the report's :class:`~gear_harness.report_sections.ReportOptions`
@@ -186,12 +199,22 @@ def write_report(
 
     ``ValueError`` when the folder holds a report made by another query (problems, methods, database,
     error, cost or targets; or an unknown one: a report.md with no ``report.json``), unless ``replace``:
-    then the figures the old ``report.json`` lists that this report does not write are removed."""
+    then the files the old ``report.json`` lists that this report does not write are removed when it
+    recorded their SHA-256 and they still have it (:func:`~gear_harness.report_query.orphaned_files`); every
+    other one is kept, and one :class:`KeptFileWarning` names them and why.
+
+    :class:`TargetError` (a ``ValueError``), writing nothing, when ``<results_dir>/<name>`` or a file of the
+    report cannot be put there (a file where a folder is wanted, a folder where a file is); an ``OSError``
+    when the system refuses the files (permissions, a full disk), the previous report left whole. A figure
+    that cannot be drawn is left out, said in the report and as a :class:`FigureWarning`, and a row that
+    cannot be read is left out with a :class:`ReportWarning` (:func:`readable_rows`): no single row fails the
+    report."""
     from .provenance import distribution_version
 
     check_name(name)
     check_options(error, cost, targets)
     out_dir = Path(results_dir) / name
+    check_output_folder(out_dir)
     query, _ = resolve_query(name, db, problems, methods, title, error, cost, targets, results_dir)
     check_options(query["error"], query["cost"], query["targets"])
     previous, exists = previous_report(out_dir)
@@ -214,17 +237,34 @@ def write_report(
             for problem, group in frame.groupby("problem", sort=True):
                 parts += _problem_section(problem, group, staged, options, sections)
             parts.append(provenance_section(frame, store))
-            text = clean_text("\n".join(parts) + "\n")  # a last guard: every part is clean already
+            text = display_text("\n".join(parts) + "\n")  # a last guard: every part is clean already
             staged.write("report.md", lambda target: target.write_text(text, encoding="utf-8"))
             written = [*staged.names, QUERY_FILE]
-            record = {"query": query, "harness_version": distribution_version("gear-harness"), "files": written}
+            record = {"query": query, "harness_version": distribution_version("gear-harness"), "files": written,
+                      "sha256": dict(staged.sha256)}
             record_text = json.dumps(record, indent=2) + "\n"  # ASCII: a lone surrogate is escaped, not an error
             staged.write(QUERY_FILE, lambda target: target.write_text(record_text, encoding="utf-8"))
             staged.commit()  # the figures, then report.md, then report.json
-    for orphan in listed_files(previous):
-        if orphan not in written:
+    removable, kept = orphaned_files(out_dir, previous, written)
+    for orphan in removable:
+        try:
             (out_dir / orphan).unlink(missing_ok=True)
+        except OSError as exc:
+            kept[orphan] = f"cannot be removed ({exc.strerror or exc})"
+    if kept:
+        warnings.warn(kept_text(out_dir, kept), KeptFileWarning, stacklevel=2)
     return out_dir / "report.md"
+
+
+def check_output_folder(out_dir: str | Path) -> Path:
+    """``out_dir`` when a report can be written there: a folder, or absent under folders (made when the report
+    is), and its ``report.md`` and ``report.json`` absent or plain files. :class:`TargetError` naming the path
+    that is in the way otherwise; nothing is written. :func:`write_report` checks this first; the command line
+    calls it before it reads the store."""
+    out_dir = check_folder_target(out_dir, "the report folder")
+    for name in ("report.md", QUERY_FILE):
+        check_file_target(out_dir / name, f"the report's {name}")
+    return out_dir
 
 
 def _rows(store: Store, db: str | Path | None, problems: Sequence[str] | None,
@@ -234,6 +274,7 @@ def _rows(store: Store, db: str | Path | None, problems: Sequence[str] | None,
     frame = store.frame()
     if frame.empty:
         raise ValueError(f"the store {Path(db or DEFAULT_DB)} holds no results; run `gear-harness run` first")
+    frame = readable_rows(frame)
     frame = select(frame, problems, methods)
     if frame.empty:
         raise ValueError(f"no stored results for problems={problems!r}, methods={methods!r}")
@@ -244,6 +285,56 @@ def _rows(store: Store, db: str | Path | None, problems: Sequence[str] | None,
                          "has changed since); these commands compute them again: "
                          + "; ".join(rerun_commands(frame[stale], db)))
     return frame[~stale], frame[stale], reasons[stale]
+
+
+#: the text columns a report groups, sorts and labels by: each holds text in every row it reports
+TEXT_COLUMNS = ("problem", "method", "setting", "status")
+#: what such a column shows for a row that holds no text there (a damaged or hand-edited row)
+MISSING_TEXT = "(none)"
+
+
+def _json_object(text: object) -> bool:
+    if not isinstance(text, str):
+        return False
+    try:
+        return isinstance(json.loads(text), dict)
+    except ValueError:
+        return False
+
+
+def readable_rows(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` (stored rows) with every row a report can show: a value of :data:`TEXT_COLUMNS` (or
+    ``host``) that is not text written as text (:data:`MISSING_TEXT` for none), ``rtol`` and ``h`` numbers or
+    NaN; a row whose ``params`` is not a JSON object's text (no problem spec can be made of it) is left out,
+    and a :class:`ReportWarning` says how many and which. No single damaged row fails the report."""
+    frame = frame.copy()
+
+    def as_text(value: object, missing: object) -> object:
+        if isinstance(value, str):
+            return value
+        if value is None or (isinstance(value, float) and value != value):
+            return missing
+        return json.dumps(value, default=str) if isinstance(value, (list, dict)) else str(value)
+
+    for column in TEXT_COLUMNS:
+        if column in frame:
+            frame[column] = [as_text(v, MISSING_TEXT) for v in frame[column]]
+    if "host" in frame:
+        frame["host"] = [as_text(v, None) for v in frame["host"]]
+    for column in ("rtol", "h"):
+        if column in frame:
+            frame[column] = pd.to_numeric(frame[column].map(lambda v: v if isinstance(v, (int, float)) else None),
+                                          errors="coerce")
+    if "params" in frame:
+        good = frame["params"].map(_json_object)
+        if not good.all():
+            left = frame[~good]
+            warnings.warn(f"left out {len(left)} stored row{'s' if len(left) != 1 else ''} whose parameters are not "
+                          "a JSON object (" + ", ".join(sorted({f"{p} / {m}" for p, m in zip(left["problem"],
+                                                                                            left["method"])})[:5])
+                          + "): the store was changed by hand or damaged", ReportWarning, stacklevel=3)
+            frame = frame[good]
+    return frame
 
 
 def _stale_section(old: pd.DataFrame, reasons: pd.Series, db: str | Path | None) -> list[str]:
@@ -326,9 +417,18 @@ def _figure(sub: pd.DataFrame, problem: str, name: str, staged: Staged, *, error
             costs: Sequence[str] = DEFAULT_COSTS) -> list[str]:
     """The work-precision figure of ``sub`` on ``error`` against ``costs`` written to ``staged`` as
     ``name``, and the markdown showing it (nothing when it has no point to plot)."""
-    fig = work_precision_plot(sub, problem, error=error, costs=tuple(costs))
-    if fig is None:
-        return []
-    with closing(fig):
-        staged.write(name, lambda target: save_png(fig, target))
+    try:
+        fig = work_precision_plot(sub, problem, error=error, costs=tuple(costs))
+        if fig is None:
+            return []
+        with closing(fig):
+            staged.write(name, lambda target: save_png(fig, target))
+    except OSError:
+        raise  # the folder refuses the file: the report cannot be written (a TargetError)
+    except Exception as exc:  # noqa: BLE001 - one row's value must not fail the report: said, not raised
+        reason = f"{type(exc).__name__}: {clean_text(str(exc))}"
+        warnings.warn(f"the work-precision figure of {problem} ({name}) could not be drawn and is left out of the "
+                      f"report: {reason}", FigureWarning, stacklevel=2)
+        return [f"The work-precision diagram could not be drawn ({escape(reason)}); the tables below hold "
+                "every row.", ""]
     return [f"![work-precision diagram of {escape(problem)}]({name})", ""]

@@ -7,7 +7,9 @@ A query is its problems, methods, title, database, error column, cost columns an
 makes that query again (:func:`resolve_query`). A folder whose ``report.json`` records another query (problems,
 methods, database, error, cost or targets), or that holds a report.md and no ``report.json`` (made by an
 unknown query), is refused unless the caller replaces it (:func:`check_replace`); the same query regenerates
-it. :func:`gear_harness.report.write_report` applies these; nothing here reads the store.
+it. Replacing removes only the files the old report provably wrote (:func:`orphaned_files`: listed in its
+``report.json`` with a SHA-256 they still have); the others are kept and named (:class:`KeptFileWarning`).
+:func:`gear_harness.report.write_report` applies these; nothing here reads the store.
 """
 
 from __future__ import annotations
@@ -189,3 +191,77 @@ def listed_files(previous: dict | None) -> list[str]:
         return []
     return [f for f in files if isinstance(f, str) and f and Path(f).name == f and not f.startswith(".")
             and f not in {".", ".."}]
+
+
+class ReportWarning(UserWarning):
+    """Something a report did not do and says so (the command line prints it as one ``note:`` line)."""
+
+
+class KeptFileWarning(ReportWarning):
+    """``--replace`` kept files the previous ``report.json`` lists, naming each and why."""
+
+
+class FigureWarning(ReportWarning):
+    """A figure could not be drawn: the report is written without it, and says why."""
+
+
+#: why a listed file is kept: its report.json records no hashes at all / none of it / another content
+NO_HASHES = "no hash recorded (a report.json from before reports recorded the hashes of their files)"
+NOT_WRITTEN = "not written by the report (no hash of it recorded)"
+CHANGED = "changed since the report wrote it"
+NOT_PLAIN = "not a plain file"
+
+
+def recorded_hashes(previous: dict | None) -> dict[str, str] | None:
+    """The SHA-256 of each file the previous ``report.json`` records (``"sha256"``: name → hex digits);
+    None when it records none (a report from before reports recorded them, or an unreadable record)."""
+    hashes = previous.get("sha256") if previous else None
+    if not isinstance(hashes, dict):
+        return None
+    return {k: v for k, v in hashes.items() if isinstance(k, str) and isinstance(v, str)}
+
+
+def orphaned_files(out_dir: Path, previous: dict | None, written: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """The files of the previous report in ``out_dir`` that a new report writing ``written`` leaves behind:
+    ``(removable, kept)``. A file is removable only when the report provably wrote it: the previous
+    ``report.json`` lists it (:func:`listed_files`) with a SHA-256 (:func:`recorded_hashes`) that the plain
+    file there still has. ``kept`` maps each other listed file that exists to why it is kept (a file listed
+    without a hash, or with no hashes recorded at all, may be anyone's; a changed one is someone's edit)."""
+    from .atomic import file_sha256
+
+    hashes = recorded_hashes(previous)
+    removable, kept = [], {}
+    for name in listed_files(previous):
+        if name in written or name == QUERY_FILE:
+            continue
+        path = out_dir / name
+        if not path.exists() and not path.is_symlink():
+            continue
+        if path.is_symlink() or not path.is_file():
+            kept[name] = NOT_PLAIN
+        elif hashes is None:
+            kept[name] = NO_HASHES
+        elif name not in hashes:
+            kept[name] = NOT_WRITTEN
+        else:
+            try:
+                same = file_sha256(path) == hashes[name]
+            except OSError as exc:
+                kept[name] = f"cannot be read ({exc.strerror or exc})"
+                continue
+            if same:
+                removable.append(name)
+            else:
+                kept[name] = CHANGED
+    return removable, kept
+
+
+def kept_text(out_dir: Path, kept: dict[str, str]) -> str:
+    """One line saying which listed files ``--replace`` kept in ``out_dir`` and why (grouped by reason)."""
+    by_reason: dict[str, list[str]] = {}
+    for name, reason in sorted(kept.items()):
+        by_reason.setdefault(reason, []).append(name)
+    reasons = "; ".join(f"{', '.join(one_line(n) for n in names)}: {reason}" for reason, names in by_reason.items())
+    plural = "s" if len(kept) != 1 else ""
+    return (f"--replace kept {len(kept)} file{plural} in {out_dir} that the old {QUERY_FILE} lists and this report "
+            f"does not write ({reasons}); remove {'them' if plural else 'it'} by hand if not needed")

@@ -356,17 +356,23 @@ def lock_text(lock: dict | None) -> str | None:
     return digest[:12] + (f" ({len(differs)} pin{'s' if len(differs) != 1 else ''} differ)" if differs else "")
 
 
+def _finite(values: pd.Series) -> pd.Series:
+    """The finite numbers of ``values`` (text that is no number, lists, inf and NaN left out)."""
+    numbers = pd.to_numeric(values.map(lambda v: v if isinstance(v, (int, float, str)) else None), errors="coerce")
+    return numbers[np.isfinite(numbers.astype(float))]
+
+
 def _timing_conditions(frame: pd.DataFrame) -> str:
     """How the rows of ``frame`` were timed, as a clause of the footer: their rounds and BLAS threads (empty for
     rows from before these columns)."""
     parts = []
     if "rounds" in frame:
-        rounds = sorted({int(r) for r in pd.to_numeric(frame["rounds"], errors="coerce").dropna()})
+        rounds = sorted({int(r) for r in _finite(frame["rounds"])})
         if rounds and rounds != [1]:
             parts.append(f"taken in {'/'.join(map(str, rounds))} interleaved rounds (each round times every cell "
                          "once)")
     if "blas_threads" in frame:
-        threads = sorted({int(t) for t in pd.to_numeric(frame["blas_threads"], errors="coerce").dropna()})
+        threads = sorted({int(t) for t in _finite(frame["blas_threads"])})
         if threads:
             parts.append(f"BLAS/OpenMP pools at {'/'.join(map(str, threads))} thread{'s' if threads != [1] else ''}")
     return "".join(f", {p}" for p in parts)
@@ -393,7 +399,7 @@ def provenance_section(frame: pd.DataFrame, store: Store) -> str:
     hosts = frame["host"].dropna().value_counts() if "host" in frame else pd.Series(dtype=int)
     if len(hosts) > 1:  # rows run on several machines (a Dask cluster): their times are not comparable
         listed = ", ".join(f"{escape(host)} ({count} row{'s' if count != 1 else ''})"
-                           for host, count in sorted(hosts.items()))
+                           for host, count in sorted(hosts.items(), key=lambda item: str(item[0])))
         lines += ["", f"**Timings from {len(hosts)} hosts**: {listed}; compare times within one host."]
     return "\n".join(lines)
 

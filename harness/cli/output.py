@@ -1,11 +1,22 @@
 """The commands that read the stored rows and write files: ``gear-harness report`` (results/<name>/report.md,
-:mod:`gear_harness.report`) and ``gear-harness export`` (CSV, JSON or Parquet, :mod:`gear_harness.export`)."""
+:mod:`gear_harness.report`) and ``gear-harness export`` (CSV, JSON or Parquet, :mod:`gear_harness.export`).
+
+A place these cannot write to (``--out ''``, a folder where a file is wanted, ``results/<name>`` a file, a folder
+the system refuses files in) is bad input: one line naming it, exit 2, checked before the store is read and
+nothing written (:func:`check_out`, :func:`gear_harness.report.check_output_folder`). What a report leaves
+undone and says (:class:`gear_harness.report.ReportWarning`: files ``--replace`` kept, a figure left out) is one
+``gear-harness: note:`` line each on stderr.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import sys
+import warnings
+from pathlib import Path
 
-from .checks import EXIT_FAILED, BadInput, check_db, check_names, error, one_line
+from .checks import EXIT_FAILED, PROG, BadInput, check_db, check_names, error, one_line
 
 
 def _check_selection(args: argparse.Namespace) -> None:
@@ -14,16 +25,54 @@ def _check_selection(args: argparse.Namespace) -> None:
     check_names(args.problem or (), args.method or ())
 
 
+def check_out(out: str) -> Path:
+    """``--out`` as a path a file can be written to (:func:`gear_harness.atomic.check_file_target`);
+    :class:`BadInput` naming it otherwise."""
+    from ..atomic import TargetError, check_file_target
+
+    try:
+        return check_file_target(out, "--out")
+    except TargetError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def note(message: str) -> None:
+    """Print ``gear-harness: note: <message>`` (one line) on stderr."""
+    print(f"{PROG}: note: {one_line(message)}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def report_notes():
+    """A context in which each :class:`gear_harness.report.ReportWarning` is printed as a :func:`note` when
+    it ends, however it ends (every other warning shown as it would have been)."""
+    from ..report import ReportWarning
+
+    caught: list[warnings.WarningMessage] = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ReportWarning)
+            yield
+    finally:  # a report that fails after a note still prints it
+        for w in caught:
+            if issubclass(w.category, ReportWarning):
+                note(str(w.message))
+            else:
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+
+
 def report_command(args: argparse.Namespace) -> int:
     """``gear-harness report``: the report of the query (the one recorded in results/<name>/report.json when
     neither -p nor -m is given); bad options exit 2, a report that cannot be made (no rows, another query's
-    folder) exits 1."""
+    folder) exits 1; a folder that cannot take the report (see :func:`gear_harness.report.check_output_folder`)
+    exits 2 with one line naming it, before the store is read, and so does one the system refuses the files
+    in (permissions, a full disk)."""
     from .. import report
     from ..studies.table1 import REPORT_SECTIONS
 
     try:
         report.check_name(args.name)
         report.check_options(args.error, args.cost, args.targets)
+        report.check_output_folder(report.RESULTS_DIR / args.name)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     _check_selection(args)
@@ -33,11 +82,18 @@ def report_command(args: argparse.Namespace) -> int:
         print(f"no -p/-m given: making the query recorded in {report.RESULTS_DIR / args.name / report.QUERY_FILE} "
               f"again ({one_line(report.report_command(query))}); give -p or -m to choose other rows")
     try:
-        path = report.write_report(args.name, db=args.db, problems=args.problem, methods=args.method,
-                                   title=args.title, replace=getattr(args, "replace", False),
-                                   sections=REPORT_SECTIONS, **options)
-    except report.ReportOptionError as exc:  # a column the selected rows do not hold
+        with report_notes():
+            path = report.write_report(args.name, db=args.db, problems=args.problem, methods=args.method,
+                                       title=args.title, replace=getattr(args, "replace", False),
+                                       sections=REPORT_SECTIONS, **options)
+    except (report.ReportOptionError, report.TargetError) as exc:  # a column the rows lack, a bad folder
         raise BadInput(str(exc)) from None
+    except OSError as exc:  # the system refuses the files (permissions, a full disk): the old report is whole
+        folder = report.RESULTS_DIR / args.name
+        if exc.filename is not None and Path(str(exc.filename)).resolve().parent != folder.resolve():
+            raise  # not a file of the report: the command line's last resort says what it is
+        raise BadInput(f"cannot write the report to {str(folder)!r}: {exc.strerror or type(exc).__name__}; the "
+                       "previous report there is unchanged") from None
     except ValueError as exc:  # no rows (an empty store, a filter that matches none, all stale), another report
         return error(str(exc), EXIT_FAILED)
     print(f"wrote {path}")
@@ -45,9 +101,12 @@ def report_command(args: argparse.Namespace) -> int:
 
 
 def export_command(args: argparse.Namespace) -> int:
-    """``gear-harness export``: the stored rows of the selection to ``--out``; exit 1 when there are none."""
+    """``gear-harness export``: the stored rows of the selection to ``--out``; exit 1 when there are none, 2
+    (one line naming it, nothing written) when ``--out`` cannot take a file (:func:`check_out`) or the system
+    refuses to write it."""
     from .. import export
 
+    out = check_out(args.out)
     _check_selection(args)
     if args.format == "parquet":
         try:
@@ -58,6 +117,10 @@ def export_command(args: argparse.Namespace) -> int:
     if frame.empty:
         return error(f"no stored results in {args.db or 'results/harness.sqlite'} for problems={args.problem!r}, "
                      f"methods={args.method!r}; nothing written", EXIT_FAILED)
-    path = export.export(frame, args.out, args.format)
+    try:
+        check_out(args.out)  # again: the folders may have changed while the rows were read
+        path = export.export(frame, out, args.format)
+    except OSError as exc:  # a folder that cannot be made, or refuses the file (permissions, a full disk)
+        raise BadInput(f"--out {args.out!r} cannot be written: {exc.strerror or type(exc).__name__}") from None
     print(f"wrote {len(frame)} rows to {path}")
     return 0
