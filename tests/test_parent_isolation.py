@@ -348,3 +348,14 @@ def test_a_sigterm_during_a_plugins_import_stops_the_command(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 143, (proc.returncode, out[-500:], err[-500:])
     assert "slow-import" not in out, out  # the listing did not go on as if the plugin had failed
+
+
+def test_a_serial_sweeps_points_end_what_they_start(tmp_path):
+    """A sweep with one job solves its points in this process: what a point starts (in a session of its own)
+    ends with the point, so `sweep … | cat` does not wait for it."""
+    o = cli(tmp_path, ["parent-session-fork"], "sweep", "--db", "DB", "--from", "0.6", "--to", "0.62", "--step",
+            "0.01", "--settle", "5", "--periods", "4", "--direction", "up", "--method", "parent-session-fork")
+    assert not o.hung, "the sweep (its stdout a pipe) waited for a process holding it"
+    assert o.code == 0 and "3 points, 3 ok" in o.out + o.err, (o.code, o.out[-400:], o.err[-400:])
+    assert len(o.pids) == 3, o.pids
+    assert not [pid for pid in o.pids if _alive(pid) or _in_session(pid)]

@@ -35,12 +35,14 @@ is T = 2π/Ω (the mesh stiffness k(τ) and the transmission error both vary at 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
 import inspect
 import math
 import os
+import signal
 import socket
 import time
 import warnings
@@ -55,7 +57,7 @@ from ..dispatch import CellLost, dispatch, executor_for
 from ..instrument import CallCounter, instrument
 from ..options import default_memory_limit, resolve_atol
 from ..registry import Unavailable, get_method, get_problem
-from ..sandbox import begin_run, interrupted, run_in_child, signal_name
+from ..sandbox import begin_run, descendants, interrupted, run_in_child, signal_name
 from ..solve import guarded_solve
 from ..switching import RESTART_SUFFIX
 from .response import (
@@ -216,6 +218,22 @@ def _fallback_point(spec: SweepSpec, index: int, value: float, start: tuple[floa
         start_state = tuple(start) if start is not None else (math.nan, math.nan)
     return SweepPoint(index=index, value=value, status=status, message=message, continued=start is not None,
                       start_state=start_state, fingerprint=fingerprint, host=socket.gethostname())
+
+
+def solve_point_here(spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> SweepPoint:
+    """:func:`solve_point` in this process (a serial sweep), with the processes the point started ended with it
+    (those in sessions of their own too, as long as they are still this process's descendants): what a method
+    leaves running would outlive the sweep and hold its output open."""
+    before = set(descendants(os.getpid()))
+    try:
+        return solve_point(spec, index, value, start)
+    finally:
+        for pid in descendants(os.getpid()):
+            if pid not in before:
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+                with contextlib.suppress(OSError):
+                    os.waitpid(pid, os.WNOHANG)
 
 
 def _point_child(conn, spec: SweepSpec, index: int, value: float, start: tuple[float, float] | None) -> None:
@@ -380,7 +398,8 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     What is independent runs at once, up to ``jobs`` points in flight: the sweeps (directions, models,
     parameter values) run side by side, and within a sweep without continuation every point; a sweep with
     continuation has one point in flight at a time, since each starts from the previous one's end state.
-    Where they run: with one job and no ``executor``, here, one after the other (the points are the same
+    Where they run: with one job and no ``executor``, here, one after the other (:func:`solve_point_here`: what
+    a point starts ends with it; the points are the same
     whichever way they ran, bar ``wall_s`` and ``host``); with ``jobs > 1``, each point in a child process
     of its own (:func:`solve_point_isolated`) on a pool of ``jobs`` threads; with an ``executor``
     (:mod:`gear_harness.executors`: Dask), as one task per point on its workers. Every point is stored here
@@ -414,10 +433,10 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
             values = spec.values()
             cursors[spec.key] = _Cursor(spec, values, stored, [i for i in range(len(values)) if i not in stored])
     executor, own = executor_for(jobs, executor)
-    work = solve_point if own and jobs == 1 else solve_point_isolated
+    work = solve_point_here if own and jobs == 1 else solve_point_isolated
     if memory_limit is None:
         memory_limit = default_memory_limit(jobs) or 0
-    extra = () if work is solve_point else (hard_limit, memory_limit)
+    extra = () if work is solve_point_here else (hard_limit, memory_limit)
     # the continued sweeps first: each is a chain of points, one at a time
     order = sorted(cursors.values(), key=lambda cursor: not cursor.spec.continuation)
     def next_job():
@@ -479,6 +498,6 @@ __all__ = [
     "PERIOD_TOL", "POINT_HARD_LIMIT", "REL_TOL", "RESTART_SUFFIX", "SINGLE_SIDED", "AbruptChange", "Jump",
     "ResponseSummary", "SweepPoint", "SweepSpec", "SweepStore", "Unfinished", "abrupt_changes", "canonical",
     "classify_response", "contact_regime", "current_fingerprint", "current_points", "detect_jumps", "output_grid",
-    "point_fingerprint", "response_period", "run_sweep", "run_sweeps", "solve_point", "solve_point_isolated",
-    "sweep_db_beside", "sweep_values",
+    "point_fingerprint", "response_period", "run_sweep", "run_sweeps", "solve_point", "solve_point_here",
+    "solve_point_isolated", "sweep_db_beside", "sweep_values",
 ]
