@@ -1,5 +1,5 @@
-"""The fault campaign of issue 8: every fault costs at most its own row, every bad input a clear error, no file
-damaged. Writes results/benchmarks/faults.md (atomically) and prints the same tables.
+"""The fault campaigns of issues 8 and 20: every fault costs at most its own row, every bad input a clear error, no
+file damaged. Writes results/benchmarks/faults.md (atomically) and prints the same tables.
 
 Usage::
 
@@ -7,6 +7,7 @@ Usage::
     python benchmarks/fault_campaign.py --quick      # a subset (a minute or two)
     python benchmarks/fault_campaign.py --only faults,inputs --jobs 4 --out /tmp/faults.md
     python benchmarks/fault_campaign.py --root /tmp/other-checkout   # test another source tree
+    python benchmarks/fault_campaign.py --only issue20 --json after.json --before before.json  # issue 20 only
 
 Every trial runs the real command line, ``python -m gear_harness``, in a subprocess of its own session, in a
 temporary folder of its own (its working directory, its ``--db``, its reference cache), with the faulty
@@ -35,6 +36,15 @@ the repository is written to, except the report. Four categories:
    simulated in a user namespace (``unshare --user``) where root's permission override does not apply.
 4. **inputs**: about 150 bad command lines, each expected to exit 2 with a message; each runs with a 60 s
    time-out (a *hang*) and, for the machine's sake, a soft address-space limit of 12 GiB (``prlimit``).
+5. **issue 20**, one family per item of the issue (:data:`FAMILIES`, each an ``--only`` name; ``issue20``: all),
+   a few trials each, with only the plugins of ``gear_harness_faulty.third_round`` it tests installed. Each trial
+   is classified (:data:`VERDICTS3`) as clean / traceback / hang / damage / data lost / silent wrong (or other);
+   a command still running after ``--timeout`` s (60) is a hang. ``--json`` writes every trial's verdict;
+   ``--before`` reads such a file of the old code for a before → after table per family.
+
+``--root`` selects the code under test: a checkout (its ``harness/``, ``methods/`` and ``problems/`` are mapped to
+``gear_harness`` by links under the scratch folder, as the editable install maps them) or a folder that holds
+``gear_harness/`` itself; the Python running the campaign (and every trial) is this one, ``sys.executable``.
 """
 
 from __future__ import annotations
@@ -48,17 +58,22 @@ import math
 import os
 import platform
 import random
+import re
 import shlex
 import shutil
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGINS = ROOT / "tests" / "faulty_plugins"
@@ -964,6 +979,1118 @@ def run_input(parent: Path, base_env: dict[str, str], store: Path, group: str, l
 
 
 # ---------------------------------------------------------------------------------------------
+# 5. Issue 20: plugin code in the parent, sweeps, stores, Dask, reports, the reference cache, the contract
+# ---------------------------------------------------------------------------------------------
+
+third: Any = None  # gear_harness_faulty.third_round, imported in main() once the source tree is on sys.path
+
+#: the families of issue 20, each an ``--only`` name: what it covers (the issue's items)
+FAMILIES: dict[str, str] = {
+    "factories": "item 1: problem factories whose build sleeps, segfaults or raises SystemExit(0), in the parent",
+    "imports": "item 2: plugin modules that raise SystemExit (argparse) or KeyboardInterrupt when imported",
+    "hooks": "item 3: method hooks evaluated in the parent (availability(), capabilities) that raise",
+    "sweep-step": "item 4: a tiny sweep step (no cap on the number of points)",
+    "dask": "item 5: Dask schedulers that do not answer, speak another protocol or are not there",
+    "orphans": "item 6: a cell that starts a process in a session of its own",
+    "memory-db": "item 7: --db :memory:",
+    "report-rows": "item 8: one row that breaks the report (mathtext, an error near the largest float)",
+    "cache": "item 9: the reference cache edited, foreign or not writable",
+    "sweep-contract": "item 10: sweeps and the method contract (y_eval wrong)",
+    "contract": "item 11: gaps in the runner's contract",
+    "sweep-inputs": "item 12: sweep inputs out of range",
+    "sweep-store": "item 13: damaged sweep stores",
+    "sweep-incomplete": "item 14: an incomplete sweep reported as finished",
+    "smaller": "item 15: closed descriptors, --replace, bad output targets, URLs and bidi controls in plugin text",
+}
+#: more ``--only`` names: each stands for several families
+FAMILY_GROUPS: dict[str, tuple[str, ...]] = {"issue20": tuple(FAMILIES)}
+#: the verdict of a trial, judged in this order (the first that applies)
+VERDICTS3 = ("hang", "damage", "data lost", "traceback", "silent wrong", "other", "clean")
+#: the columns of the per-family table
+COLUMNS3 = ("clean", "traceback", "hang", "damage", "data lost", "silent wrong", "other")
+#: seconds a command of these trials may take before it counts as a hang
+TIMEOUT3 = 60.0
+#: the small sweep of these trials (3 points of the gear pair, a few seconds)
+SWEEP3 = {"--from": "0.6", "--to": "0.62", "--step": "0.01", "--settle": "5", "--periods": "4", "--direction": "up",
+          "--method": "scipy-rk45"}
+#: the before figures read into the report, when the file exists (written by ``--json`` on the old code)
+BEFORE = ROOT / "results" / "benchmarks" / "faults-before.json"
+#: an address with nothing listening on it
+CLOSED_ADDRESS = "tcp://127.0.0.1:9"
+#: an address that is not one
+GARBAGE_ADDRESS = "tcp://:not-a-port"
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One trial: ``check(bench)`` runs its commands and returns ``(verdict, note)``; ``plugins``: the plugins of
+    :mod:`gear_harness_faulty.third_round` it installs (only those)."""
+
+    family: str
+    name: str
+    check: Callable[[Bench], tuple[str, str]]
+    plugins: tuple[str, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseResult:
+    family: str
+    name: str
+    verdict: str
+    note: str
+    seconds: float
+    exits: tuple[int | None, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class Shared:
+    """What several trials start from, made once (under a lock) by the first trial that needs it."""
+
+    def __init__(self, scratch: Path, env: dict[str, str]):
+        self.scratch, self.env = scratch, env
+        self._lock = threading.Lock()
+        self._made: dict[str, Any] = {}
+
+    def get(self, name: str, make: Callable[[Path, dict[str, str]], Any]) -> Any:
+        with self._lock:
+            if name not in self._made:
+                folder = Path(tempfile.mkdtemp(prefix=f"shared-{name}-", dir=self.scratch))
+                try:
+                    self._made[name] = make(folder, self.env)
+                except Exception as exc:  # noqa: BLE001 - the trials that need it report it
+                    self._made[name] = exc
+            made = self._made[name]
+        if isinstance(made, Exception):
+            raise RuntimeError(f"could not make the shared {name}: {made}")
+        return made
+
+
+class Bench:
+    """The folder of one trial (a :class:`Trial`: working directory, ``--db``, reference cache, pid file) with the
+    plugins of the trial installed, and :meth:`cli`, which runs the command line with its output in files (so that
+    a process holding the output open does not stop the wait)."""
+
+    def __init__(self, scratch: Path, env: dict[str, str], case: Case, shared: Shared):
+        self.trial = Trial(scratch, f"{case.family}-{case.name}", env)
+        self.dir, self.db, self.cwd = self.trial.dir, self.trial.db, self.trial.dir / "cwd"
+        self.sweeps = self.dir / "sweeps.sqlite"
+        self.log = self.dir / "third.log"
+        self.env = dict(self.trial.env, FAULTY3_LOG=str(self.log))
+        if case.plugins:
+            self.env = with_plugins(self.env, self.dir / "site3", case.plugins)
+        self.shared = shared
+        self.outcomes: list[Outcome] = []
+
+    def cli(self, args: Sequence[Any], timeout: float | None = None, wrap: Sequence[str] = (), pipe: bool = False,
+            **env: str) -> Outcome:
+        """Run ``python -m gear_harness *args`` (through ``| cat`` with ``pipe``) in a session of its own; a
+        command still running after ``timeout`` seconds (default :data:`TIMEOUT3`) is killed (``code`` None).
+        Processes of it still alive :data:`STRAY_GRACE` s after it ended (its session's and the ``sleep`` s in the
+        pid file) are listed in ``strays`` and killed."""
+        argv = [*wrap, PY, "-m", "gear_harness", *(str(a) for a in args)]
+        if pipe:
+            argv = ["bash", "-c", "set -o pipefail; " + shlex.join(argv) + " | cat"]
+        number = len(self.outcomes)
+        out_path, err_path = self.dir / f"stdout-{number}.txt", self.dir / f"stderr-{number}.txt"
+        started = time.perf_counter()
+        with open(out_path, "wb") as out, open(err_path, "wb") as err:
+            proc = subprocess.Popen(argv, cwd=self.cwd, env={**self.env, **env}, stdin=subprocess.DEVNULL,
+                                    stdout=out, stderr=err, start_new_session=True)
+        try:
+            code: int | None = proc.wait(timeout=TIMEOUT3 if timeout is None else timeout)
+        except subprocess.TimeoutExpired:
+            _killpg(proc.pid)
+            proc.wait()
+            code = None
+        seconds = time.perf_counter() - started
+        deadline = time.monotonic() + STRAY_GRACE
+        while True:
+            left = {**session_members(proc.pid),
+                    **{pid: "sleep 600 (a plugin's)" for pid in self.trial.grandchildren() if alive(pid)}}
+            if not left or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        kill_pids(left)
+        _killpg(proc.pid)
+        outcome = Outcome(argv, code, out_path.read_text(errors="replace"), err_path.read_text(errors="replace"),
+                          seconds, [f"{pid} {cmd[:60]}" for pid, cmd in left.items()])
+        self.outcomes.append(outcome)
+        return outcome
+
+    def rows(self, db: Path | None = None) -> list[dict[str, Any]]:
+        return read_rows(db or self.db) or []
+
+
+def with_plugins(env: dict[str, str], site: Path, plugins: Sequence[str]) -> dict[str, str]:
+    """``env`` with the ``plugins`` of :mod:`gear_harness_faulty.third_round` installed into ``site``."""
+    path = third.install(site, plugins)
+    return {**env, "PYTHONPATH": os.pathsep.join([path, env["PYTHONPATH"]])}
+
+
+#: an error line that is a raw exception (``gear-harness: error: OSError: [Errno 16] …``), not a message
+#: (or a line, also one after an escaped ``\n``, that begins with one: ``ParseSyntaxException: Expected …``)
+RAW_EXCEPTION = re.compile(r"error: (?:[A-Za-z_][\w.]*\.)?[A-Z]\w*(?:Error|Exception|Exit|Interrupt)\b"
+                           r"|(?:^\s*|\\n\s*)(?:[A-Za-z_][\w.]*\.)?[A-Z]\w*(?:Error|Exception):", re.M)
+
+
+def _broken(o: Outcome) -> bool:
+    """A Python traceback, the harness's ``internal error`` line or a raw exception (:data:`RAW_EXCEPTION`: the
+    exception's type where the message should be) on stderr."""
+    return o.traceback or "internal error" in o.err or bool(RAW_EXCEPTION.search(o.err))
+
+
+def _lines(text: str) -> list[str]:
+    return [line.strip() for line in text.splitlines() if line.strip()]
+
+
+def _said(o: Outcome) -> str:
+    return _short(o.first_error_line() or o.last_output(), 100)
+
+
+def refused(o: Outcome, names: Sequence[str] = (), codes: Sequence[int] = (2,)) -> tuple[str, str]:
+    """The verdict on a command that must exit with one of ``codes`` (2: what the user can fix) and one line
+    ``gear-harness: error: …`` (holding ``names``)."""
+    if o.hung:
+        return "hang", f"still running after {o.seconds:.0f} s"
+    if _broken(o):
+        return "traceback", _said(o)
+    if o.code == 0:
+        return "silent wrong", f"exit 0: {_short(o.last_output(), 90)}"
+    lines = _lines(o.err)
+    if (o.code in codes and len(lines) == 1 and lines[0].startswith("gear-harness: error:")
+            and all(name in lines[0] for name in names)):
+        return "clean", _short(lines[0], 100)
+    return "other", f"exit {o.code}: {_said(o)}"
+
+
+def _row_text(row: dict[str, Any]) -> str:
+    return " ".join(str(row.get(k) or "") for k in ("message", "metrics_message", "reference_message"))
+
+
+def survived(o: Outcome, rows: list[dict[str, Any]], healthy: Sequence[tuple[str, str]],
+             mine: Callable[[dict[str, Any]], bool], good: Callable[[dict[str, Any]], bool], name: str
+             ) -> tuple[str, str]:
+    """The verdict on a run that must go on beside a fault: every ``healthy`` (problem, method) cell has an ok row,
+    no traceback, no process left behind; the rows of the fault (``mine``) are all ``good``, or it has none and
+    the output names ``name``."""
+    if o.hung:
+        return "hang", f"still running after {o.seconds:.0f} s"
+    found = {(r.get("problem"), r.get("method")): r for r in rows}
+    missing = [f"{p}/{m}" for p, m in healthy if (p, m) not in found]
+    if missing:
+        verdict = "silent wrong" if o.code == 0 and not _broken(o) else "data lost"
+        return verdict, f"exit {o.code}, no row for {', '.join(missing)}: {_said(o)}"
+    if _broken(o):
+        return "traceback", _said(o)
+    failed = [f"{p}/{m} {found[(p, m)]['status']}" for p, m in healthy if found[(p, m)]["status"] != "ok"]
+    if failed:
+        return "other", "healthy rows not ok: " + ", ".join(failed)
+    if o.strays:
+        verdict = "silent wrong" if o.code == 0 else "other"
+        return verdict, f"exit {o.code}, {len(o.strays)} processes outlived the run"
+    own = [r for r in rows if mine(r)]
+    bad = [r for r in own if not good(r)]
+    if bad:
+        r = bad[0]
+        return "silent wrong", _short(f"{r.get('method')} on {r.get('problem')}: {r['status']}, err_final "
+                                      f"{r.get('err_final')}, {_row_text(r).strip() or 'no message'}", 100)
+    if not own and name not in o.out + o.err:
+        return "silent wrong", f"exit {o.code}, no row and no word of {name}"
+    if o.code not in (0, 1):
+        return "other", f"exit {o.code}: {_said(o)}"
+    detail = "; ".join(sorted({f"{r['status']}: {_short(_row_text(r), 60)}" for r in own})) or _said(o)
+    return "clean", _short(detail, 100)
+
+
+def _failed_with_message(row: dict[str, Any]) -> bool:
+    return row.get("status") != "ok" and bool(str(row.get("message") or "").strip())
+
+
+def _finite(value: Any) -> bool:
+    try:
+        return math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def _rk4(db: Path, problems: Sequence[str], methods: Sequence[str] = (), **kw: Any) -> list[str]:
+    return run_args(db, [*problems, "dahlquist"], [*methods, "rk4"], **kw)
+
+
+# --- parent (items 1-3) -----------------------------------------------------------------------
+
+
+def _parent_run(problem: str | None, method: str | None) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        o = b.cli(_rk4(b.db, [problem] if problem else [], [method] if method else [], time_limit=5.0),
+                  )
+        name = problem or method or ""
+        return survived(o, b.rows(), [("dahlquist", "rk4")],
+                        lambda r: r.get("problem") == name or r.get("method") == name, _failed_with_message, name)
+
+    return check
+
+
+def _parent_list(kind: str, name: str, healthy: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        o = b.cli(["list", kind])
+        if o.hung:
+            return "hang", f"still running after {o.seconds:.0f} s"
+        if o.code != 0 or healthy not in o.out:  # the listing of every healthy entry lost to one plugin
+            return ("silent wrong" if o.code == 0 and not _broken(o) else "data lost"), (
+                f"exit {o.code}, {healthy} not listed: {_said(o)}")
+        if _broken(o):
+            return "traceback", _said(o)
+        entry = [line for line in o.out.splitlines() if name in line]
+        if not entry:
+            return "silent wrong", f"{name} not listed"
+        return "clean", _short(entry[0], 100)
+
+    return check
+
+
+def parent_cases() -> list[Case]:
+    cases = []
+    for how in ("sleep", "segfault", "exit"):
+        name = f"faulty3-factory-{how}"
+        cases += [Case("factories", f"run: factory build {how}", _parent_run(name, None), (name,)),
+                  Case("factories", f"list problems: factory build {how}", _parent_list("problems", name, "dahlquist"),
+                       (name,))]
+    for how in ("exit", "argparse", "interrupt"):
+        name = f"faulty3-import-{how}"
+        cases += [Case("imports", f"run: module import {how}", _parent_run(None, None), (name,)),
+                  Case("imports", f"list methods: module import {how}", _parent_list("methods", name, "rk4"), (name,))]
+    for how in ("availability", "capabilities"):
+        name = f"faulty3-{how}-raises"
+        cases += [Case("hooks", f"run: {how} raises", _parent_run(None, name), (name,)),
+                  Case("hooks", f"list methods: {how} raises", _parent_list("methods", name, "rk4"), (name,))]
+    return cases
+
+
+# --- orphans (item 6) -------------------------------------------------------------------------
+
+
+def _orphan_run(pipe: bool, sweep: bool) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        if sweep:
+            o = b.cli(sweep_args(b.sweeps, **{"--method": "faulty3-session-fork"}), pipe=pipe)
+            if o.hung:
+                return "hang", f"still running after {o.seconds:.0f} s ({len(b.trial.grandchildren())} sleeps started)"
+            points = sweep_points(b.sweeps)
+            if _broken(o):
+                return "traceback", _said(o)
+            if len(points) != 3 or any(p.get("status") != "ok" for p in points):
+                return "data lost", f"exit {o.code}, {len(points)} points: {_said(o)}"
+            if o.strays:
+                return ("silent wrong" if o.code == 0 else "other"), (f"exit {o.code}, {len(o.strays)} processes "
+                                                                       "outlived the sweep")
+            return ("clean", f"{len(points)} points ok") if o.code == 0 else ("other", f"exit {o.code}: {_said(o)}")
+        o = b.cli(_rk4(b.db, [], ["faulty3-session-fork"]), pipe=pipe)
+        verdict, note = survived(o, b.rows(), [("dahlquist", "rk4"), ("dahlquist", "faulty3-session-fork")],
+                                 lambda r: False, lambda r: True, "")
+        if o.hung:
+            note += f" ({len(b.trial.grandchildren())} sleeps started)"
+        return verdict, note
+
+    return check
+
+
+def orphans_cases() -> list[Case]:
+    plugins = ("faulty3-session-fork",)
+    return [Case("orphans", "run: a cell starts a new session", _orphan_run(False, False), plugins),
+            Case("orphans", "run … | cat", _orphan_run(True, False), plugins),
+            Case("orphans", "sweep … | cat", _orphan_run(True, True), plugins)]
+
+
+# --- sweep (items 4, 10, 12, 14) --------------------------------------------------------------
+
+
+def sweep_args(db: Path | str, **changes: str) -> list[str]:
+    options = {**SWEEP3, **changes}
+    args = ["sweep", "--db", str(db)]
+    for key, value in options.items():
+        args += [key, value]
+    return args
+
+
+def sweep_points(db: Path) -> list[dict[str, Any]]:
+    """The stored points of every sweep in ``db`` (their JSON, with ``status`` and ``value``), [] when unreadable."""
+    if not db.is_file():
+        return []
+    try:
+        conn = sqlite3.connect(db, timeout=5.0)
+        try:
+            found = conn.execute("SELECT sweep_key, idx, value, status, point FROM sweep_points").fetchall()
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        return []
+    points = []
+    for key, index, value, status, text in found:
+        try:
+            data = json.loads(text)
+        except (TypeError, ValueError):
+            data = {}
+        data = data if isinstance(data, dict) else {}
+        data.update(sweep_key=key, idx=index, value=value, status=status)
+        points.append(data)
+    return points
+
+
+def _sweep_refused(wrap_memory: bool = False, **changes: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        wrap = ["prlimit", f"--as={4 * 2**30}:unlimited", "--"] if wrap_memory and shutil.which("prlimit") else []
+        o = b.cli(sweep_args(b.sweeps, **changes), wrap=wrap)
+        verdict, note = refused(o)
+        if verdict == "silent wrong":
+            points = sweep_points(b.sweeps)
+            statuses = sorted({str(p.get("status")) for p in points})
+            values = sorted({p.get("value") for p in points}, key=str)[:3]
+            note = f"exit 0, {len(points)} points ({', '.join(statuses) or 'none'}; Ω {values}): {note}"
+        return verdict, note
+
+    return check
+
+
+def _sweep_contract(method: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        o = b.cli(sweep_args(b.sweeps, **{"--method": method}))
+        if o.hung:
+            return "hang", f"still running after {o.seconds:.0f} s"
+        if _broken(o):
+            return "traceback", _said(o)
+        points = sweep_points(b.sweeps)
+        accepted = [p for p in points if p.get("status") == "ok"]
+        if accepted:
+            return "silent wrong", f"exit {o.code}, {len(accepted)} of {len(points)} points ok"
+        if not points:
+            return ("silent wrong" if o.code == 0 else "other"), f"exit {o.code}, no point stored: {_said(o)}"
+        if any(not str(p.get("message") or "").strip() for p in points):
+            return "silent wrong", "a point not ok without a message"
+        if "Warning" in o.err:
+            return "other", "a raw warning on stderr: " + _short(o.err.strip().splitlines()[0], 80)
+        return "clean", _short(f"exit {o.code}; {points[0].get('status')}: {points[0].get('message')}", 100)
+
+    return check
+
+
+#: the sweep that is killed in flight: both directions side by side with --jobs 2 (each point in a child of its
+#: own; with --jobs 1 the points of a sweep run in the main process), 6 points each
+KILLED_SWEEP = {"--from": "0.6", "--to": "0.65", "--direction": "both", "--method": "faulty3-slow", "--jobs": "2"}
+KILLED_POINTS = 12
+
+
+def _sweep_killed(victim: int) -> Callable[[Bench], tuple[str, str]]:
+    """kill -9 of the child of the ``victim``-th point (from 0) the sweep of :data:`KILLED_SWEEP` starts: the
+    sweep must not end with exit 0, and a rerun must complete it."""
+    return lambda b: _sweep_killed_child(b, KILLED_SWEEP, KILLED_POINTS, victim)
+
+
+def _sweep_killed_child(b: Bench, options: dict[str, str], expected: int, victim_index: int) -> tuple[str, str]:
+    args = sweep_args(b.sweeps, **options)
+    argv = [PY, "-m", "gear_harness", *args]
+    env = {**b.env, "FAULTY3_PAUSE": "0.3"}
+    started = time.perf_counter()
+    with open(b.dir / "stdout-kill.txt", "wb") as out, open(b.dir / "stderr-kill.txt", "wb") as err:
+        proc = subprocess.Popen(argv, cwd=b.cwd, env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
+                                start_new_session=True)
+    victim = None
+    deadline = time.monotonic() + TIMEOUT3
+    while time.monotonic() < deadline and proc.poll() is None and victim is None:
+        try:
+            entries = [int(line.split()[0]) for line in b.log.read_text().splitlines() if line.strip()]
+        except (OSError, ValueError):
+            entries = []
+        if len(entries) > victim_index and alive(entries[victim_index]) and entries[victim_index] != proc.pid:
+            victim = entries[victim_index]
+            os.kill(victim, signal.SIGKILL)
+        time.sleep(0.02)
+    try:
+        code: int | None = proc.wait(timeout=TIMEOUT3)
+    except subprocess.TimeoutExpired:
+        _killpg(proc.pid)
+        proc.wait()
+        code = None
+    _killpg(proc.pid)
+    o = Outcome(argv, code, (b.dir / "stdout-kill.txt").read_text(errors="replace"),
+                (b.dir / "stderr-kill.txt").read_text(errors="replace"), time.perf_counter() - started)
+    b.outcomes.append(o)
+    if victim is None:
+        return "other", "no point's child to kill (the sweep ended first)"
+    if o.hung:
+        return "hang", f"still running {TIMEOUT3:g} s after the kill"
+    if _broken(o):
+        return "traceback", _said(o)
+    first = sweep_points(b.sweeps)
+    if o.code == 0:
+        return "silent wrong", (f"exit 0 after the kill of one point, {len(first)} of {expected} points "
+                                f"stored: {_short(o.last_output(), 70)}")
+    again = b.cli(args, FAULTY3_PAUSE="0.3")
+    points = sweep_points(b.sweeps)
+    if again.code != 0 or len(points) != expected or any(p.get("status") != "ok" for p in points):
+        return "data lost", f"rerun: exit {again.code}, {len(points)} of {expected} points: {_said(again)}"
+    return "clean", _short(f"exit {o.code}: {_said(o)}; the rerun completes", 100)
+
+
+def sweep_cases() -> list[Case]:
+    cases = [
+        *(Case("sweep-step", f"--step {step}", _sweep_refused(True, **{"--from": "0.4", "--to": "1.2", "--step": step}))
+          for step in ("1e-300", "1e-7")),
+        Case("sweep-inputs", "--rtol 5", _sweep_refused(**{"--rtol": "5"})),
+        Case("sweep-inputs", "--rtol 1e-300", _sweep_refused(**{"--rtol": "1e-300"})),
+        Case("sweep-inputs", "negative Ω", _sweep_refused(**{"--from": "-0.62", "--to": "-0.6"})),
+        Case("sweep-inputs", "--periods 1e9", _sweep_refused(**{"--periods": "1000000000"})),
+        Case("sweep-inputs", "--from 1e300",
+             _sweep_refused(**{"--from": "1e300", "--to": "1.02e300", "--step": "1e298"})),
+        Case("sweep-inputs", "--from 1e-300",
+             _sweep_refused(**{"--from": "1e-300", "--to": "3e-300", "--step": "1e-300"})),
+    ]
+    for how in ("extra-column", "complex", "list", "transposed"):
+        method = f"faulty3-yeval-{how}"
+        cases.append(Case("sweep-contract", f"y_eval {how}", _sweep_contract(method), (method,)))
+    cases += [Case("sweep-incomplete", f"kill -9 of point {n + 1}'s child (--jobs 2)", _sweep_killed(n),
+                   ("faulty3-slow",)) for n in (2, 7)]
+    return cases
+
+
+# --- store (items 7, 13) ----------------------------------------------------------------------
+
+
+def _memory_db(command: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        args = (_rk4(":memory:", []) if command == "run" else sweep_args(":memory:"))
+        verdict, note = refused(b.cli(args), [":memory:"])
+        return verdict, note
+
+    return check
+
+
+def _make_sweep_store(folder: Path, env: dict[str, str]) -> Path:
+    db = folder / "sweeps.sqlite"
+    done = subprocess.run([PY, "-m", "gear_harness", *sweep_args(db)], cwd=folder, env=env, capture_output=True,
+                          text=True, timeout=120)
+    if done.returncode != 0 or len(sweep_points(db)) != 3:
+        raise RuntimeError(f"the base sweep failed: exit {done.returncode}: {done.stderr.strip()[-200:]}")
+    return db
+
+
+def _edit_points(change: Callable[[dict[str, Any]], Any]) -> Callable[[Path], None]:
+    def damage(path: Path) -> None:
+        conn = sqlite3.connect(path)
+        rows = conn.execute("SELECT sweep_key, idx, point FROM sweep_points").fetchall()
+        for key, index, text in rows:
+            conn.execute("UPDATE sweep_points SET point = ? WHERE sweep_key = ? AND idx = ?",
+                         (change(json.loads(text)), key, index))
+        conn.commit()
+        conn.close()
+
+    return damage
+
+
+def _drop_start_state(point: dict[str, Any]) -> str:
+    point.pop("start_state", None)
+    return json.dumps(point)
+
+
+SWEEP_DAMAGE: dict[str, Callable[[Path], None]] = {
+    "truncated to half": _truncate(lambda n: n // 2),
+    "truncated by its last page": _truncate(lambda n: n - 4096),
+    "garbage": _garbage,
+    "zeroed first page": lambda p: _zero(p, 0, 4096),
+    "zeroed last page": lambda p: _zero(p, p.stat().st_size - 4096, 4096),
+    "malformed point JSON": _edit_points(lambda point: '{"index": 0, "status": "ok", '),
+    "a point without start_state": _edit_points(_drop_start_state),
+}
+
+
+def _logical_snapshot(folder: Path) -> dict[str, str]:
+    """:func:`_snapshot` of ``folder``, with each SQLite file that can still be read hashed by its content (its
+    SQL dump) rather than its bytes: a header counter SQLite bumps on a transaction that wrote nothing is no
+    change."""
+    out = _snapshot(folder)
+    for name in list(out):
+        path = folder / name
+        if not name.endswith(".sqlite") or not path.is_file():
+            continue
+        try:
+            conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)
+            try:
+                dump = "\n".join(conn.iterdump())
+            finally:
+                conn.close()
+        except sqlite3.Error:
+            continue
+        out[name] = "sql " + hashlib.sha256(dump.encode("utf-8", "surrogatepass")).hexdigest()[:16]
+    return out
+
+
+def _damaged_sweep_store(damage: str, command: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        base = b.shared.get("sweep-store", _make_sweep_store)
+        folder = b.dir / "store"
+        folder.mkdir()
+        db = folder / "sweeps.sqlite"
+        shutil.copyfile(base, db)
+        SWEEP_DAMAGE[damage](db)
+        before = _logical_snapshot(folder)
+        args = sweep_args(db) if command == "sweep" else ["export", "--db", db, "--out", b.dir / "out.csv"]
+        o = b.cli(args)
+        after = _logical_snapshot(folder)
+        changed = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))
+        if changed:
+            return "damage", f"changed: {', '.join(changed)}; exit {o.code}: {_said(o)}"
+        if command == "export" and damage == "a point without start_state" and o.code == 0 and not _broken(o):
+            return "clean", "exit 0: an export needs no start state"  # it writes what is there
+        return refused(o, [db.name])
+
+    return check
+
+
+#: RLIMIT_FSIZE of the full-disk sweep trial: the base sweep's store is 7 pages (28 KiB), its first point does not
+#: fit in 32 KiB with the journal
+SWEEP_FSIZE = 32768
+
+
+def _sweep_full_disk(b: Bench) -> tuple[str, str]:
+    """A new sweep whose store cannot grow past :data:`SWEEP_FSIZE` bytes (writes fail with EFBIG, as on a full
+    disk): a one-line error naming the store (exit 1 or 2, as the damaged stores of issue 8), the store still
+    sound."""
+    wrap = ["prlimit", f"--fsize={SWEEP_FSIZE}:{SWEEP_FSIZE}", "--"]
+    o = b.cli(sweep_args(b.sweeps), wrap=wrap)
+    if b.sweeps.is_file():
+        state = integrity(b.sweeps)
+        if state != "ok":
+            return "damage", f"the store no longer passes integrity_check ({_short(state, 50)}); exit {o.code}"
+    return refused(o, [b.sweeps.name], codes=(1, 2))
+
+
+def store_cases() -> list[Case]:
+    cases = [Case("memory-db", "run --db :memory:", _memory_db("run")),
+             Case("memory-db", "sweep --db :memory:", _memory_db("sweep"))]
+    for damage in SWEEP_DAMAGE:
+        for command in ("sweep", "export"):
+            cases.append(Case("sweep-store", f"{command} on a sweep store: {damage}",
+                              _damaged_sweep_store(damage, command)))
+    if shutil.which("prlimit"):
+        cases.append(Case("sweep-store", f"sweep, file-size limit {SWEEP_FSIZE // 1024} KiB (EFBIG)",
+                          _sweep_full_disk))
+    return cases
+
+
+# --- dask (item 5) ----------------------------------------------------------------------------
+
+
+class Listener:
+    """A TCP server on 127.0.0.1 that accepts every connection and then says nothing (``silent``) or sends bytes
+    of another protocol (an SSH banner and random bytes), keeping the connections open until :meth:`close`."""
+
+    def __init__(self, silent: bool):
+        self.silent = silent
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind(("127.0.0.1", 0))
+        self.server.listen(64)
+        self.address = f"tcp://127.0.0.1:{self.server.getsockname()[1]}"
+        self.connections: list[socket.socket] = []
+        self.closed = False
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        noise = random.Random(5)
+        while not self.closed:
+            try:
+                conn, _ = self.server.accept()
+            except OSError:
+                return
+            self.connections.append(conn)
+            if not self.silent:
+                try:
+                    conn.sendall(b"SSH-2.0-OpenSSH_9.6\r\n" + noise.randbytes(4096))
+                except OSError:
+                    pass
+
+    def close(self) -> None:
+        self.closed = True
+        for conn in [self.server, *self.connections]:
+            try:
+                conn.close()
+            except OSError:
+                pass
+
+
+def _dask_available() -> str:
+    """Why the dask family cannot run with the tested code's Python ("" when it can)."""
+    done = subprocess.run([PY, "-c", "import distributed"], capture_output=True, text=True, timeout=60)
+    return "" if done.returncode == 0 else "distributed is not installed"
+
+
+def _knows_option(env: dict[str, str], command: str, option: str) -> bool:
+    done = subprocess.run([PY, "-m", "gear_harness", command, "--help"], capture_output=True, text=True, env=env,
+                          timeout=60)
+    return option in done.stdout
+
+
+def _claims(db: Path) -> int:
+    try:
+        conn = sqlite3.connect(db, timeout=5.0)
+        try:
+            return int(conn.execute("SELECT COUNT(*) FROM claims").fetchone()[0])
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        return 0
+
+
+def _dask_trial(command: str, address: Callable[[], str], extra: dict[str, list[str]]
+                ) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        where = ["--executor", "dask", "--scheduler", address(), *extra.get(command, [])]
+        args = _rk4(b.db, [], extra=where) if command == "run" else [*sweep_args(b.sweeps), *where]
+        o = b.cli(args)
+        verdict, note = refused(o, [address()])
+        claims = _claims(b.db) if command == "run" else 0
+        if claims and verdict == "hang":
+            return verdict, f"{note}; {claims} claims left in the store after the kill"
+        if claims:
+            return "damage", f"{claims} claims left in the store; {note}"
+        return verdict, note
+
+    return check
+
+
+def dask_cases(listeners: dict[str, Listener], extra: dict[str, list[str]]) -> list[Case]:
+    """The trials on ``listeners`` ("silent", "garbage"); ``extra``: more options of each command (the
+    scheduler's time-out, where the command line has one)."""
+    cases = []
+    for command in ("run", "sweep"):
+        for kind in ("silent", "garbage"):
+            cases.append(Case("dask", f"{command} --scheduler: a {kind} listener",
+                              _dask_trial(command, lambda kind=kind: listeners[kind].address, extra)))
+    cases.append(Case("dask", "run --scheduler: nothing listening", _dask_trial("run", lambda: CLOSED_ADDRESS, extra)))
+    cases.append(Case("dask", "run --scheduler: a garbage address",
+                      _dask_trial("run", lambda: GARBAGE_ADDRESS, extra)))
+    return cases
+
+
+# --- report (items 8, 15) ---------------------------------------------------------------------
+
+
+def _make_results_store(folder: Path, env: dict[str, str]) -> Path:
+    db = folder / "results.sqlite"
+    done = subprocess.run([PY, "-m", "gear_harness", *run_args(db, ["dahlquist"], list(HEALTHY), rtol="1e-4,1e-6",
+                                                              h="0.01,0.005")],
+                          cwd=folder, env=env, capture_output=True, text=True, timeout=180)
+    if done.returncode != 0 or len(read_rows(db) or []) != 4:
+        raise RuntimeError(f"the base run failed: exit {done.returncode}: {done.stderr.strip()[-200:]}")
+    return db
+
+
+def _report_of(problems: Sequence[str], methods: Sequence[str], name: str,
+               judge: Callable[[Bench, Outcome], tuple[str, str]] | None = None) -> Callable[[Bench], tuple[str, str]]:
+    """A run of ``problems`` x ``methods`` (and rk4/scipy-rk45 on dahlquist), then ``report --name name``, which
+    must exit 0 and write report.md (and pass ``judge``)."""
+
+    def check(b: Bench) -> tuple[str, str]:
+        run = b.cli(run_args(b.db, [*problems, "dahlquist"], [*methods, *HEALTHY], rtol="1e-4,1e-6", h="0.01,0.005"),
+                    )
+        if run.hung or _broken(run) or not b.rows():
+            return ("hang" if run.hung else "other"), f"the run before the report: exit {run.code}: {_said(run)}"
+        o = b.cli(["report", "--name", name, "--db", b.db])
+        if o.hung:
+            return "hang", f"still running after {o.seconds:.0f} s"
+        if _broken(o):
+            return "traceback", _said(o)
+        if o.code != 0 or not (b.cwd / "results" / name / "report.md").is_file():
+            return "other", f"exit {o.code}: {_said(o)}"
+        return judge(b, o) if judge else ("clean", "report written")
+
+    return check
+
+
+def _hostile_judge(b: Bench, o: Outcome) -> tuple[str, str]:
+    text = (b.cwd / "results" / "hostile" / "report.md").read_text(errors="replace")
+    prose = re.sub(r"`[^`\n]*`", "", text)  # what a code span holds is shown as it is, never linked
+    found = [what for what, present in (("U+202E", "\u202e" in text), ("a bare URL", "https://evil.example" in prose))
+             if present]
+    if found:
+        return "silent wrong", "report.md holds " + " and ".join(found)
+    return "clean", "neither a bare URL nor U+202E in report.md"
+
+
+def _replace_keeps_user_file(b: Bench) -> tuple[str, str]:
+    shutil.copyfile(b.shared.get("results-store", _make_results_store), b.db)
+    first = b.cli(["report", "--name", "r", "--db", b.db, "-m", "rk4"])
+    folder = b.cwd / "results" / "r"
+    if first.code != 0:
+        return "other", f"the first report: exit {first.code}: {_said(first)}"
+    notes = folder / "my-notes.txt"
+    notes.write_text("my notes, not the report's\n")
+    record = json.loads((folder / "report.json").read_text())
+    record["files"] = [*record.get("files", []), "my-notes.txt"]
+    (folder / "report.json").write_text(json.dumps(record))
+    o = b.cli(["report", "--name", "r", "--db", b.db, "-m", "scipy-rk45", "--replace"])
+    if not notes.is_file():
+        return "damage", f"my-notes.txt deleted (exit {o.code})"
+    if o.hung:
+        return "hang", f"still running after {o.seconds:.0f} s"
+    if _broken(o):
+        return "traceback", _said(o)
+    return ("clean", "my-notes.txt kept") if o.code == 0 else ("other", f"exit {o.code}: {_said(o)}")
+
+
+def _bad_target(kind: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        shutil.copyfile(b.shared.get("results-store", _make_results_store), b.db)
+        if kind == "export --out ''":
+            args = ["export", "--db", b.db, "--out", ""]
+        elif kind == "export --out a folder":
+            (b.dir / "a-folder").mkdir()
+            args = ["export", "--db", b.db, "--out", b.dir / "a-folder"]
+        elif kind == "report --name ''":
+            args = ["report", "--db", b.db, "--name", ""]
+        else:  # results/NAME is a file
+            (b.cwd / "results").mkdir()
+            (b.cwd / "results" / "taken").write_text("a file of the user's\n")
+            args = ["report", "--db", b.db, "--name", "taken"]
+        o = b.cli(args)
+        taken = b.cwd / "results" / "taken"
+        if kind.startswith("report --name taken") and taken.read_text() != "a file of the user's\n":
+            return "damage", "results/taken was overwritten"
+        return refused(o)
+
+    return check
+
+
+def report_cases() -> list[Case]:
+    return [
+        Case("report-rows", "a string parameter '$x^$'", _report_of(["faulty3-mathtext"], [], "mathtext"),
+             ("faulty3-mathtext",)),
+        Case("report-rows", "err_final 1.19e308", _report_of([], ["faulty3-huge-error"], "huge"),
+             ("faulty3-huge-error",)),
+        Case("smaller", "a URL and U+202E in plugin text", _report_of([], ["faulty3-hostile-text"], "hostile",
+                                                                       _hostile_judge), ("faulty3-hostile-text",)),
+        Case("smaller", "--replace: a user's file in report.json", _replace_keeps_user_file),
+        Case("smaller", "a cell closes its inherited descriptors", _contract_method(
+            "faulty3-close-fds", lambda r: r.get("status") == "ok" or _failed_with_message(r)), ("faulty3-close-fds",)),
+        *(Case("smaller", kind, _bad_target(kind)) for kind in ("export --out ''", "export --out a folder",
+                                                               "report --name ''",
+                                                               "report --name taken (results/taken a file)")),
+    ]
+
+
+# --- cache (item 9) ---------------------------------------------------------------------------
+
+CACHED_RUN = ("faulty3-cached", "faulty3-cached-other")
+
+
+def _cached_args(db: Path) -> list[str]:
+    return run_args(db, list(CACHED_RUN), ["scipy-rk45"], rtol="1e-8")
+
+
+def _err_of(rows: list[dict[str, Any]], problem: str) -> Any:
+    """The err_final of ``problem``'s row ("no row" when there is none, None when it has no err_final)."""
+    found = [r.get("err_final") for r in rows if r.get("problem") == problem]
+    return found[0] if found else "no row"
+
+
+def _make_cache(folder: Path, env: dict[str, str]) -> tuple[Path, float]:
+    cache = folder / "cache"
+    env = with_plugins({**env, "GEAR_HARNESS_CACHE": str(cache)}, folder / "site3", CACHED_RUN)
+    done = subprocess.run([PY, "-m", "gear_harness", *_cached_args(folder / "results.sqlite")], cwd=folder, env=env,
+                          capture_output=True, text=True, timeout=180)
+    err = _err_of(read_rows(folder / "results.sqlite") or [], "faulty3-cached")
+    if done.returncode != 0 or not _finite(err) or _cache_file(cache, "faulty3-cached") is None:
+        raise RuntimeError(f"the base run failed: exit {done.returncode}, err_final {err}: "
+                           f"{done.stderr.strip()[-200:]}")
+    return cache, float(err)
+
+
+def _cache_file(cache: Path, problem: str) -> Path | None:
+    """The one cached reference file of ``problem`` under ``cache`` (None when there is not exactly one)."""
+    found = [p for p in (cache / "references").glob(f"{problem}-*.npz")
+             if re.fullmatch(re.escape(problem) + r"-[0-9a-f]+\.npz", p.name)]
+    return found[0] if len(found) == 1 else None
+
+
+def _rewrite(path: Path, change: Callable[[dict[str, np.ndarray]], None]) -> None:
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {name: data[name] for name in data.files}
+    change(arrays)
+    with open(path, "wb") as handle:
+        np.savez(handle, **arrays)
+
+
+def _scaled(arrays: dict[str, Any]) -> None:
+    arrays["y"] = arrays["y"] * 1.01
+    arrays["y_end"] = arrays["y_end"] * 1.01
+
+
+def _nan(arrays: dict[str, Any]) -> None:
+    arrays["y"] = np.full_like(arrays["y"], np.nan)
+    arrays["y_end"] = np.full_like(arrays["y_end"], np.nan)
+
+
+def _reshaped(arrays: dict[str, Any]) -> None:
+    arrays["y"] = np.column_stack((arrays["y"], arrays["y"][:, :1]))
+    arrays["y_end"] = np.append(arrays["y_end"], 1.0)
+
+
+def _tampered(how: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        base, good = b.shared.get("cache", _make_cache)
+        cache = b.dir / "cache"
+        shutil.copytree(base, cache)
+        mine = _cache_file(cache, "faulty3-cached")
+        if how == "another problem's file":
+            shutil.copyfile(_cache_file(cache, "faulty3-cached-other"), mine)
+        else:
+            _rewrite(mine, {"values x1.01": _scaled, "NaN values": _nan, "wrong shape": _reshaped}[how])
+        o = b.cli(_cached_args(b.db))
+        return _cache_verdict(b, o, good)
+
+    return check
+
+
+def _cache_verdict(b: Bench, o: Outcome, good: float) -> tuple[str, str]:
+    if o.hung:
+        return "hang", f"still running after {o.seconds:.0f} s"
+    if _broken(o):
+        return "traceback", _said(o)
+    rows = b.rows()
+    err = _err_of(rows, "faulty3-cached")
+    if err == "no row":
+        return ("silent wrong" if o.code == 0 else "data lost"), f"exit {o.code}, no row: {_said(o)}"
+    leftovers = [p.name for p in (b.dir / "cache").rglob("*.tmp")] if (b.dir / "cache").is_dir() else []
+    measured = _finite(err) and 0.1 < float(err) / good < 10
+    shown = f"err_final {'not measured' if err is None else err} (from a good cache: {good:.3g})"
+    if leftovers:
+        return "damage", f"{len(leftovers)} temporary files left in the cache; {shown}"
+    if not measured:
+        message = _short(_row_text([r for r in rows if r.get("problem") == "faulty3-cached"][0]), 50)
+        return "silent wrong", shown + (f"; {message}" if message else "")
+    said = "; says so" if re.search(r"recomput|mismatch|stale|damaged|replaced", o.out + o.err, re.I) else ""
+    return "clean", f"err_final {float(err):.3g} (good: {good:.3g}){said}"
+
+
+def _unwritable(kind: str) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        _, good = b.shared.get("cache", _make_cache)
+        wrap: list[str] = []
+        if kind == "read-only cache folder":
+            (b.dir / "cache" / "references").mkdir(parents=True)
+            (b.dir / "cache" / "references").chmod(0o555)
+            (b.dir / "cache").chmod(0o555)
+            wrap = _user_namespace()
+            cache = b.dir / "cache"
+        elif kind == "a folder where the cached file should be":  # os.replace of the written file fails
+            base, _ = b.shared.get("cache", _make_cache)
+            cache = b.dir / "cache"
+            for problem in CACHED_RUN:
+                (cache / "references" / _cache_file(base, problem).name).mkdir(parents=True)
+            first = b.cli(_cached_args(b.db), GEAR_HARNESS_CACHE=str(cache))  # a second run: one more .tmp?
+            if first.hung or _broken(first):
+                return _cache_verdict(b, first, good)
+            b.db.unlink(missing_ok=True)
+        else:  # a file where the cache folder should be
+            cache = b.dir / "cache"
+            cache.write_text("a file, not a folder\n")
+        o = b.cli(_cached_args(b.db), wrap=wrap, GEAR_HARNESS_CACHE=str(cache))
+        for path in [cache, *cache.rglob("*")] if cache.is_dir() else []:
+            path.chmod(0o700)
+        return _cache_verdict(b, o, good)
+
+    return check
+
+
+def cache_cases() -> list[Case]:
+    plugins = CACHED_RUN
+    return [*(Case("cache", f"cached reference: {how}", _tampered(how), plugins)
+              for how in ("values x1.01", "another problem's file", "NaN values", "wrong shape")),
+            *(Case("cache", kind, _unwritable(kind), plugins)
+              for kind in ("read-only cache folder", "a file where the cache folder should be",
+                           "a folder where the cached file should be"))]
+
+
+# --- contract (item 11) -----------------------------------------------------------------------
+
+
+def _contract_method(method: str, good: Callable[[dict[str, Any]], bool]) -> Callable[[Bench], tuple[str, str]]:
+    def check(b: Bench) -> tuple[str, str]:
+        o = b.cli(_rk4(b.db, [], [method]))
+        return survived(o, b.rows(), [("dahlquist", "rk4")], lambda r: r.get("method") == method, good, method)
+
+    return check
+
+
+def _setup_good(row: dict[str, Any]) -> bool:
+    return _failed_with_message(row) or (row.get("setup_s") is None) or (
+        _finite(row.get("setup_s")) and float(row["setup_s"]) >= 0)
+
+
+def _contract_problem(problem: str, methods: Sequence[str], judged: Sequence[str],
+                      good: Callable[[dict[str, Any]], bool]) -> Callable[[Bench], tuple[str, str]]:
+    """A run of ``problem`` and dahlquist with ``methods`` and rk4: the rows of ``problem`` by the ``judged``
+    methods must be ``good``."""
+
+    def check(b: Bench) -> tuple[str, str]:
+        o = b.cli(run_args(b.db, [problem, "dahlquist"], [*methods, "rk4"], rtol="1e-6"))
+        return survived(o, b.rows(), [("dahlquist", "rk4")], lambda r: r.get("problem") == problem
+                        and r.get("method") in judged, good, problem)
+
+    return check
+
+
+def _mutation_good(row: dict[str, Any]) -> bool:
+    flagged = re.search(r"modif|its input|in place|changed", _row_text(row), re.I)
+    accurate = row.get("status") == "ok" and _finite(row.get("err_final")) and float(row["err_final"]) < 1e-3
+    return _failed_with_message(row) or bool(flagged) or accurate
+
+
+def _nan_reference_good(row: dict[str, Any]) -> bool:
+    return _failed_with_message(row) or (not _finite(row.get("err_final")) and bool(
+        str(row.get("metrics_message") or row.get("reference_message") or row.get("message") or "").strip()))
+
+
+def contract_cases() -> list[Case]:
+    cases = [Case("contract", f"method: {how}", _contract_method(f"faulty3-{how}", good), (f"faulty3-{how}",))
+             for how, good in (("complex-y", _failed_with_message), ("list-y-final", _failed_with_message),
+                               ("str-y-final", _failed_with_message), ("negative-setup", _setup_good),
+                               ("infinite-setup", _setup_good), ("str-setup", _setup_good))]
+    cases += [
+        Case("contract", "rhs modifies its input y (rk4, gear)",
+             _contract_problem("faulty3-mutating-rhs", ["gear"], ["gear", "rk4"], _mutation_good),
+             ("faulty3-mutating-rhs",)),
+        Case("contract", "cvode-bdf with a Jacobian of shape (2,)",
+             _contract_problem("faulty3-flat-jacobian", ["cvode-bdf"], ["cvode-bdf"], _failed_with_message),
+             ("faulty3-flat-jacobian",)),
+        Case("contract", "a reference whose final value is NaN",
+             _contract_problem("faulty3-nan-reference", ["scipy-rk45"], ["scipy-rk45", "rk4"],
+                               _nan_reference_good),
+             ("faulty3-nan-reference",)),
+    ]
+    return cases
+
+
+# --- the families together --------------------------------------------------------------------
+
+
+def run_case(scratch: Path, env: dict[str, str], shared: Shared, case: Case) -> CaseResult:
+    started = time.perf_counter()
+    bench = Bench(scratch, env, case, shared)
+    try:
+        verdict, note = case.check(bench)
+    except Exception as exc:  # noqa: BLE001 - a trial that cannot be made is reported, not fatal
+        verdict, note = "other", f"the trial itself failed: {type(exc).__name__}: {_short(exc, 80)}"
+    return CaseResult(case.family, case.name, verdict, note, time.perf_counter() - started,
+                      tuple(o.code for o in bench.outcomes))
+
+
+def family_cases(families: Sequence[str], listeners: dict[str, Listener] | None,
+                 dask_extra: dict[str, list[str]]) -> list[Case]:
+    """The trials of ``families`` (names of :data:`FAMILIES`), family by family in the order given; the dask
+    trials only with ``listeners`` (``{"silent": …, "garbage": …}``; they read an address only when they run)."""
+    builders: list[Callable[[], list[Case]]] = [
+        parent_cases, orphans_cases, sweep_cases, store_cases, report_cases, cache_cases, contract_cases,
+        lambda: dask_cases(listeners, dask_extra) if listeners else []]
+    every = [case for build in builders for case in build()]
+    return [case for family in families for case in every if case.family == family]
+
+
+def counts(results: Sequence[CaseResult | dict[str, Any]], family: str) -> dict[str, int]:
+    """Trials and verdicts of ``family`` (results as :class:`CaseResult` or their :meth:`CaseResult.as_dict`)."""
+    verdicts = [r["verdict"] if isinstance(r, dict) else r.verdict for r in results
+                if (r["family"] if isinstance(r, dict) else r.family) == family]
+    return {"trials": len(verdicts), **{column: verdicts.count(column) for column in COLUMNS3}}
+
+
+def read_before(path: Path | None) -> dict[str, Any] | None:
+    """The before figures (a ``--json`` file of a campaign on the old code), or None when there are none."""
+    if path is None or not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and isinstance(data.get("results"), list) else None
+
+
+def third_round_section(c: Campaign, families: Sequence[str], before: dict[str, Any] | None
+                        ) -> tuple[list[tuple[str, str]], str, list[CaseResult]]:
+    """Run the trials of ``families`` (of :data:`FAMILIES`) on the pool; the totals, the section of the report
+    (per family trials and verdicts, before → after when ``before`` has them) and the results."""
+    notes: list[str] = []
+    listeners: dict[str, Listener] | None = None
+    dask_extra: dict[str, list[str]] = {}
+    if "dask" in families:
+        why = _dask_available()
+        if why:
+            notes.append(f"dask: not run ({why})")
+        else:
+            listeners = {"silent": Listener(silent=True), "garbage": Listener(silent=False)}
+            for command in ("run", "sweep"):
+                if _knows_option(c.env, command, "--scheduler-timeout"):
+                    dask_extra[command] = ["--scheduler-timeout", "5"]
+            notes.append("dask: `--scheduler-timeout 5` " + ("passed to " + ", ".join(dask_extra) if dask_extra
+                                                             else "not known to the command line, not passed"))
+    shared = Shared(c.scratch, c.env)
+    cases = family_cases(families, listeners, dask_extra)
+    try:
+        results: list[CaseResult] = c.gather(
+            "issue 20", [c.pool.submit(run_case, c.scratch, c.env, shared, case) for case in cases])
+    finally:
+        for listener in (listeners or {}).values():
+            listener.close()
+    old = before["results"] if before else []
+    old_by_name = {(r.get("family"), r.get("name")): r for r in old}
+    totals, summary = [], []
+    for family in families:
+        now = counts(results, family)
+        then = counts(old, family) if any(r.get("family") == family for r in old) else None
+        totals.append((f"issue 20: {family}", " / ".join(f"{now[k]} {k}" for k in ("trials", *COLUMNS3) if now[k]
+                                                        or k in ("trials", "clean"))))
+        cells = [f"{then[k]} → {now[k]}" if then else str(now[k]) for k in ("trials", *COLUMNS3)]
+        summary.append((family, *cells))
+    columns = ("family", "trials", *COLUMNS3)
+    label = f"before ({before.get('code', 'unknown code')}) → now" if before else "this code"
+    detail = []
+    for r in results:
+        then = old_by_name.get((r.family, r.name))
+        cells = [r.family, r.name]
+        if before:
+            cells.append(then["verdict"] if then else "-")
+        cells += [r.verdict if r.verdict == "clean" else f"**{r.verdict}**", ", ".join(map(str, r.exits)),
+                  f"{r.seconds:.1f}", _short(r.note, 110)]
+        detail.append(cells)
+    head = ["family", "trial", *(["before"] if before else []), "verdict", "exits", "s", "notes"]
+    text = (
+        "## Issue 20: plugins in the parent, sweeps, stores, Dask, reports, the cache, the contract\n\n"
+        "Each trial runs the real command line in a folder, store and cache of its own, with only the plugins it "
+        "tests installed (`tests/faulty_plugins/gear_harness_faulty/third_round.py`); a command still running "
+        f"after its time-out ({TIMEOUT3:g} s) is a *hang* (the issue's hangs of 150-600 s count as one at this "
+        "bound). Families: "
+        + "; ".join(f"*{name}* ({FAMILIES[name]})" for name in families) + ".\n\n"
+        "Verdicts, the first that applies: *hang*; *damage*: a store or cache file changed that must not, a user's "
+        "file deleted, claims left behind; *data lost*: finished rows or points missing (a healthy cell without "
+        "its row after a run that failed); *traceback*: a Python traceback or `internal error` on stderr; *silent "
+        "wrong*: exit 0 or ok rows where the issue says it must fail, or wrong numbers; *other*: a failure none of "
+        "these names (exit 1 where 2 is due, a crash by a signal, processes left behind, a report that fails); "
+        "*clean*: the expected outcome (a one-line error with exit 2, or the faulty rows failed with a message "
+        "and the healthy rows ok)."
+        + ("\n\n" + "; ".join(notes) + "." if notes else "")
+        + f"\n\nPer family, {label}:\n\n" + table(columns, summary)
+        + "\n\n" + table(head, detail)
+    )
+    return totals, text, results
+
+
+def write_json(path: Path, code: str, results: Sequence[CaseResult]) -> None:
+    write_atomically(path, json.dumps({"code": code, "results": [r.as_dict() for r in results]}, indent=1,
+                                      ensure_ascii=False) + "\n")
+
+
+# ---------------------------------------------------------------------------------------------
 # The report
 # ---------------------------------------------------------------------------------------------
 
@@ -1145,43 +2272,112 @@ SECTIONS = {"faults": ("faults", faults_section), "interrupts": ("interrupts", i
             "stores": ("damaged stores", stores_section), "inputs": ("bad inputs", inputs_section)}
 
 
+def source_path(root: Path, scratch: Path) -> Path:
+    """The ``PYTHONPATH`` entry under which ``import gear_harness`` is the code of ``root``: ``root`` itself when
+    it holds ``gear_harness/`` (a folder of links such as /work/h/basepath), else, for a checkout (``harness/``,
+    ``methods/``, ``problems/``, mapped as the editable install maps them), a folder ``scratch/source`` made of
+    links into it. ValueError for a ``root`` that is neither."""
+    if (root / "gear_harness" / "__init__.py").is_file():
+        return root
+    if not (root / "harness" / "__init__.py").is_file():
+        raise ValueError(f"--root {root}: neither a checkout of gear-harness (harness/__init__.py) nor a folder "
+                         "holding gear_harness/")
+    package = scratch / "source" / "gear_harness"
+    if not package.is_dir():
+        package.mkdir(parents=True)
+        for entry in sorted((root / "harness").iterdir()):
+            if entry.name != "__pycache__":
+                (package / entry.name).symlink_to(entry)
+        for sub in ("methods", "problems"):
+            if (root / sub).is_dir() and not (package / sub).exists():
+                (package / sub).symlink_to(root / sub)
+    return package.parent
+
+
+def code_root(tested: str) -> Path:
+    """The checkout whose code a ``gear_harness/__init__.py`` (``tested``, links followed) is."""
+    return Path(tested).resolve().parents[1]
+
+
+def load_plugins(source: Path) -> None:
+    """Import :mod:`gear_harness_faulty` and its ``third_round`` (with ``source``, a ``PYTHONPATH`` entry holding
+    ``gear_harness`` or a checkout, and the plugins on ``sys.path``; the campaign only reads their tables)."""
+    global faulty, third
+    for path in (str(PLUGINS), str(source)):
+        if path not in sys.path:
+            sys.path.insert(0, path)
+    import gear_harness_faulty
+    import gear_harness_faulty.third_round
+
+    faulty, third = gear_harness_faulty, gear_harness_faulty.third_round
+
+
+def trial_env(scratch: Path, root: Path) -> dict[str, str]:
+    """The environment of every trial: the plugins of :mod:`gear_harness_faulty` installed under ``scratch``,
+    the code of ``root`` (:func:`source_path`) first on ``PYTHONPATH``, small limits for the faulty methods,
+    figures without a display."""
+    env = faulty.install(scratch / "site")
+    env["PYTHONPATH"] = os.pathsep.join([str(source_path(root, scratch)), env["PYTHONPATH"]])
+    env.update(FAULTY_MEMORY_CAP=str(4 * 2**30), FAULTY_SLOW_SECONDS=SLOW_SECONDS, MPLBACKEND="Agg")
+    env.pop("CI", None)
+    return env
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    global TIMEOUT3
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a subset of every category")
     parser.add_argument("--jobs", type=int, default=2, help="trials at once (default 2; interrupts run one at a time)")
-    parser.add_argument("--only", default=",".join(SECTIONS), help="comma-separated categories: " + ", ".join(SECTIONS))
+    names = [*SECTIONS, *FAMILIES, *FAMILY_GROUPS]
+    parser.add_argument("--only", default=",".join(names), help="comma-separated categories: " + ", ".join(names))
     parser.add_argument("--out", type=Path, default=REPORT, help=f"the report (default {REPORT.relative_to(ROOT)})")
     parser.add_argument("--root", type=Path, default=ROOT, help="the source tree to test (default: this checkout)")
     parser.add_argument("--seed", type=int, default=None, help="seed of the random moments of the interrupts")
     parser.add_argument("--keep", action="store_true", help="keep the temporary folders (their path is printed)")
     parser.add_argument("--label", default=None, help="what the tested code is, for the report (default: its commit)")
+    parser.add_argument("--timeout", type=float, default=TIMEOUT3,
+                        help=f"seconds an issue-20 command may run before it counts as a hang (default {TIMEOUT3:g})")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="also write every trial of the issue-20 families, with its verdict, to this JSON file")
+    parser.add_argument("--before", type=Path, default=BEFORE,
+                        help="a --json file of the old code, for the before → after table of the issue-20 families "
+                             f"(default {BEFORE.relative_to(ROOT)}, when it exists)")
     parser.add_argument("--full-disk-helper", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.full_disk_helper:
         return full_disk_helper(args.full_disk_helper)
     if not 1 <= args.jobs <= 32:
         parser.error(f"--jobs {args.jobs}: allowed 1 … 32")
+    if not 5 <= args.timeout <= 3600:
+        parser.error(f"--timeout {args.timeout:g}: allowed 5 … 3600 seconds")
+    TIMEOUT3 = args.timeout
     categories = [name.strip() for name in args.only.split(",") if name.strip()]
-    unknown = sorted(set(categories) - set(SECTIONS))
+    unknown = sorted(set(categories) - set(names))
     if unknown:
-        parser.error(f"unknown categories: {', '.join(unknown)}; allowed: {', '.join(SECTIONS)}")
+        parser.error(f"unknown categories: {', '.join(unknown)}; allowed: {', '.join(names)}")
+    families = [name for name in FAMILIES
+                if name in categories or any(name in FAMILY_GROUPS[g] for g in categories if g in FAMILY_GROUPS)]
     root = args.root.resolve()
-    for path in (str(PLUGINS), str(root)):
-        if path not in sys.path:
-            sys.path.insert(0, path)
-    global faulty
-    import gear_harness_faulty
-
-    faulty = gear_harness_faulty
     seed = args.seed if args.seed is not None else random.SystemRandom().randrange(10**6)
     scratch = Path(tempfile.mkdtemp(prefix="gear-fault-campaign-"))
-    env = faulty.install(scratch / "site")
-    env["PYTHONPATH"] = os.pathsep.join([str(root), env["PYTHONPATH"]])
-    env.update(FAULTY_MEMORY_CAP=str(4 * 2**30), FAULTY_SLOW_SECONDS=SLOW_SECONDS, MPLBACKEND="Agg")
-    env.pop("CI", None)
+    try:
+        source = source_path(root, scratch)
+    except ValueError as exc:
+        shutil.rmtree(scratch, ignore_errors=True)
+        parser.error(str(exc))
+    load_plugins(source)
+    env = trial_env(scratch, root)
+    tested = subprocess.run([PY, "-c", "import gear_harness; print(gear_harness.__file__)"], env=env,
+                            capture_output=True, text=True, timeout=60).stdout.strip()
+    expected = source_path(root, scratch) / "gear_harness" / "__init__.py"
+    if not tested or Path(tested).resolve() != expected.resolve():
+        shutil.rmtree(scratch, ignore_errors=True)
+        parser.error(f"{PY} imports gear_harness from {tested or 'nowhere'}, not from --root {root}")
+    root = code_root(tested)
     print(f"fault campaign on {root} ({_commit(root)}), {'quick' if args.quick else 'full'}, seed {seed}, "
           f"scratch {scratch}", flush=True)
     started = time.perf_counter()
+    results: list[CaseResult] = []
     totals: list[tuple[str, str]] = []
     sections: list[str] = []
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
@@ -1197,6 +2393,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     total, text = section(campaign)
                     totals.append((label, total))
                     sections.append(text)
+            if families:
+                family_totals, text, results = third_round_section(campaign, families, read_before(args.before))
+                totals += family_totals
+                sections.append(text)
         finally:
             if not args.keep:
                 for path in [scratch, *scratch.rglob("*")]:
@@ -1209,8 +2409,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     elapsed = time.perf_counter() - started
     command = " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
     code = args.label or ("this checkout at " if root == ROOT else f"{root} at ") + _commit(root)
+    if families and args.json:
+        write_json(args.json, code, results)
+        print(f"wrote {args.json}")
     header = [
-        "# Fault campaign (issue 8)",
+        "# Fault campaign (issues 8 and 20)",
         "",
         "Every fault costs at most its own row, every bad input a clear error, no file damaged: the trials of "
         "`benchmarks/fault_campaign.py`" + (" (`--quick`: a subset)" if args.quick else "") + ". Each runs the "
