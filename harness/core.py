@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import abc
 import cmath
+import difflib
 import enum
 import math
 import numbers
@@ -371,7 +372,9 @@ class ProblemFactory:
         unknown = sorted(set(params) - set(declared))
         if unknown:
             allowed = ", ".join(declared) or "none"
-            raise ValueError(f"problem {self.name!r} has no parameter {', '.join(unknown)}; allowed: {allowed}")
+            close = {name: difflib.get_close_matches(name, declared, n=1) for name in unknown}
+            guesses = [f"{name} (did you mean {match[0]}?)" if match else name for name, match in close.items()]
+            raise ValueError(f"problem {self.name!r} has no parameter {', '.join(guesses)}; allowed: {allowed}")
         values = {p.name: p.coerce(params.get(p.name, p.default), self.name) for p in self.parameters}
         if self.check is not None:
             message = self.check(values)

@@ -1,4 +1,4 @@
-"""The command line: ``gear-harness list|run|report|reproduce|export`` (also ``python -m gear_harness``).
+"""The command line: gear-harness list|run|report|export|reproduce|sweep|dynamics (also python -m gear_harness).
 
 Exit codes: 0 success; 1 a run or report could not be made (an empty store, a store the environment keeps
 from being used, an unavailable problem) or an internal error; 2 bad input (an unknown name, with the closest
@@ -167,9 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("list", help="list methods or problems")
-    p.add_argument("what", choices=("methods", "problems"),
+    p.add_argument("what", nargs="?", choices=("methods", "problems"), default=None,
                    help="methods (capabilities, availability) or problems (size, parameters with defaults, "
-                        "suggested atol); required, no default")
+                        "suggested atol) (default: both, methods first)")
     p.set_defaults(func=list_command)
 
     p = sub.add_parser("run", help="run problems x methods x settings into the database")
@@ -246,7 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--periods", type=number("periods", parse_int), default=64,
                    help="forcing periods measured per point (default 64)")
     p.add_argument("--method", "-m", default="cvode-bdf", help="the method (default cvode-bdf)")
-    p.add_argument("--rtol", type=number("rtol", any_float), default=1e-6, help="its rtol (default 1e-6)")
+    p.add_argument("--rtol", type=number("rtol", any_float), default=1e-6,
+                   help="its rtol, for an adaptive method (default 1e-6)")
+    p.add_argument("--h", dest="h", type=number("h", any_float), default=None,
+                   help="the step of a fixed-step method (rk4, gear-k, …): required for one, refused for an adaptive "
+                        "one (default: none)")
     p.add_argument("--param", "-P", action="append", metavar="KEY=VALUE",
                    help="another gear-pair parameter, e.g. backlash=exact (repeatable; default: the preset's)")
     p.add_argument("--no-continuation", action="store_true",

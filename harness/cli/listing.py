@@ -27,7 +27,14 @@ MAX_COLUMN_WIDTH = 24
 def list_command(args: argparse.Namespace) -> int:
     """``gear-harness list``: the methods (status, capabilities, description) or the problems (size, tags,
     suggested atol, parameters with defaults, summary and citation). A plugin's hook or factory that fails (raises
-    anything, hangs past :data:`LIST_BUILD_LIMIT`, crashes) lists its entry as unavailable with the reason."""
+    anything, hangs past :data:`LIST_BUILD_LIMIT`, crashes) lists its entry as unavailable with the reason.
+    Without ``what``, both: the methods, then the problems."""
+    if args.what is None:
+        for what in ("methods", "problems"):
+            print(f"{what}:", flush=True)
+            list_command(argparse.Namespace(**{**vars(args), "what": what}))
+            print(flush=True)
+        return 0
     if args.what == "methods":
         rows = []
         for name, method in sorted(registry.methods().items()):

@@ -175,9 +175,10 @@ def sweep_specs(args: argparse.Namespace) -> list[SweepSpec]:
             gear_pair.values(**{**fixed, DEFAULT_PARAMETER: value, **periods})
         except ValueError as exc:
             raise ValueError(f"--{name} {value!r}: {exc}") from None
+    h = _step_for(args.method, getattr(args, "h", None))
     low, high = min(args.start, args.stop), max(args.start, args.stop)
     common = dict(fixed=fixed, settle_periods=args.settle, measured_periods=args.periods, method=args.method,
-                  rtol=args.rtol, continuation=not args.no_continuation)
+                  rtol=args.rtol, h=h, continuation=not args.no_continuation)
     specs = []
     if args.direction in ("up", "both"):
         specs.append(SweepSpec(low, high, args.step, "up", **common))
@@ -187,6 +188,27 @@ def sweep_specs(args: argparse.Namespace) -> list[SweepSpec]:
     for spec in specs:
         check_ends(spec)  # Ω, the periods and the span as run checks a problem's parameters: before any solve
     return specs
+
+
+def _step_for(method: str, h: float | None) -> float | None:
+    """The step a sweep of ``method`` takes: ``h`` for a fixed-step method (the ``fixed_step`` trait), which needs
+    one; ``None`` for an adaptive one, which refuses one. ``ValueError`` naming the method and what is allowed. An
+    unknown or unavailable method is left to the sweep (its points say why)."""
+    from .. import registry
+
+    try:
+        fixed = registry.has_trait(registry.get_method(method), "fixed_step")
+    except (KeyError, ValueError):
+        return h
+    if fixed and h is None:
+        raise ValueError(f"--method {method} is a fixed-step method: give its step with --h (a number > 0, e.g. "
+                         "--h 0.05)")
+    if not fixed and h is not None:
+        raise ValueError(f"--h {h!r} is not allowed with --method {method}: it chooses its own steps (use --rtol); "
+                         "--h is for fixed-step methods")
+    if h is not None and not (math.isfinite(h) and h > 0):
+        raise ValueError(f"--h {h!r} is not allowed: the step must be a finite number > 0")
+    return h
 
 
 def dynamics_command(args: argparse.Namespace) -> int:
