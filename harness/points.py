@@ -57,12 +57,10 @@ class PointStore(SQLiteFile):
     def __enter__(self) -> PointStore:
         return self
 
-    def _create_tables(self) -> None:
-        self.conn.execute("CREATE TABLE IF NOT EXISTS sweeps (sweep_key TEXT PRIMARY KEY, created TEXT)")
-        self.conn.execute(
-            """CREATE TABLE IF NOT EXISTS sweep_points (
-                sweep_key TEXT, idx INTEGER, value REAL, status TEXT, point TEXT, finished TEXT,
-                PRIMARY KEY (sweep_key, idx))""")
+    TABLES = ("CREATE TABLE IF NOT EXISTS sweeps (sweep_key TEXT PRIMARY KEY, created TEXT)",
+              """CREATE TABLE IF NOT EXISTS sweep_points (
+                  sweep_key TEXT, idx INTEGER, value REAL, status TEXT, point TEXT, finished TEXT,
+                  PRIMARY KEY (sweep_key, idx))""")
 
     def put(self, key: str, index: int, value: float, status: str, record: str) -> None:
         """Store the point ``index`` of the sweep ``key`` (its swept ``value``, ``status`` and JSON ``record``),

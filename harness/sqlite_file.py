@@ -173,12 +173,13 @@ class SQLiteFile:
     a store of another kind) when the file cannot be used, leaving it as it was. ``timeout``: seconds to wait
     for another process's lock. :attr:`version`: the schema version of the file as opened.
 
-    A subclass sets :attr:`KIND` and :attr:`SCHEMA_VERSION`, writes :meth:`_create_tables` (called in the
-    write transaction that opens the file, after any migration) and, for a schema with older versions,
-    :attr:`MIGRATIONS`."""
+    A subclass sets :attr:`KIND`, :attr:`SCHEMA_VERSION`, :attr:`TABLES` (run in the write transaction that
+    opens the file, after any migration) and, for a schema with older versions, :attr:`MIGRATIONS`."""
 
     KIND: ClassVar[Kind]
     SCHEMA_VERSION: ClassVar[int]
+    #: the kind's tables and indexes, as ``CREATE … IF NOT EXISTS`` statements (a file missing one gets it)
+    TABLES: ClassVar[tuple[str, ...]] = ()
     #: ``version -> function(store)`` taking the tables of that version to the next, in the opening transaction
     MIGRATIONS: ClassVar[dict[int, Callable[[Any], None]]] = {}
 
@@ -369,8 +370,9 @@ class SQLiteFile:
         self.version = self.SCHEMA_VERSION
 
     def _create_tables(self) -> None:
-        """Create the kind's tables that are missing (``CREATE … IF NOT EXISTS``), in the opening transaction."""
-        raise NotImplementedError
+        """Create the kind's tables that are missing (:attr:`TABLES`), in the opening transaction."""
+        for statement in self.TABLES:
+            self.conn.execute(statement)
 
     # -- plumbing ------------------------------------------------------------------------------
 

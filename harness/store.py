@@ -197,27 +197,19 @@ class Store(SQLiteFile):
 
     # -- its tables ------------------------------------------------------------------------------
 
-    def _create_tables(self) -> None:
-        self.conn.execute(
-            "CREATE TABLE IF NOT EXISTS runs "
-            "(run_id INTEGER PRIMARY KEY AUTOINCREMENT, started TEXT, provenance TEXT)"
-        )
-        self.conn.execute(
-            """CREATE TABLE IF NOT EXISTS results (
-                key TEXT PRIMARY KEY, problem TEXT, method TEXT, setting TEXT, status TEXT,
-                problem_hash TEXT, method_hash TEXT, run_id INTEGER, finished TEXT, row TEXT,
-                reference_hash TEXT)"""
-        )
-        self.conn.execute("CREATE INDEX IF NOT EXISTS results_problem ON results (problem, method)")
-        self._create_claims()
-
-    def _create_claims(self) -> None:
-        self.conn.execute(
-            """CREATE TABLE IF NOT EXISTS claims (
-                key TEXT PRIMARY KEY, run_id INTEGER, pid INTEGER, host TEXT, boot_id TEXT, pid_ns TEXT,
-                pid_start TEXT, started TEXT)"""
-        )
-        self.conn.execute("CREATE INDEX IF NOT EXISTS claims_run ON claims (run_id)")
+    #: the claims of cells in flight (schema version 3)
+    CLAIMS = ("""CREATE TABLE IF NOT EXISTS claims (
+                   key TEXT PRIMARY KEY, run_id INTEGER, pid INTEGER, host TEXT, boot_id TEXT, pid_ns TEXT,
+                   pid_start TEXT, started TEXT)""",
+              "CREATE INDEX IF NOT EXISTS claims_run ON claims (run_id)")
+    TABLES = ("CREATE TABLE IF NOT EXISTS runs "
+              "(run_id INTEGER PRIMARY KEY AUTOINCREMENT, started TEXT, provenance TEXT)",
+              """CREATE TABLE IF NOT EXISTS results (
+                   key TEXT PRIMARY KEY, problem TEXT, method TEXT, setting TEXT, status TEXT,
+                   problem_hash TEXT, method_hash TEXT, run_id INTEGER, finished TEXT, row TEXT,
+                   reference_hash TEXT)""",
+              "CREATE INDEX IF NOT EXISTS results_problem ON results (problem, method)",
+              *CLAIMS)
 
     def _migrate_from_1(self) -> None:
         """Version 1 to 2: the ``reference_hash`` column, ``"unrecorded"`` in the rows stored so far."""
@@ -226,7 +218,8 @@ class Store(SQLiteFile):
 
     def _migrate_from_2(self) -> None:
         """Version 2 to 3: the ``claims`` table, empty."""
-        self._create_claims()
+        for statement in self.CLAIMS:
+            self.conn.execute(statement)
 
     MIGRATIONS = {1: _migrate_from_1, 2: _migrate_from_2}
 
