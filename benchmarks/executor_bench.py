@@ -229,7 +229,7 @@ def report(results: list[dict], forks: dict[bool, float], args, wall: float, loa
     import dask
     import distributed
 
-    from gear_harness.provenance import provenance
+    from gear_harness.provenance import commit_sentence, provenance
 
     prov = provenance()
     quick = args.quick
@@ -242,7 +242,7 @@ def report(results: list[dict], forks: dict[bool, float], args, wall: float, loa
         "",
         f"Written by `python benchmarks/executor_bench.py{' --quick' if quick else ''}"
         f"{f' --repeats {args.repeats}' if args.repeats != 3 else ''}` on {time.strftime('%Y-%m-%d %H:%M %Z')} "
-        f"in {wall / 60:.1f} min. Commit {prov.get('git_commit')} (`+dirty` when its code had uncommitted changes).",
+        f"in {wall / 60:.1f} min. {commit_sentence(prov.get('git_commit'))}",
         "",
         f"Machine: {prov.get('cpu')}, {os.cpu_count()} CPUs, **shared with other work** (other sessions run tests and "
         f"benchmarks on it at the same time), load average (1/5/15 min) {_fmt_load(loads[0])} at the start and "

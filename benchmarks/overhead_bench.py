@@ -61,7 +61,7 @@ sys.path.insert(0, str(ROOT))
 from gear_harness.core import Problem, Request, Status  # noqa: E402
 from gear_harness.instrument import CallCounter, instrument  # noqa: E402
 from gear_harness.methods.gear import GearBDF  # noqa: E402
-from gear_harness.provenance import provenance  # noqa: E402
+from gear_harness.provenance import commit_sentence, provenance  # noqa: E402
 from gear_harness.registry import get_method, get_problem  # noqa: E402
 
 OUT = ROOT / "results" / "benchmarks" / "overhead.md"
@@ -233,7 +233,7 @@ def report(results: list[dict], command: str, rounds: int, wall: float, loads: t
         "# The harness's overhead per solve, against each backend called bare (issue 18, item 5)",
         "",
         f"Written by `{command}` on {time.strftime('%Y-%m-%d %H:%M %Z')} in {wall / 60:.1f} min. "
-        f"Commit {prov.get('git_commit')} (`+dirty` when its code had uncommitted changes).",
+        f"{commit_sentence(prov.get('git_commit'))}",
         "",
         f"Machine: {prov.get('cpu')}, {prov.get('cores')} CPUs, **shared with other work**; load average (1 min) "
         f"{loads[0]:.2f} at the start and {loads[1]:.2f} at the end. Python {prov.get('python')}, NumPy "

@@ -49,6 +49,17 @@ def git_commit(root: Path = Path(__file__).resolve().parent.parent) -> str | Non
     return commit + ("+dirty" if dirty else "")
 
 
+def commit_sentence(commit: str | None) -> str:
+    """``commit`` (a :func:`git_commit`) as a report's sentence: "Commit <hash>, a clean work tree." or "Commit
+    <hash>, with uncommitted changes to its code: regenerate from a clean commit before publishing it."."""
+    if not commit:
+        return "Not a git checkout: no commit recorded."
+    if commit.endswith("+dirty"):
+        return (f"Commit {commit.removesuffix('+dirty')}, with uncommitted changes to its code: regenerate from a "
+                "clean commit before publishing it.")
+    return f"Commit {commit}, a clean work tree."
+
+
 def _cpu() -> str:
     try:
         with open("/proc/cpuinfo") as fh:

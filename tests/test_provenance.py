@@ -13,6 +13,7 @@ from gear_harness.provenance import (
     CHECKOUT,
     INSTALLED_LOCKS,
     POOL_KEYS,
+    commit_sentence,
     git_commit,
     lock_pins,
     lock_state,
@@ -82,3 +83,16 @@ def test_the_new_fields_reach_the_stored_provenance(tmp_path):
     with Store(tmp_path / "store.sqlite", readonly=True) as store:
         stored = store.provenance()[run_id]
     assert stored["lock"] == provenance()["lock"] and stored["threadpools"] == provenance()["threadpools"]
+
+
+def test_a_clean_commit_is_said_to_be_clean():
+    assert commit_sentence("abc123") == "Commit abc123, a clean work tree."
+
+
+def test_a_dirty_commit_is_said_to_need_regenerating():
+    text = commit_sentence("abc123+dirty")
+    assert text.startswith("Commit abc123, with uncommitted changes") and "+dirty" not in text
+
+
+def test_no_commit_is_said_so():
+    assert commit_sentence(None) == "Not a git checkout: no commit recorded."
