@@ -238,13 +238,27 @@ def pascal_matrix(q: int) -> np.ndarray:
 
 def predict(zn: np.ndarray, q: int, out: np.ndarray) -> np.ndarray:
     """``out[:q+1] = P zn[:q+1]``: the predicted history at t + h (``zn`` is left as it is, so that a
-    rejected step needs no restore: the accepted history is still there)."""
-    return np.dot(pascal_matrix(q), zn[: q + 1], out=out[: q + 1])
+    rejected step needs no restore: the accepted history is still there).
+
+    Computed as CVODE's ``cvPredict`` computes it, by additions alone: q passes of ``out[j−1] += out[j]``
+    for j = q … k (pass k), the Taylor shift by repeated synthetic division, each pass one cumulative sum
+    from the top row down. The order of the operations is fixed, so the result is the same on every machine
+    (a BLAS product ``P @ zn`` rounds differently from one CPU kernel to another, with or without fused
+    multiply-adds) and the compiled step loop (:mod:`gear_harness.methods.gear_kernel`) gives the same bits."""
+    zp = out[: q + 1]
+    zp[...] = zn[: q + 1]
+    for k in range(1, q + 1):
+        rows = zp[k - 1 :][::-1]  # rows q, q−1, …, k−1: rows[i] += rows[i−1] is out[j−1] += out[j]
+        np.cumsum(rows, axis=0, out=rows)
+    return zp
 
 
 def rescale(zn: np.ndarray, q: int, eta: float) -> None:
-    """Rescale the history in place to the step ``eta h``: ``zn[j] *= eta^j`` (Nordsieck 1962)."""
-    zn[1 : q + 1] *= (eta ** np.arange(1, q + 1))[:, None]
+    """Rescale the history in place to the step ``eta h``: ``zn[j] *= eta^j`` (Nordsieck 1962), the
+    powers formed by repeated multiplication (eta, eta·eta, …) as CVODE's ``cvRescale`` forms them, so that
+    the compiled step loop gives the same bits (a vectorized ``pow`` need not round as the C library does)."""
+    powers = np.multiply.accumulate(np.full(q, eta))
+    zn[1 : q + 1] *= powers[:, None]
 
 
 def correct(zp: np.ndarray, q: int, l: np.ndarray, acor: np.ndarray, out: np.ndarray) -> None:
@@ -283,9 +297,16 @@ def error_weights(y: np.ndarray, rtol: np.ndarray | float, atol: np.ndarray | fl
 
 
 def wrms_norm(v: np.ndarray, ewt: np.ndarray) -> float:
-    """The weighted RMS norm ``sqrt(mean((v ewt)^2))`` (real or complex ``v``)."""
+    """The weighted RMS norm ``sqrt(mean(|v ewt|^2))`` (real or complex ``v``; 0 for an empty one).
+
+    The squares are summed in index order (``np.add.accumulate``, a plain recurrence), not by BLAS (whose
+    ``ddot`` sums in an order of its own, different from one CPU kernel to another): the compiled step loop
+    (:mod:`gear_harness.methods.gear_kernel`) sums the same way and gets the same bits."""
     w = v * ewt
-    return math.sqrt(np.vdot(w, w).real / w.size)
+    if w.size == 0:
+        return 0.0
+    squares = (w * w.conj()).real if np.iscomplexobj(w) else w * w
+    return math.sqrt(float(np.add.accumulate(squares)[-1]) / w.size)
 
 
 def step_ratio(error_norm: float, order: int, bias: float, addon: float) -> float:
