@@ -8,7 +8,8 @@ LOCKS := requirements/lock.txt requirements/heyoka.txt requirements/scikits-odes
 
 .PHONY: venv lock reproduce dynamics test bench reports lint install-cvode clean
 
-$(VENV)/.bootstrapped: pyproject.toml scripts/bootstrap.sh $(LOCKS)
+# the compiled Gear kernel is built by the editable install (setup.py): a changed .pyx builds it again
+$(VENV)/.bootstrapped: pyproject.toml setup.py methods/gear_kernel.pyx scripts/bootstrap.sh $(LOCKS)
 	bash scripts/bootstrap.sh
 
 ## build .venv only (gear-harness installed editable, with its dev tools); then `source .venv/bin/activate`

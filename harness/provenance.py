@@ -173,6 +173,15 @@ def thread_pools() -> list[dict[str, Any]]:
              "architecture": pool.get("architecture")} for pool in threadpool_info()]
 
 
+def gear_kernel() -> str:
+    """The step loop the registry's ``gear`` runs: ``compiled <sha256 of methods/gear_kernel.pyx>`` or
+    ``python (why)`` (:func:`gear_harness.methods.gear.kernel_identity`; imported when asked, since the engine
+    does not import the methods)."""
+    gear = importlib.import_module("gear_harness.methods.gear")
+    why = gear.compiled_kernel_status()
+    return gear.kernel_identity() if why is None else f"python ({why})"
+
+
 @lru_cache(maxsize=1)
 def provenance() -> dict[str, Any]:
     """A dict of versions and machine facts, recorded with every run: ``lock`` is :func:`lock_state`,
@@ -186,6 +195,7 @@ def provenance() -> dict[str, Any]:
         "pandas": distribution_version("pandas"),
         "scikits_odes": scikits_odes_build(),
         "sundials": sundials_version(),
+        "gear_kernel": gear_kernel(),
         "cpu": _cpu(),
         "cores": os.cpu_count(),
         "platform": platform.platform(),

@@ -378,19 +378,28 @@ def _timing_conditions(frame: pd.DataFrame) -> str:
     return "".join(f", {p}" for p in parts)
 
 
+def kernel_text(kernel: str | None) -> str | None:
+    """The provenance's ``gear_kernel`` for a table cell: ``compiled`` with the first 12 digits of its source's
+    sha256, or ``python`` with the reason; None for runs recorded before it was (older stores)."""
+    if not kernel:
+        return None
+    kind, _, rest = kernel.partition(" ")
+    return f"compiled {rest[:12]}" if kind == "compiled" else kernel
+
+
 def provenance_section(frame: pd.DataFrame, store: Store) -> str:
     """The "Provenance" section closing a report, as one text: per run of ``frame``'s rows the harness, commit,
-    library versions, CPU and lock (read from ``store``), the distributions that registered the methods and
-    problems used, how the rows were timed, and a warning when they come from several hosts."""
+    library versions, the Gear kernel, CPU and lock (read from ``store``), the distributions that registered the
+    methods and problems used, how the rows were timed, and a warning when they come from several hosts."""
     prov = store.provenance()
     runs = sorted({int(r) for r in frame["run_id"].dropna()})
     lines = ["## Provenance", "", "| run | started rows | harness | git commit | Python | NumPy | SciPy | "
-             "scikits.odes | SUNDIALS | CPU | lock |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "scikits.odes | SUNDIALS | Gear kernel | CPU | lock |", "|" + "---|" * 12]
     for rid in runs:
         p = prov.get(rid, {})
         n = int((frame["run_id"] == rid).sum())
         cells = [p.get(k) for k in ("harness_version", "git_commit", "python", "numpy", "scipy", "scikits_odes",
-                                    "sundials", "cpu")]
+                                    "sundials")] + [kernel_text(p.get("gear_kernel")), p.get("cpu")]
         lines.append(f"| {rid} | {n} | " + " | ".join(escape(c) for c in [*cells, lock_text(p.get("lock"))]) + " |")
     lines += distribution_table(frame)
     lines += ["", "Timings: wall time by `time.perf_counter`, median of the repeats after one warm-up, "

@@ -296,7 +296,8 @@ class Store(SQLiteFile):
         if frame.empty:
             return frame
         prov = self.provenance()
-        for field in ("harness_version", "git_commit", "python", "numpy", "scipy", "scikits_odes", "sundials", "cpu"):
+        for field in ("harness_version", "git_commit", "python", "numpy", "scipy", "scikits_odes", "sundials",
+                      "gear_kernel", "cpu"):
             frame[field] = [prov.get(rid, {}).get(field) for rid in frame["run_id"]]
         return frame.sort_values(["problem", "method", "rtol", "h"], na_position="last").reset_index(drop=True)
 

@@ -21,11 +21,16 @@ One step, :meth:`GearBDF._step_impl`, reads like CVODE's ``cvStep``::
     complete    zn = zn(0) + l ⊗ acor; counters; keep acor for the order q+1 estimate
     prepare     choose eta and q for the next step from the error estimates at q−1, q, q+1
 
+Two kernels run this step: the Python one here (the reference, readable) and the same loop compiled
+(:mod:`gear_harness.methods.gear_kernel`, from gear_kernel.pyx; ``kernel=`` chooses, see :class:`GearBDF`). They
+take the same steps, bit for bit (tests/test_gear_kernel.py).
+
 A rejected attempt needs no restore: the predictor writes into a second array and the accepted
 history ``zn`` is untouched until the step is accepted.
 
-The linear algebra is direct: dense LU through LAPACK (``scipy.linalg.lapack`` getrf/getrs, called
-without the checking wrappers since they dominate for small systems), sparse LU through
+The linear algebra (:mod:`gear_harness.methods.gear_linsys`) is direct: dense LU through LAPACK
+(``scipy.linalg.lapack`` getrf/getrs, called without the checking wrappers since they dominate for small
+systems), sparse LU through
 ``scipy.sparse.linalg.splu`` when the Jacobian is a sparse matrix. J and the LU factors of
 ``M = I − gamma J`` are reused across steps: M is factored again when gamma has moved by more than
 DGMAX since its last factorization, after MSBP steps, after a failed attempt, or when the iteration
@@ -80,22 +85,24 @@ References
 from __future__ import annotations
 
 import enum
+import hashlib
+import importlib
 import math
 from dataclasses import dataclass
-from functools import partial
+from functools import cache, partial
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-import scipy.sparse
 from scipy.integrate import OdeSolver
 from scipy.integrate._ivp.base import DenseOutput
 from scipy.integrate._ivp.common import validate_first_step, validate_max_step, validate_tol, warn_extraneous
-from scipy.linalg import get_lapack_funcs
-from scipy.sparse.linalg import splu
 
 from gear_harness.core import Capabilities
+from gear_harness.hashing import definition_hash
 
 from .adapters import OdeSolverMethod
+from .gear_linsys import IterationMatrix
 from .nordsieck import (
     MAX_ORDER_ADAMS,
     MAX_ORDER_BDF,
@@ -104,7 +111,6 @@ from .nordsieck import (
     correct,
     error_weights,
     evaluate,
-    fd_jacobian_dense,
     predict,
     rescale,
     step_ratio,
@@ -180,14 +186,6 @@ HLB_FACTOR = 100.0
 #: a step size below this many roundoff units of t is an underflow
 MIN_STEP_ULPS = 10.0
 
-#: fill-reducing ordering of the sparse LU: minimum degree on the pattern of Mᵀ + M. Jacobians of PDE
-#: discretizations have (nearly) symmetric patterns, where SuperLU's default (COLAMD, which orders for
-#: MᵀM) fills much more (the 2-D Brusselator's figures are in results/benchmarks/gear.md)
-SPARSE_ORDERING = "MMD_AT_PLUS_A"
-
-#: increments of a finite-difference Jacobian: sqrt(eps) · |y_j|, at least MIN_INC_MULT · |h| eps n ‖f‖ / ewt_j
-MIN_INC_MULT = 1000.0
-
 
 class Outcome(enum.Enum):
     """The result of one attempt of the corrector (all the runs of its iteration at one step size), with
@@ -211,147 +209,68 @@ STEP_UNDERFLOW = "step size underflow: the required step size is less than the s
 
 
 # ---------------------------------------------------------------------------------------------
-# Linear algebra: J, the factors of M = I - gamma J, finite differences
+# The two kernels: the step loop in Python (this module) and compiled (gear_kernel.pyx)
 # ---------------------------------------------------------------------------------------------
 
-
-def group_columns(pattern: scipy.sparse.csc_matrix) -> list[np.ndarray]:
-    """Greedy grouping of the columns of a sparsity pattern so that no two columns of a group share a
-    row (Curtis, Powell & Reid 1974): a finite-difference Jacobian needs one call per group."""
-    n_rows = pattern.shape[0]
-    used: list[np.ndarray] = []
-    members: list[list[int]] = []
-    indptr, indices = pattern.indptr, pattern.indices
-    for col in range(pattern.shape[1]):
-        rows = indices[indptr[col] : indptr[col + 1]]
-        for g, mask in enumerate(used):
-            if not mask[rows].any():
-                mask[rows] = True
-                members[g].append(col)
-                break
-        else:
-            mask = np.zeros(n_rows, dtype=bool)
-            mask[rows] = True
-            used.append(mask)
-            members.append([col])
-    return [np.array(m) for m in members]
+#: the kernels a solver can run: ``python`` (``GearBDF._step_impl`` and the functions below: the reference,
+#: readable), ``compiled`` (:mod:`gear_harness.methods.gear_kernel`, the same algorithm in C, built by setup.py),
+#: ``auto`` (compiled when it is built and the state is real, else python)
+KERNELS = ("auto", "compiled", "python")
+#: the compiled kernel's import name; imported by name, so that the fingerprint's module closure (which reads
+#: the imports of the source) holds its source file (KERNEL_SOURCE) rather than the machine's binary
+KERNEL_MODULE = "gear_harness.methods.gear_kernel"
+KERNEL_SOURCE = Path(__file__).with_name("gear_kernel.pyx")
+#: the constants of this module the compiled kernel runs with (handed over, not repeated there)
+KERNEL_CONSTANTS = (
+    "MAX_CORRECTOR_ITERS", "CORRECTOR_COEF", "CRDOWN", "RDIV", "CRATE_FLOOR", "DGMAX", "MSBP", "MSBJ",
+    "MAX_CONV_FAILS", "MAX_ERR_FAILS", "ERR_FAILS_BEFORE_ORDER_DROP", "SMALL_NEF", "ETA_CONV_FAIL",
+    "ETA_MIN_ERR_FAIL", "ETA_MAX_ERR_FAIL", "LONG_WAIT", "ETA_MAX", "ETA_KEEP_BELOW", "BIAS_DOWN", "BIAS_SAME",
+    "BIAS_UP", "ETA_ADDON", "MIN_STEP_ULPS", "STEP_UNDERFLOW",
+)
 
 
-def fd_increments(y: np.ndarray, f: np.ndarray, ewt: np.ndarray, h: float) -> np.ndarray:
-    """The increments of a difference-quotient Jacobian (CVODE's rule): sqrt(eps)|y_j|, but at least
-    ``MIN_INC_MULT |h| eps n ‖f‖ / ewt_j`` so that zero components are perturbed on the scale of the
-    tolerance."""
-    fnorm = wrms_norm(f, ewt)
-    min_inc = MIN_INC_MULT * abs(h) * EPS * y.size * fnorm if fnorm > 0 else 1.0
-    return np.maximum(math.sqrt(EPS) * np.abs(y), min_inc / ewt)
+@cache
+def _kernel_source_sha256() -> str | None:
+    try:
+        return hashlib.sha256(KERNEL_SOURCE.read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
-def fd_jacobian_sparse(
-    fun, t: float, y: np.ndarray, f: np.ndarray, inc: np.ndarray, pattern: scipy.sparse.csc_matrix, groups
-) -> scipy.sparse.csc_matrix:
-    """Forward differences on a sparsity pattern, one call of ``fun`` per group of columns."""
-    data = np.empty(pattern.nnz, dtype=np.result_type(y, f))
-    cols = np.repeat(np.arange(pattern.shape[1]), np.diff(pattern.indptr))
-    rows = pattern.indices
-    for group in groups:
-        yp = y.copy()
-        yp[group] += inc[group]
-        df = fun(t, yp) - f
-        step = yp - y
-        positions = np.concatenate([np.arange(pattern.indptr[c], pattern.indptr[c + 1]) for c in group])
-        data[positions] = df[rows[positions]] / step[cols[positions]]
-    return scipy.sparse.csc_matrix((data, rows.copy(), pattern.indptr.copy()), shape=pattern.shape)
+@cache
+def _compiled_kernel():
+    """The compiled kernel module and None, or None and why it cannot be used."""
+    try:
+        module = importlib.import_module(KERNEL_MODULE)
+    except ImportError as exc:
+        return None, (f"the compiled kernel is not built ({exc}); build it with `make venv` or "
+                      "`pip install --no-build-isolation -e .`")
+    source = _kernel_source_sha256()
+    if source is not None and module.SOURCE_SHA256 != source:
+        return None, (f"the compiled kernel is stale (built from gear_kernel.pyx sha256 {module.SOURCE_SHA256[:12]}, "
+                      f"the source is {source[:12]}); rebuild it with `make venv`")
+    return module, None
 
 
-class IterationMatrix:
-    """The Jacobian J (analytic, constant, or by differences) and the LU factors of ``M = I − gamma J``.
+def compiled_kernel_status() -> str | None:
+    """None when the compiled kernel is built from the current gear_kernel.pyx, else a sentence saying why
+    ``gear`` runs the Python kernel."""
+    return _compiled_kernel()[1]
 
-    ``evaluate(t, y, f, ewt, h)`` refreshes J (counted in ``owner.njev``); ``factor(gamma)`` forms and
-    factors M (counted in ``owner.nlu``) and returns False when M is singular; ``solve(r)`` solves
-    ``M x = r``. ``fd_fun`` is the right-hand side used for difference quotients (an uncounted one).
-    """
 
-    def __init__(self, owner, n: int, dtype, jac, jac_sparsity, fd_fun):
-        self.owner = owner
-        self.n = n
-        self.dtype = dtype
-        self.fd_fun = fd_fun
-        self.pattern = None
-        self.groups = None
-        if jac is None:
-            self.kind = "fd"
-            if jac_sparsity is not None:
-                self.pattern = scipy.sparse.csc_matrix(jac_sparsity, dtype=bool).astype(float)
-                self.pattern.sort_indices()
-                self.groups = group_columns(self.pattern)
-            self.J = None
-        elif callable(jac):
-            self.kind = "callable"
-            self.jac = jac
-            self.J = None
-        else:
-            self.kind = "constant"
-            self.J = self._convert(jac)
-        self.constant = self.kind == "constant"
-        self.sparse = self.pattern is not None or (self.J is not None and scipy.sparse.issparse(self.J))
-        self.identity = scipy.sparse.identity(n, dtype=self.dtype, format="csc") if self.sparse else None
-        self._getrf, self._getrs = get_lapack_funcs(("getrf", "getrs"), (np.empty(0, dtype=self.dtype),))
-        self.lu = None
+def kernel_identity() -> str:
+    """The kernel the registry's ``gear`` and ``gear-adams`` run, in their fingerprint and the provenance:
+    ``compiled <sha256 of gear_kernel.pyx>`` or ``python``."""
+    module, _ = _compiled_kernel()
+    return f"compiled {module.SOURCE_SHA256}" if module is not None else "python"
 
-    def _convert(self, J):
-        n = self.n
-        if scipy.sparse.issparse(J):
-            J = scipy.sparse.csc_matrix(J, dtype=self.dtype)
-        else:
-            J = np.asarray(J, dtype=self.dtype)
-        if J.shape != (n, n):
-            raise ValueError(f"`jac` is expected to have shape {(n, n)}, but actually has {J.shape}.")
-        return J
 
-    def evaluate(self, t: float, y: np.ndarray, f: np.ndarray, ewt: np.ndarray, h: float) -> None:
-        if self.kind == "constant":
-            return
-        self.owner.njev += 1
-        if self.kind == "callable":
-            J = self._convert(self.jac(t, y))
-            if self.J is None:
-                self.sparse = scipy.sparse.issparse(J)
-                if self.sparse:
-                    self.identity = scipy.sparse.identity(self.n, dtype=self.dtype, format="csc")
-            elif scipy.sparse.issparse(J) != self.sparse:
-                raise ValueError("`jac` returned a dense matrix once and a sparse one another time")
-            self.J = J
-            return
-        inc = fd_increments(y, f, ewt, h)
-        if self.pattern is None:
-            self.J = fd_jacobian_dense(self.fd_fun, t, y, f, inc)
-        else:
-            self.J = fd_jacobian_sparse(self.fd_fun, t, y, f, inc, self.pattern, self.groups)
-
-    def factor(self, gamma: float) -> bool:
-        self.owner.nlu += 1
-        if self.sparse:
-            M = (self.identity - gamma * self.J).tocsc()
-            try:
-                self.lu = splu(M, permc_spec=SPARSE_ORDERING)
-            except RuntimeError:  # "Factor is exactly singular"
-                self.lu = None
-                return False
-            return True
-        M = self.J * (-gamma)
-        M.flat[:: self.n + 1] += 1.0
-        lu, piv, info = self._getrf(M, overwrite_a=True)
-        if info != 0 or not np.isfinite(lu).all():
-            self.lu = None
-            return False
-        self.lu = (lu, piv)
-        return True
-
-    def solve(self, r: np.ndarray) -> np.ndarray:
-        if self.sparse:
-            return self.lu.solve(r)
-        x, _ = self._getrs(self.lu[0], self.lu[1], r, 0, 1)  # trans=0, overwrite_b=1 (positional: faster)
-        return x
+def kernel_constants() -> dict:
+    """What the compiled kernel is handed: this module's KERNEL_CONSTANTS, and the messages of the
+    outcomes in the order of its enum (CONVERGED, NO_CONVERGENCE, SINGULAR, NONFINITE)."""
+    values = {name: globals()[name] for name in KERNEL_CONSTANTS}
+    values["OUTCOME_MESSAGES"] = tuple(outcome.value for outcome in Outcome)
+    return values
 
 
 # ---------------------------------------------------------------------------------------------
@@ -514,15 +433,19 @@ class GearBDF(OdeSolver):
     rtol=1e-3, atol=1e-6, jac=None, jac_sparsity=None, vectorized=False, first_step=None``, and
     ``max_order`` (at most 5). ``jac`` is a callable, a constant matrix (dense or sparse), or None
     (finite differences, on ``jac_sparsity`` when given). With a sparse Jacobian the linear systems
-    are solved by sparse LU.
+    are solved by sparse LU. ``kernel`` (:data:`KERNELS`): ``python`` runs the step loop of this module,
+    ``compiled`` the same loop in C (:mod:`gear_harness.methods.gear_kernel`; ValueError where it is not built
+    or the state is complex), ``auto`` the compiled one where it can, else python.
 
-    Attributes beyond OdeSolver's: ``order`` (q), ``nsteps``, ``nreject``.
+    Attributes beyond OdeSolver's: ``order`` (q), ``nsteps``, ``nreject``, ``kernel`` (the kernel this
+    solve runs) and ``kernel_note`` (why python, under ``auto``).
 
     State between steps: on the solver, the accepted history ``zn`` (``zp`` is the predictor's scratch
     array), ``h``, ``order``, ``acor`` of the last step and the counters; in ``ctl``
     (:class:`StepControl`), what the last step decided for the next; in ``nls``
     (:class:`CorrectorState`), the convergence rate and the ages of J and M; in ``linsys``
-    (:class:`IterationMatrix`), J and the factors of M. The failures of the step under way (``ncf``,
+    (:class:`IterationMatrix`), J and the factors of M (with the compiled kernel, ``acor``, ``ctl``, ``nls``
+    and a dense M live in C: :meth:`kernel_state`). The failures of the step under way (``ncf``,
     ``nef``) are local to :meth:`_step_impl`.
     """
 
@@ -543,6 +466,7 @@ class GearBDF(OdeSolver):
         vectorized=False,
         first_step=None,
         max_order=None,
+        kernel="auto",
         **extraneous,
     ):
         warn_extraneous(extraneous)
@@ -578,6 +502,49 @@ class GearBDF(OdeSolver):
         self.ctl = StepControl(h_saved=self.h)
         self.nls = CorrectorState()
         self._bound_fuzz = 4.0 * EPS * max(abs(t0), abs(t_bound) if math.isfinite(t_bound) else 0.0)
+        self.kernel, self.kernel_note = self._select_kernel(kernel)
+        if self.kernel == "compiled":
+            module, _ = _compiled_kernel()
+            self._loop = module.StepLoop(self, kernel_constants(), self.family is Family.ADAMS)
+            self._step_impl = self._loop.step  # OdeSolver.step calls it: the whole step in C
+
+    def _select_kernel(self, kernel: str) -> tuple[str, str]:
+        """The kernel this solve runs (``compiled`` or ``python``) and, for ``python`` under ``auto``, why."""
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {', '.join(KERNELS)}; got {kernel!r}")
+        if kernel == "python":
+            return "python", "asked for"
+        why = compiled_kernel_status()
+        if why is None and np.iscomplexobj(self.y):
+            why = "the compiled kernel takes real states, and y is complex"
+        if why is None and self.n == 0:
+            why = "an empty system takes no step"
+        if why is None:
+            return "compiled", ""
+        if kernel == "compiled":
+            raise ValueError(f"kernel='compiled' cannot run here: {why}")
+        return "python", why
+
+    @property
+    def acor(self) -> np.ndarray:
+        """The correction of the last accepted step, ``y_n − y_n(0)`` (the compiled kernel keeps it in C: a copy)."""
+        loop = self.__dict__.get("_loop")
+        return self._acor if loop is None else loop.state()["acor"]
+
+    @acor.setter
+    def acor(self, value: np.ndarray) -> None:
+        self._acor = value
+
+    def kernel_state(self) -> dict:
+        """The last correction and the step-control and corrector state between steps (``acor``, ``ctl`` and
+        ``nls`` of the Python kernel; the compiled one keeps them in C), for inspection and for the tests
+        that compare the kernels."""
+        if self.kernel == "compiled":
+            return self._loop.state()
+        ctl, nls = self.ctl, self.nls
+        return {"acor": self.acor.copy(), "eta": ctl.eta, "q_next": ctl.q_next, "qwait": ctl.qwait,
+                "h_saved": ctl.h_saved, "acor_saved": None if ctl.acor_saved is None else ctl.acor_saved.copy(),
+                "crate": nls.crate, "gamma_m": nls.gamma_m, "nstlp": nls.nstlp, "nstlj": nls.nstlj}
 
     def _make_iteration_matrix(self, jac, jac_sparsity):
         return IterationMatrix(self, self.n, self.y.dtype, jac, jac_sparsity, self.fun_single)
@@ -912,24 +879,59 @@ class GearMethod(OdeSolverMethod):
     event it checks each accepted step on its interpolant and stops at the first zero (the
     ``terminal_events`` trait, see the adapter's contract, item 3). ``nsteps`` counted by the adapter equals
     ``GearBDF.nsteps``; ``nreject`` is ``GearBDF.nreject``.
+
+    ``kernel`` is the solver's (``auto``: the compiled step loop where it is built, else the Python one).
+    Which kernel runs is part of the fingerprint (:func:`kernel_identity`: the compiled kernel with the
+    sha256 of its source, or python) and of the description ``list methods`` prints, so a row says which
+    made it and a run without the compiled kernel is never mistaken for one with it.
     """
 
-    def __init__(self, name: str, solver_class: type[GearBDF], capabilities: Capabilities, description: str):
-        super().__init__(name, solver_class, capabilities=capabilities, description=description, citation=GEAR_CITATION)
+    def __init__(self, name: str, solver_class: type[GearBDF], capabilities: Capabilities, description: str,
+                 kernel: str = "auto"):
+        if kernel not in KERNELS:
+            raise ValueError(f"method {name!r}: kernel must be one of {', '.join(KERNELS)}; got {kernel!r}")
+        super().__init__(name, solver_class, capabilities=capabilities, description=description,
+                         citation=GEAR_CITATION, options={"kernel": kernel})
+        self.kernel = kernel
+        self._summary = description
+
+    @property
+    def kernel_in_use(self) -> str:
+        """``compiled <sha256>`` or ``python`` (for complex states ``auto`` falls back per solve, and the
+        solver's ``kernel_note`` says so)."""
+        return "python" if self.kernel == "python" else kernel_identity()
+
+    @property
+    def description(self) -> str:
+        if self.kernel == "python":
+            return f"{self._summary}; the Python step loop (the reference kernel)"
+        why = compiled_kernel_status()
+        if why is None:
+            return f"{self._summary}; the compiled step loop (Cython)"
+        return f"{self._summary}; the Python step loop, because {why}"
+
+    @description.setter
+    def description(self, value: str) -> None:
+        self._summary = value
+
+    @property
+    def fingerprint(self) -> str:
+        return definition_hash(super().fingerprint, self.kernel_in_use)
 
 
-gear = GearMethod(
-    "gear",
-    GearBDF,
-    Capabilities(
-        adaptive=True, max_order=MAX_ORDER_BDF, implicit=True, uses_jacobian=True, sparse_jacobian=True, events=True,
-        terminal_events=True,
-    ),
-    "handwritten variable-order BDF (1-5) in Nordsieck form, modified Newton with LU reuse (DIFSUB/CVODE line)",
+GEAR_CAPABILITIES = Capabilities(
+    adaptive=True, max_order=MAX_ORDER_BDF, implicit=True, uses_jacobian=True, sparse_jacobian=True, events=True,
+    terminal_events=True,
 )
-gear_adams = GearMethod(
-    "gear-adams",
-    GearAdams,
-    Capabilities(adaptive=True, max_order=MAX_ORDER_ADAMS, events=True, terminal_events=True),
-    "handwritten variable-order Adams-Moulton (1-12) in Nordsieck form, fixed-point iteration",
+GEAR_ADAMS_CAPABILITIES = Capabilities(adaptive=True, max_order=MAX_ORDER_ADAMS, events=True, terminal_events=True)
+GEAR_SUMMARY = (
+    "handwritten variable-order BDF (1-5) in Nordsieck form, modified Newton with LU reuse (DIFSUB/CVODE line)"
 )
+GEAR_ADAMS_SUMMARY = "handwritten variable-order Adams-Moulton (1-12) in Nordsieck form, fixed-point iteration"
+
+gear = GearMethod("gear", GearBDF, GEAR_CAPABILITIES, GEAR_SUMMARY)
+gear_adams = GearMethod("gear-adams", GearAdams, GEAR_ADAMS_CAPABILITIES, GEAR_ADAMS_SUMMARY)
+#: the same methods on the Python kernel, the reference: beside ``gear`` they show what the compiled loop changes
+gear_python = GearMethod("gear-python", GearBDF, GEAR_CAPABILITIES, GEAR_SUMMARY, kernel="python")
+gear_adams_python = GearMethod("gear-adams-python", GearAdams, GEAR_ADAMS_CAPABILITIES, GEAR_ADAMS_SUMMARY,
+                               kernel="python")

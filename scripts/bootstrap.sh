@@ -107,8 +107,18 @@ if [[ -e gear_harness.egg-info ]]; then
   rm -rf gear_harness.egg-info
 fi
 echo "bootstrap: installing gear-harness into $VENV (editable; its dependencies are the lock's)"
-# no build isolation: the locked setuptools builds it, rather than whichever one the registry serves today
+# no build isolation: the locked setuptools builds it, rather than whichever one the registry serves today, and
+# the locked Cython, NumPy and SciPy build the compiled Gear kernel (setup.py; optional, see below)
 "$VENV/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e .
+# The compiled Gear kernel (methods/gear_kernel.pyx): without it `gear` runs the Python kernel and says so; in CI,
+# where the two kernels are compared, that is an error here
+kernel=$("$VENV/bin/python" -c 'from gear_harness.methods.gear import compiled_kernel_status as s; print(s() or "ok")' 2>&1 | tail -1) \
+  || kernel="the check crashed: ${kernel:-no output}"
+echo "bootstrap: the compiled Gear kernel: $kernel"
+if [[ ${CI:-} == true && $kernel != ok ]]; then
+  echo "bootstrap: CI=true but the compiled Gear kernel is not usable: its tests must run in CI" >&2
+  exit 1
+fi
 # The heyoka method's library, the extra gear-harness[heyoka], from its wheel (heyoka's newest releases are sdists
 # that would need LLVM to build). Without it the method is listed as unavailable; in CI (CI=true), where its tests
 # must run, that is an error here rather than a puzzle in the test log.

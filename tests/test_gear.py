@@ -19,16 +19,10 @@ from scipy.integrate import solve_ivp
 from gear_harness.core import ExactReference, Problem, Request, Status
 from gear_harness.instrument import CallCounter, instrument
 from gear_harness.methods import nordsieck as nk
-from gear_harness.methods.gear import (
-    GearAdams,
-    GearBDF,
-    fd_jacobian_dense,
-    fd_jacobian_sparse,
-    gear,
-    gear_adams,
-    group_columns,
-)
+from gear_harness.methods.gear import GearAdams, GearBDF, gear, gear_adams
 from gear_harness.methods.gear_k import gear_coefficients
+from gear_harness.methods.gear_linsys import fd_jacobian_sparse, group_columns
+from gear_harness.methods.nordsieck import fd_jacobian_dense
 from gear_harness.metrics import err_final
 from gear_harness.registry import get_method, get_problem
 

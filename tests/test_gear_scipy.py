@@ -30,10 +30,28 @@ from scipy.sparse import csc_matrix
 from gear_harness.methods.gear import GearAdams, GearBDF
 
 ERROR_BOUND = 5.0
-#: both solvers, for the cases SciPy runs with its other solvers only
-SOLVERS = [GearBDF, GearAdams]
+
+
+class GearBDFPython(GearBDF):
+    """GearBDF on the Python kernel (the reference step loop); plain GearBDF runs the compiled one where built."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, kernel="python", **kwargs)
+
+
+class GearAdamsPython(GearAdams):
+    """GearAdams on the Python kernel."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, kernel="python", **kwargs)
+
+
+#: both solvers on both kernels, for the cases SciPy runs with its other solvers only
+SOLVERS = [GearBDF, GearAdams, GearBDFPython, GearAdamsPython]
+#: GearBDF on both kernels, for the cases written here for it
+BDF_SOLVERS = [GearBDF, GearBDFPython]
 #: GearAdams alone, for SciPy's cases that run BDF (test_gear_scipy_suite.py runs those with GearBDF)
-ADAMS = [GearAdams]
+ADAMS = [GearAdams, GearAdamsPython]
 
 
 def fun_zero(t, y):
@@ -99,10 +117,11 @@ def test_integration(solver, t_span, vectorized):
 
 
 @pytest.mark.parametrize("sparse", [False, True])
-def test_integration_const_jac(sparse):
+@pytest.mark.parametrize("bdf", BDF_SOLVERS)
+def test_integration_const_jac(bdf, sparse):
     rtol, atol = 1e-3, 1e-6
     J = csc_matrix(jac_linear()) if sparse else jac_linear()
-    res = solve_ivp(fun_linear, [0, 2], [0, 2], rtol=rtol, atol=atol, method=GearBDF, dense_output=True, jac=J)
+    res = solve_ivp(fun_linear, [0, 2], [0, 2], rtol=rtol, atol=atol, method=bdf, dense_output=True, jac=J)
     assert res.success and res.status == 0
     assert res.nfev < 100
     assert res.njev == 0 and 0 < res.nlu < 15
@@ -195,17 +214,19 @@ def test_events_backward(solver):
 
 
 @pytest.mark.parametrize("n_events", [3, 4])
-def test_event_terminal_integer(n_events):
+@pytest.mark.parametrize("bdf", BDF_SOLVERS)
+def test_event_terminal_integer(bdf, n_events):
     def event(t, y):
         return y[0]
 
     event.terminal = n_events
-    res = solve_ivp(lambda t, y: [y[1], -y[0]], (0, 100), [1, 0], events=event, method=GearBDF)
+    res = solve_ivp(lambda t, y: [y[1], -y[0]], (0, 100), [1, 0], events=event, method=bdf)
     assert len(res.t_events[0]) == n_events and len(res.y_events[0]) == n_events
     assert_allclose(res.y_events[0][:, 0], 0, atol=1e-14)
 
 
-def test_duplicate_timestamps():
+@pytest.mark.parametrize("bdf", BDF_SOLVERS)
+def test_duplicate_timestamps(bdf):
     def upward_cannon(t, y):
         return [y[1], -9.80665]
 
@@ -215,7 +236,7 @@ def test_duplicate_timestamps():
     hit_ground.terminal = True
     hit_ground.direction = -1
     sol = solve_ivp(upward_cannon, [0, np.inf], [0, 0.01], max_step=0.05 * 0.001 / 9.80665, events=hit_ground,
-                    dense_output=True, method=GearBDF)
+                    dense_output=True, method=bdf)
     assert_allclose(sol.sol(0.01), np.asarray([-0.00039033, -0.08806632]), rtol=1e-5, atol=1e-8)
     assert_allclose(sol.t_events, np.asarray([[0.00203943]]), rtol=1e-5, atol=1e-8)
     assert_allclose(sol.y_events, [np.asarray([[0.0, -0.01]])], rtol=0, atol=1e-6 + 1e-3 * 0.01)
@@ -287,12 +308,13 @@ def test_t_eval(solver):
         solve_ivp(fun_rational, [5, 9], y0, rtol=rtol, atol=atol, t_eval=[4, 6], method=solver)
 
 
-def test_t_eval_dense_output():
+@pytest.mark.parametrize("bdf", BDF_SOLVERS)
+def test_t_eval_dense_output(bdf):
     rtol, atol = 1e-3, 1e-6
     t_eval = np.linspace(5, 9, 10)
-    res = solve_ivp(fun_rational, [5, 9], [1 / 3, 2 / 9], rtol=rtol, atol=atol, t_eval=t_eval, method=GearBDF)
+    res = solve_ivp(fun_rational, [5, 9], [1 / 3, 2 / 9], rtol=rtol, atol=atol, t_eval=t_eval, method=bdf)
     res_d = solve_ivp(fun_rational, [5, 9], [1 / 3, 2 / 9], rtol=rtol, atol=atol, t_eval=t_eval,
-                      dense_output=True, method=GearBDF)
+                      dense_output=True, method=bdf)
     assert_equal(res.t, t_eval)
     assert_equal(res.t, res_d.t)
     assert_equal(res.y, res_d.y)
@@ -340,11 +362,12 @@ def test_integration_zero_rhs(solver):
     assert_allclose(result.y, 1.0, rtol=1e-15)
 
 
-def test_array_rtol():
-    sol = solve_ivp(lambda t, y: (y[0], y[1]), (0, 1), [1.0, 1.0], rtol=[1e-1, 1e-1], method=GearBDF)
+@pytest.mark.parametrize("bdf", BDF_SOLVERS)
+def test_array_rtol(bdf):
+    sol = solve_ivp(lambda t, y: (y[0], y[1]), (0, 1), [1.0, 1.0], rtol=[1e-1, 1e-1], method=bdf)
     err1 = np.abs(np.linalg.norm(sol.y[:, -1] - np.exp(1)))
     with pytest.warns(UserWarning, match="At least one element..."):
-        sol = solve_ivp(lambda t, y: (y[0], y[1]), (0, 1), [1.0, 1.0], rtol=[1e-1, 1e-16], method=GearBDF)
+        sol = solve_ivp(lambda t, y: (y[0], y[1]), (0, 1), [1.0, 1.0], rtol=[1e-1, 1e-16], method=bdf)
     err2 = np.abs(np.linalg.norm(sol.y[:, -1] - np.exp(1)))
     assert err2 < err1
 
@@ -405,12 +428,13 @@ def test_jacobian_shape_is_checked():
         solver.step()
 
 
-def test_vectorized_and_jac_forms_agree():
+@pytest.mark.parametrize("bdf", BDF_SOLVERS)
+def test_vectorized_and_jac_forms_agree(bdf):
     """The Jacobian forms (differences, callable dense, callable sparse) lead to the same solution."""
     results = []
     for jac, vectorized in product([None, jac_rational, jac_rational_sparse], [False, True]):
         fun = fun_rational_vectorized if vectorized else fun_rational
-        res = solve_ivp(fun, [5, 9], [1 / 3, 2 / 9], method=GearBDF, rtol=1e-8, atol=1e-10, jac=jac,
+        res = solve_ivp(fun, [5, 9], [1 / 3, 2 / 9], method=bdf, rtol=1e-8, atol=1e-10, jac=jac,
                         vectorized=vectorized)
         results.append(res.y[:, -1])
     assert np.allclose(results, results[0], rtol=1e-6)

@@ -1,7 +1,8 @@
 """SciPy's own ``solve_ivp`` tests for BDF, run unchanged with :class:`GearBDF` in BDF's place.
 
 The cases are the test functions of ``scipy/integrate/_ivp/tests/test_ivp.py`` (installed with SciPy),
-called with ``solve_ivp(method="BDF")`` and the module's ``BDF`` class both resolving to GearBDF, so
+called with ``solve_ivp(method="BDF")`` and the module's ``BDF`` class both resolving to GearBDF (each case twice:
+on the compiled step loop and on the Python one), so
 their own assertions (error bounds in tolerance units, counter budgets, messages, edge cases) judge
 GearBDF as they judge SciPy's BDF. Their loops also run SciPy's other solvers, which are left as they
 are. Every test function of that module is listed below, included, known to fail (run as a strict xfail,
@@ -17,7 +18,7 @@ import inspect
 import pytest
 import scipy.integrate._ivp.ivp as scipy_ivp
 
-from gear_harness.methods.gear import GearBDF
+from gear_harness.methods.gear import GearBDF, compiled_kernel_status
 
 SCIPY_CASES = "scipy.integrate._ivp.tests.test_ivp"
 #: markers SciPy's test module applies that our configuration does not know (registered before the import,
@@ -51,8 +52,13 @@ KNOWN_FAILURES = {
         "accuracy at rtol 1e-3 on the linear oscillator y' = [[-1, -5], [1, 1]] y: GearBDF's dense output reaches "
         "52 tolerance units (SciPy's bound 15; SciPy's BDF 11) where the second component crosses zero "
         "(|y| = 0.014 against an amplitude of 2.2). Against each component's amplitude it is within the bound "
-        "(tests/test_gear_scipy.py::test_integration_const_jac); the pointwise gap is BDF's larger error "
-        "constant against SciPy's NDF at the same tolerance, not yet closed",
+        "(tests/test_gear_scipy.py::test_integration_const_jac). The y2 error there is the phase error of the "
+        "oscillation (5.1e-4 rad, from the order-4 steps), not the interpolant (the exact flow from the step's "
+        "y gives 53); SciPy's BDF passes because its phase error, -4.9e-4 rad after its order 1-3 steps, crosses "
+        "zero at t = 0.956 just before the crossing (its error against the amplitude is 2.2 rtol, GearBDF's 0.7). "
+        "On 35 neighbours of the case (rtol 5e-4..2e-3, start phase 0..pi/2) SciPy's BDF passes 6, GearBDF 5; "
+        "no setting passes the case and its neighbours without giving up order 4 or the error calibration "
+        "(results/benchmarks/const-jac.md, benchmarks/const_jac_study.py)",
 }
 
 #: the cases left out, with the reason
@@ -83,13 +89,18 @@ CASE_ARGUMENTS = {"method": "BDF", "num_parallel_threads": 1}
 
 
 class CountingGearBDF(GearBDF):
-    """GearBDF that counts its instances, so a case can show that it ran GearBDF at all."""
+    """GearBDF that counts its instances, so a case can show that it ran GearBDF at all, and that runs the
+    ``kernel`` the fixture sets (each case runs on both: the compiled step loop where it can, and the Python one)."""
 
     created = 0
+    kernel_default = "auto"
+    kernels_run: set[str] = set()
 
     def __init__(self, *args, **kwargs):
         type(self).created += 1
+        kwargs.setdefault("kernel", type(self).kernel_default)
         super().__init__(*args, **kwargs)
+        type(self).kernels_run.add(self.kernel)
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +114,13 @@ def scipy_cases(pytestconfig):
         pytest.skip(f"SciPy's tests are not installed: {exc}")
 
 
-@pytest.fixture
-def gear_as_bdf(monkeypatch, scipy_cases):
-    """``method="BDF"`` and the test module's ``BDF`` both mean GearBDF while a case runs."""
+@pytest.fixture(params=["auto", "python"])
+def gear_as_bdf(request, monkeypatch, scipy_cases):
+    """``method="BDF"`` and the test module's ``BDF`` both mean GearBDF while a case runs, on the kernel of the
+    parameter (``auto``: the compiled one, but for complex states)."""
     monkeypatch.setattr(CountingGearBDF, "created", 0)
+    monkeypatch.setattr(CountingGearBDF, "kernel_default", request.param)
+    monkeypatch.setattr(CountingGearBDF, "kernels_run", set())
     monkeypatch.setitem(scipy_ivp.METHODS, "BDF", CountingGearBDF)
     monkeypatch.setattr(scipy_cases, "BDF", CountingGearBDF)
     return CountingGearBDF
@@ -122,6 +136,11 @@ def test_scipy_case_with_gear_as_bdf(name, scipy_cases, gear_as_bdf):
     parameters = inspect.signature(case).parameters
     case(**{p: CASE_ARGUMENTS[p] for p in parameters})
     assert gear_as_bdf.created > 0, f"{name} did not run GearBDF"
+    if gear_as_bdf.kernel_default == "python":
+        assert gear_as_bdf.kernels_run == {"python"}
+    elif compiled_kernel_status() is None and name not in ("test_integration_complex", "test_empty",
+                                                             "test_no_integration_class"):
+        assert "compiled" in gear_as_bdf.kernels_run, f"{name} did not run the compiled kernel"
 
 
 def test_every_scipy_case_is_classified(scipy_cases):
