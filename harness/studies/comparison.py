@@ -37,6 +37,11 @@ TABLE_STEP = 0.001
 GEAR_K = MappingProxyType({1: "gear-k1", 2: "gear-k2", 3: "gear-k3", 4: "gear-k", 5: "gear-k5", 6: "gear-k6"})
 #: the two Gear methods of the harness: the paper's fixed-step eq. 18 and the variable-step, variable-order code
 GEAR_METHODS = ("gear-k", "gear")
+#: the registry's Gear methods on the Python step loop, each with the method it is the twin of (that method on the
+#: compiled loop): the same steps, counters and states (tests/test_gear_kernel.py), only the time differs. A twin is
+#: never a rival of its method: the verdicts are computed without twins (:func:`without_twins`), and those that rest
+#: on times once more with each twin in its method's place (:func:`on_python_kernel`)
+PYTHON_KERNEL_TWINS = MappingProxyType({"gear-python": "gear", "gear-adams-python": "gear-adams"})
 #: peak-angle error targets of the cost-to-accuracy table (%)
 PEAK_TARGETS = (1e-4, 1e-7, 1e-10)
 
@@ -73,6 +78,7 @@ FAMILIES = MappingProxyType({
     "gear": "BDF", "scipy-bdf": "BDF", "cvode-bdf": "BDF", "cvode-bdf-spgmr": "BDF", "cvode-bdf-spgmr-lu": "BDF",
     "scipy-lsoda": "Adams/BDF switching", "scipy-radau": "implicit Runge-Kutta", "scipy-rk45": "explicit Runge-Kutta",
     "scipy-dop853": "explicit Runge-Kutta", "cvode-adams": "Adams", "gear-adams": "Adams", "heyoka": "Taylor",
+    "gear-python": "BDF", "gear-adams-python": "Adams",
 })
 GEAR_FAMILY = FAMILIES["gear"]
 #: the implicit methods compared on the calculations they take
@@ -242,3 +248,22 @@ def peak_floor(row: pd.Series, constants: Mapping[str, float]) -> float:
     round_off = math.sqrt(steps) * EPS * theta if math.isfinite(steps) and steps > 0 else EPS * theta
     return 100.0 * max(interpolation, round_off) / theta
 
+
+
+def without_twins(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` without the rows of :data:`PYTHON_KERNEL_TWINS` (the Gear methods on their Python step loop)."""
+    if frame.empty or "method" not in frame:
+        return frame
+    return frame[~frame["method"].isin(PYTHON_KERNEL_TWINS)]
+
+
+def on_python_kernel(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with each twin's rows in its method's place (renamed to it; the method's own rows dropped): the
+    rows as the reference implementation, the Python step loop, makes them. ``frame`` itself when it holds no
+    twin."""
+    if frame.empty or "method" not in frame or not frame["method"].isin(PYTHON_KERNEL_TWINS).any():
+        return frame
+    twins = frame[frame["method"].isin(PYTHON_KERNEL_TWINS)]
+    replaced = {PYTHON_KERNEL_TWINS[m] for m in twins["method"].unique()}
+    rest = frame[~frame["method"].isin(set(PYTHON_KERNEL_TWINS) | replaced)]
+    return pd.concat([rest, twins.assign(method=twins["method"].map(PYTHON_KERNEL_TWINS))], ignore_index=True)

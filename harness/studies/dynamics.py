@@ -75,6 +75,7 @@ REFERENCE_OPTIONS = {"method": "scipy-dop853", "rtol": 1e-10, "restart_at_switch
 #: restarted, and fixed-step methods (RK4 and two of the paper's rows) at two steps
 COMPARED = (
     ("gear, rtol 1e-6", {"method": "gear", "rtol": 1e-6}),
+    ("gear-python, rtol 1e-6", {"method": "gear-python", "rtol": 1e-6}),
     ("gear, rtol 1e-6, restarted at the kinks", {"method": "gear", "rtol": 1e-6, "restart_at_switches": True}),
     ("cvode-bdf, rtol 1e-6", {"method": "cvode-bdf", "rtol": 1e-6}),
     ("cvode-bdf, rtol 1e-6, restarted at the kinks", {"method": "cvode-bdf", "rtol": 1e-6,

@@ -41,11 +41,11 @@ from ..markdown import escape, plain
 from ..report_sections import ReportOptions, cost_section, glossary_section, provenance_section, summary_table
 from ..tables import fmt, time_unit
 from ..text import clean_text
-from .comparison import GEAR_K, PEAK_TARGETS, READINGS, number, ok_rows
+from .comparison import GEAR_K, PEAK_TARGETS, READINGS, number, ok_rows, without_twins
 from .reproduce import Stage, Study, stage_summary
 from .table1 import ORDER_FLOOR, gear_k_table, paper_table_note, pendulum_text, table_1
 from .verdicts import (
-    robust,
+    by_kernel,
     verdict_adaptivity,
     verdict_efficiency,
     verdict_experiment,
@@ -93,10 +93,12 @@ STAGES = (
           time_budget=0.5, time_limit=STIFF_TIME_LIMIT, max_steps=STIFF_MAX_STEPS,
           why="stiff: van der Pol's oscillator with ε = 1e-6 on [0, 2]"),
     Stage("large", ("brusselator-2d:N=32",), rtols=(1e-6,), steps=(),
-          methods=("gear", "scipy-bdf", "cvode-bdf", "cvode-bdf-spgmr", "cvode-bdf-spgmr-lu", *LARGE_OTHER_FAMILIES),
+          methods=("gear", "gear-python", "scipy-bdf", "cvode-bdf", "cvode-bdf-spgmr", "cvode-bdf-spgmr-lu",
+                   *LARGE_OTHER_FAMILIES),
           repeats=3, time_budget=2.0, time_limit=30.0,
           why="large (sec. 5: \"especially for large differential equations\"): the 2-D Brusselator, n = 2048, sparse; "
-              "the BDF codes and methods of other families that can take it: Radau IIA with the sparse Jacobian, "
+              "the BDF codes (gear on both of its step loops) and methods of other families that can take it: "
+              "Radau IIA with the sparse Jacobian, "
               "LSODA (dense Jacobians only), two explicit Runge-Kutta pairs"),
 )
 
@@ -246,17 +248,20 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
             parts += _large_part(large, memory, large_stage.problems[0])
 
         # --- verdicts
+        # the time verdicts for both of Gear's step loops (by_kernel); the others without the Python-loop twins,
+        # whose steps and counts are gear's own
+        single = {name: without_twins(frame) for name, frame in stiff.items()}
         verdicts = [
-            *(verdict_precision(pendulum, reading) for reading in READINGS),
-            robust(verdict_efficiency, pendulum),
-            verdict_stiff(stiff),
+            *(verdict_precision(without_twins(pendulum), reading) for reading in READINGS),
+            *by_kernel(verdict_efficiency, pendulum),
+            verdict_stiff(single),
             verdict_order(orders),
             verdict_poly7(figure3.poly7_distance, figure3.poly7_evidence),
-            robust(lambda rows: verdict_large(rows, memory), large),
+            *by_kernel(lambda rows: verdict_large(rows, memory), large),
             verdict_adaptivity(trace.summaries),
-            verdict_work_per_step(stiff),
+            verdict_work_per_step(single),
             verdict_experiment(),
-            verdict_universal(frames),
+            verdict_universal({name: without_twins(frame) for name, frame in frames.items()}),
         ]
         parts += ["## Verdict on each claim", "", *verdict_table(verdicts), ""]
         parts += ["## All rows", "", "Every stored row this report uses, by stage (times in "

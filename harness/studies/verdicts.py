@@ -62,6 +62,7 @@ from .comparison import (
     LOSS,
     NOT_RUN,
     PEAK_TARGETS,
+    PYTHON_KERNEL_TWINS,
     READINGS,
     SOLVED_ERROR,
     TABLE_STEP,
@@ -73,12 +74,14 @@ from .comparison import (
     contest,
     number,
     ok_rows,
+    on_python_kernel,
     param,
     peak_floor,
     pendulum_constants,
     records,
     row_of,
     solves,
+    without_twins,
 )
 
 # ---------------------------------------------------------------------------------------------
@@ -572,6 +575,23 @@ def verdict_universal(frames: Mapping[str, pd.DataFrame]) -> Verdict:
     return Verdict("Gear is valid for all kinds of differential equations", "abstract; sec. 5",
                    f"`gear` solved {len(solved)} of the {total} problem settings of this study at every tolerance",
                    UNTESTABLE, "a universal claim; the study's problems are a sample, which it passes or not as shown")
+
+
+def by_kernel(rule: Callable[[pd.DataFrame], Verdict], rows: pd.DataFrame) -> list[Verdict]:
+    """A verdict that rests on times, for both of Gear's step loops: ``robust(rule, …)`` on the rows without the
+    Python-kernel twins (``gear`` is the compiled loop), then on the rows with each twin in its method's place
+    (:func:`~gear_harness.studies.comparison.on_python_kernel`). One verdict when the two agree (its evidence says
+    so), both when they do not (the second's claim names the Python loop): the kernel decides it then."""
+    main = robust(rule, without_twins(rows))
+    if rows.empty or "method" not in rows or not rows["method"].isin(PYTHON_KERNEL_TWINS).any():
+        return [main]
+    twin = robust(rule, on_python_kernel(rows))
+    if twin.verdict == main.verdict:
+        return [dataclasses.replace(main, evidence=f"{main.evidence}. The same verdict with Gear on its Python step "
+                                                   "loop (`gear-python` in `gear`'s place)")]
+    return [dataclasses.replace(main, evidence=f"{main.evidence}. With Gear on its Python step loop the verdict is "
+                                               f"{twin.verdict} (next row): the kernel decides it"),
+            dataclasses.replace(twin, claim=f"{twin.claim}, with Gear on its Python step loop (`gear-python`)")]
 
 
 def verdict_table(verdicts: Sequence[Verdict]) -> list[str]:
