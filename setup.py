@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from setuptools import setup
+from setuptools.command.build_ext import build_ext
 
 SOURCE = Path("methods") / "gear_kernel.pyx"
 
@@ -40,7 +41,26 @@ def kernel_extensions() -> list:
         extra_compile_args=["-O2", "-ffp-contract=off"],
         optional=True,
     )
-    return cythonize([extension], compiler_directives={"language_level": 3}, quiet=True)
+    try:
+        return cythonize([extension], compiler_directives={"language_level": 3}, quiet=True)
+    except Exception as exc:  # noqa: BLE001 - a .pyx Cython cannot translate: the install goes on without it
+        print(f"setup.py: the compiled Gear kernel is not built (Cython: {exc}); gear runs the Python kernel",
+              file=sys.stderr)
+        return []
 
 
-setup(ext_modules=kernel_extensions())
+class OptionalBuildExt(build_ext):
+    """build_ext that says so and goes on when the kernel does not compile (no C compiler, missing headers):
+    setuptools' ``optional=True`` lets some of those failures through."""
+
+    def build_extension(self, ext):
+        try:
+            super().build_extension(ext)
+        except Exception as exc:  # noqa: BLE001 - any failure of the optional build: the install goes on
+            print(f"setup.py: the compiled Gear kernel failed to build ({exc}); gear runs the Python kernel",
+                  file=sys.stderr)
+            # nothing to copy or to list for it (a new list: build_extensions is iterating over the old one)
+            self.extensions = [other for other in self.extensions if other is not ext]
+
+
+setup(ext_modules=kernel_extensions(), cmdclass={"build_ext": OptionalBuildExt})

@@ -50,11 +50,11 @@ def test_the_editable_install_maps_the_three_folders_and_a_users_folders_do_not_
 def wheel(tmp_path_factory) -> Path:
     # built from a copy: a build writes build/ and gear_harness.egg-info beside the sources
     source = tmp_path_factory.mktemp("source")
-    for name in ("pyproject.toml", "README.md", "LICENSE"):
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE"):
         if (REPO / name).exists():
             shutil.copy(REPO / name, source / name)
-    for folder in ("harness", "methods", "problems"):
-        shutil.copytree(REPO / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    for folder in ("harness", "methods", "problems"):  # not the checkout's own build of the kernel
+        shutil.copytree(REPO / folder, source / folder, ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.c"))
     out_dir = tmp_path_factory.mktemp("wheel")
     done = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
                            "-w", str(out_dir), str(source)], capture_output=True, text=True, timeout=300)
@@ -69,8 +69,10 @@ def test_the_regular_wheel_holds_one_package_and_its_entry_points_name_it(wheel)
     assert tops == {"gear_harness"}
     for module in ("gear_harness/__init__.py", "gear_harness/cli/__init__.py", "gear_harness/methods/gear.py",
                    "gear_harness/methods/cvode.py", "gear_harness/problems/pendulum.py",
-                   "gear_harness/problems/testset.py"):
+                   "gear_harness/problems/testset.py", "gear_harness/methods/gear_kernel.pyx"):
         assert module in names
+    kernels = [n for n in names if n.startswith("gear_harness/methods/gear_kernel")]
+    assert any(n.endswith(".so") for n in kernels) and not any(n.endswith(".c") for n in kernels), kernels
     (entry_points,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
     text = zipfile.ZipFile(wheel).read(entry_points).decode()
     assert "gear-harness = gear_harness.cli:main" in text
@@ -92,3 +94,13 @@ def test_the_regular_wheel_imports_and_registers_from_where_it_is_installed(whee
     assert Path(pendulum) == target / "gear_harness" / "problems" / "pendulum.py"
     assert registered.split() == ["gear_harness.methods.gear", "pendulum"]
     assert generic == "[]"
+    # the compiled Gear kernel was built into the wheel and loads from there, checked against its own .pyx
+    probe = ("from gear_harness.methods.gear import compiled_kernel_status, KERNEL_SOURCE; "
+             "import gear_harness.methods.gear_kernel as k; print(compiled_kernel_status()); print(KERNEL_SOURCE); "
+             "print(k.__file__)")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    status, source, built = out.stdout.splitlines()
+    assert status == "None" and Path(source) == target / "gear_harness" / "methods" / "gear_kernel.pyx"
+    assert Path(built).parent == target / "gear_harness" / "methods"
