@@ -247,9 +247,10 @@ def predict(zn: np.ndarray, q: int, out: np.ndarray) -> np.ndarray:
     multiply-adds) and the compiled step loop (:mod:`gear_harness.methods.gear_kernel`) gives the same bits."""
     zp = out[: q + 1]
     zp[...] = zn[: q + 1]
+    accumulate = np.add.accumulate
     for k in range(1, q + 1):
         rows = zp[k - 1 :][::-1]  # rows q, q−1, …, k−1: rows[i] += rows[i−1] is out[j−1] += out[j]
-        np.cumsum(rows, axis=0, out=rows)
+        accumulate(rows, axis=0, out=rows)
     return zp
 
 
@@ -303,10 +304,10 @@ def wrms_norm(v: np.ndarray, ewt: np.ndarray) -> float:
     ``ddot`` sums in an order of its own, different from one CPU kernel to another): the compiled step loop
     (:mod:`gear_harness.methods.gear_kernel`) sums the same way and gets the same bits."""
     w = v * ewt
-    if w.size == 0:
-        return 0.0
-    squares = (w * w.conj()).real if np.iscomplexobj(w) else w * w
-    return math.sqrt(float(np.add.accumulate(squares)[-1]) / w.size)
+    if w.dtype.kind == "c":
+        w = np.abs(w)
+    n = w.size
+    return math.sqrt(np.add.accumulate(w * w)[-1] / n) if n else 0.0
 
 
 def step_ratio(error_norm: float, order: int, bias: float, addon: float) -> float:
