@@ -344,3 +344,19 @@ def test_adaptivity_follows_how_many_traces_adapt():
     assert v.verdict_adaptivity([trace(True), trace(True)]).verdict == v.HOLDS
     assert v.verdict_adaptivity([trace(True), trace(False)]).verdict == v.PARTLY
     assert v.verdict_adaptivity([trace(False), trace(False)]).verdict == v.FAILS
+
+
+@pytest.mark.parametrize(("flips", "unstable"), [(10, False), (11, True)])
+def test_a_verdict_replaced_in_exactly_the_unstable_share_of_resamples_stays(flips, unstable):
+    """"Unstable" is replaced in *more than* UNSTABLE_SHARE of the draws: 10 of 200 (5 %) is stable, 11 is not
+    (1 − 190/200 is 0.050000000000000044 in floating point, which once made 10 of 200 unstable)."""
+    calls = []
+
+    def rule(frame):
+        calls.append(None)
+        replaced = 1 < len(calls) <= 1 + flips  # the first call is on the medians, then one per draw
+        return v.Verdict("c", "w", "e", v.FAILS if replaced else v.HOLDS, "r")
+
+    verdict = v.robust(rule, large([1.5, 1.7, 1.9]), draws=200)
+    assert len(calls) == 201
+    assert (verdict.verdict == v.UNSTABLE) is unstable

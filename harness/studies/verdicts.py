@@ -206,7 +206,9 @@ def robust(rule: Callable[[pd.DataFrame], Verdict], rows: pd.DataFrame, draws: i
     kept = outcomes[verdict.verdict] / draws
     scope = (f"{draws} bootstrap resamples of the timing samples of {resampled} of the {timed} timed rows "
              f"(seed {seed})")
-    if 1.0 - kept > UNSTABLE_SHARE:
+    # counted in draws, not as 1 − kept: 1 − 190/200 is 0.050000000000000044 > 0.05, which called a verdict
+    # replaced in exactly 5 % of the resamples unstable, against the rule's "more than"
+    if draws - outcomes[verdict.verdict] > UNSTABLE_SHARE * draws:
         return dataclasses.replace(
             verdict, verdict=UNSTABLE, outcomes=shares, ratios=ratios,
             robustness=f"unstable: on the medians it is {verdict.verdict}; over {scope}: "
