@@ -56,7 +56,7 @@ lock:
 	(its build requirements; NumPy at the version of lock.txt))
 
 ## reproduce Wang & Wen (2006) whole -> results/wang-wen-2006/report.md (Table 1, Figure 3, a verdict per claim;
-## 29 minutes on 2 cores from an empty store, every timing in three interleaved rounds; resumes)
+## 16 minutes on 2 cores from an empty store, every timing in three interleaved rounds; resumes)
 reproduce: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness reproduce wang-wen-2006
 
@@ -70,7 +70,7 @@ dynamics: $(VENV)/.bootstrapped
 test: $(VENV)/.bootstrapped
 	$(PY) -m pytest
 
-## the Gear benchmark against CVODE and SciPy's BDF -> results/benchmarks/gear.md (about 3 minutes)
+## the Gear benchmark, both kernels, against CVODE, LSODA and SciPy's BDF -> results/benchmarks/gear.md (about 10 minutes)
 bench: $(VENV)/.bootstrapped
 	$(PY) benchmarks/gear_bench.py
 
