@@ -231,6 +231,7 @@ def cost_section(sub: pd.DataFrame, error: str, options: ReportOptions, level: s
     if not targets or not costs:
         return []
     table = cost_to_accuracy(sub, error, costs, targets)
+    untimed = set(sub.loc[not_timed(sub) != "", "method"])  # methods with a row in "Not timed"
     unit_name, seconds = options.unit
     titles = [f"{c} [{unit_name}]" if c == "wall_median" else c for c in costs]
     lines = [f"{level}# Cost to reach an error target", "",
@@ -246,13 +247,26 @@ def cost_section(sub: pd.DataFrame, error: str, options: ReportOptions, level: s
         for c in costs:
             v = values[c]
             if math.isnan(v):
-                cells.append(f"n/a (no {c})" if c in r.unknown else "not reached")
+                cells.append(_missing_cost_cell(c, r.unknown, r.unrecorded, r.method in untimed))
             else:  # a count interpolated is still a count: shown whole
                 cells.append(cell(v / seconds, "g") if c == "wall_median" else str(round(v)))
         rank = "" if r.rank is None or (isinstance(r.rank, float) and math.isnan(r.rank)) else str(int(r.rank))
         lines.append(f"| {short_number(r.target)} | {rank} | {escape(r.method)} | " + " | ".join(cells) +
                      f" | {escape(r.how)} |")
     return lines + [""]
+
+
+def _missing_cost_cell(cost: str, unknown: list[str], unrecorded: list[str], in_not_timed: bool) -> str:
+    """The cell of a cost a method has no value of: "n/a (no nfev)" when it records none at all; "untimed"
+    (pointing at "Not timed" when a row of it is there) or "n/a (no nfev where reached)" when it reaches the
+    target only at settings without that cost (the "how" column names them); else "not reached"."""
+    if cost in unknown:
+        return f"n/a (no {cost})"
+    if cost in unrecorded:
+        if cost == "wall_median":
+            return 'untimed (see "Not timed")' if in_not_timed else "untimed"
+        return f"n/a (no {cost} where reached)"
+    return "not reached"
 
 
 def _nominal_order(method: str) -> str:

@@ -9,7 +9,10 @@ and cost, ordered along its setting axis (rtol, then h, from the loosest to the 
 neighbouring points on that axis whose errors lie on both sides of the target, the cost is interpolated
 linearly in log10(cost) against log10(error); a measured point whose error is already at or below the
 target counts as it is; the least of these is the answer. A curve that never reaches the target gives
-"not reached": the curve is never extrapolated beyond its measured points.
+"not reached": the curve is never extrapolated beyond its measured points. Each cost is read on the points
+that record it: a curve that reaches the target only at points without that cost (a setting whose timing
+runs did not finish has no wall time) has no value of it there, said as such ("reached at …, not timed
+there"), never as "not reached".
 
 Observed order (:func:`observed_order`): the least-squares slope of log10(error) against log10(h) over the
 ok rows of a fixed-step method with a finite positive error, from the largest step down; the fit stops at
@@ -87,11 +90,14 @@ def default_targets(frame: pd.DataFrame, error: str) -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class Reach:
-    """How one method reaches one error target at one cost: ``cost`` (NaN: not reached) and ``how`` (the
-    measured setting, or the two settings interpolated between; ``"not reached"``)."""
+    """How one method reaches one error target at one cost: ``cost`` (NaN: not reached, or not known) and
+    ``how`` (the measured setting, or the two settings interpolated between; ``"not reached"``);
+    ``unrecorded``: the curve reaches the target, but only at settings that do not record this cost (``cost``
+    NaN, ``how`` names them)."""
 
     cost: float
     how: str
+    unrecorded: bool = False
 
 
 def least_cost(points: pd.DataFrame, cost: str, target: float) -> Reach:
@@ -107,6 +113,9 @@ def _reach(err: np.ndarray, work: np.ndarray, settings: list[str], cost: str, ta
     usable = np.isfinite(work) & (work >= 0)  # a count of 0 (no Jacobian at all) is a cost too
     if not usable.any():
         return Reach(math.nan, f"n/a (no {cost} recorded)")
+    # reached by the error only where this cost is not recorded (no usable point at or below the target, so
+    # none to interpolate to either): not known, which is not "not reached"
+    unrecorded = [s for s, e, u in zip(settings, err, usable) if e <= target and not u]
     err, work, settings = err[usable], work[usable], [s for s, u in zip(settings, usable) if u]
     best = Reach(math.nan, "not reached")
 
@@ -123,6 +132,9 @@ def _reach(err: np.ndarray, work: np.ndarray, settings: list[str], cost: str, ta
             y0, y1 = math.log10(work[i - 1]), math.log10(w)
             y = y0 + (math.log10(target) - x0) * (y1 - y0) / (x1 - x0)
             better(10.0**y, f"between {settings[i - 1]} and {settings[i]}")
+    if math.isnan(best.cost) and unrecorded:
+        there = "not timed there" if cost == "wall_median" else f"no {cost} there"
+        return Reach(math.nan, f"reached at {', '.join(unrecorded)}, {there}", unrecorded=True)
     return best
 
 
@@ -131,9 +143,10 @@ def cost_to_accuracy(frame: pd.DataFrame, error: str, costs: Sequence[str],
     """For each target and method of ``frame`` (one problem, one parameter set), the least of each of
     ``costs`` at which the method's work-precision curve on ``error`` reaches the target (see
     :func:`least_cost`). Columns: ``target``, ``rank`` (1 the cheapest by the first cost; empty when not
-    reached), ``method``, each cost, ``how`` (for the first cost) and ``unknown`` (the costs the method
-    has no value of at all: "n/a", not "not reached"). Within a target, rows are ordered by
-    the first cost, the methods that do not reach it last (by name)."""
+    reached), ``method``, each cost, ``how`` (for the first cost), ``unknown`` (the costs the method
+    has no value of at all: "n/a", not "not reached") and ``unrecorded`` (the costs it has no value of at
+    the settings that reach the target: :attr:`Reach.unrecorded`; neither "not reached"). Within a target,
+    rows are ordered by the first cost, the methods without a value of it last (by name)."""
     points = _curve_points(frame, error)  # one pass over the rows, then each method's in their order
     err = points["_err"].to_numpy(float)
     work = {c: numeric(points, c).to_numpy(float) for c in costs}
@@ -150,13 +163,14 @@ def cost_to_accuracy(frame: pd.DataFrame, error: str, costs: Sequence[str],
             reaches = [_reach(err, work[cost], settings, cost, target) for cost in costs]
             block.append({"target": target, "method": method, **{c: r.cost for c, r in zip(costs, reaches)},
                           "how": reaches[0].how, "unknown": [c for c, r in zip(costs, reaches)
-                                                             if r.how.startswith("n/a")]})
+                                                             if r.how.startswith("n/a")],
+                          "unrecorded": [c for c, r in zip(costs, reaches) if r.unrecorded]})
         block.sort(key=lambda r: (math.isnan(r[costs[0]]), 0.0 if math.isnan(r[costs[0]]) else r[costs[0]],
                                   r["method"]))
         for rank, row in enumerate(block, start=1):
             row["rank"] = rank if not math.isnan(row[costs[0]]) else None
         rows += block
-    return pd.DataFrame(rows, columns=["target", "rank", "method", *costs, "how", "unknown"])
+    return pd.DataFrame(rows, columns=["target", "rank", "method", *costs, "how", "unknown", "unrecorded"])
 
 
 @dataclass(frozen=True)

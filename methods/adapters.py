@@ -68,9 +68,13 @@ def constructor_parameters(solver_class: type[OdeSolver]) -> frozenset[str]:
 def derived_capabilities(solver_class: type[OdeSolver], order: int | None = None) -> Capabilities:
     """The traits :class:`OdeSolverMethod` assumes of ``solver_class`` unless told otherwise.
 
-    ``adaptive`` and ``events`` always; ``uses_jacobian`` (and ``implicit``) when the constructor takes
-    ``jac``; ``sparse_jacobian`` when it also takes ``jac_sparsity``; ``order`` from the argument, else from
-    an integer class attribute ``order`` (SciPy's Runge–Kutta classes have one), else ``None``.
+    ``adaptive`` and ``events`` always; ``terminal_events`` when the class has a dense output (it overrides
+    ``OdeSolver._dense_output_impl``, as every SciPy solver does): the adapter stops at a terminal event on
+    the interpolants of the steps for any such solver (:class:`OdeSolverMethod`, contract item 3), so that
+    ``"<name>+restart"`` (:mod:`gear_harness.switching`) works for it; ``uses_jacobian`` (and ``implicit``)
+    when the constructor takes ``jac``; ``sparse_jacobian`` when it also takes ``jac_sparsity``; ``order``
+    from the argument, else from an integer class attribute ``order`` (SciPy's Runge–Kutta classes have one),
+    else ``None``.
     """
     accepted = constructor_parameters(solver_class)
     if order is None:
@@ -78,7 +82,14 @@ def derived_capabilities(solver_class: type[OdeSolver], order: int | None = None
         order = declared if isinstance(declared, int) and not isinstance(declared, bool) else None
     uses_jacobian = "jac" in accepted
     return Capabilities(adaptive=True, order=order, implicit=uses_jacobian, uses_jacobian=uses_jacobian,
-                        sparse_jacobian=uses_jacobian and "jac_sparsity" in accepted, events=True)
+                        sparse_jacobian=uses_jacobian and "jac_sparsity" in accepted, events=True,
+                        terminal_events=has_dense_output(solver_class))
+
+
+def has_dense_output(solver_class: type[OdeSolver]) -> bool:
+    """Whether ``solver_class`` gives a dense output: it (or a base class other than :class:`OdeSolver`,
+    whose ``_dense_output_impl`` raises ``NotImplementedError``) defines ``_dense_output_impl``."""
+    return getattr(solver_class, "_dense_output_impl", None) is not OdeSolver._dense_output_impl
 
 
 class _TrajectoryDense:
@@ -114,8 +125,8 @@ class OdeSolverMethod(Method):
        come from those interpolants. With a terminal event (see :class:`~gear_harness.core.Method`, item 4)
        each accepted step is searched on its interpolant for a zero
        (:func:`~gear_harness.interpolate.first_terminal_zero`); at the first the solve stops there with status
-       ``ok``, and the history (``y_eval``, the events, ``dense``) ends at it. The adapter can do this for any
-       solver, but ``terminal_events`` is not derived: a method declares it in its capabilities.
+       ``ok``, and the history (``y_eval``, the events, ``dense``) ends at it. The adapter does this for any
+       solver with a dense output, and so derives ``terminal_events`` for it (:func:`derived_capabilities`).
     4. Counters: see the table in :mod:`gear_harness.methods.adapters`.
     5. Capabilities default to :func:`derived_capabilities`; ``capabilities=`` replaces them whole.
        Exceptions raised by ``step()`` (a right-hand side that raises) are not caught: the runner

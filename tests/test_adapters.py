@@ -90,7 +90,7 @@ def test_a_wrapped_third_party_solver_passes_the_conformance_kit():
 
 def test_capabilities_are_derived_from_the_class():
     caps = heun_euler.capabilities
-    assert caps == Capabilities(adaptive=True, order=2, events=True)
+    assert caps == Capabilities(adaptive=True, order=2, events=True, terminal_events=True)
     radau = derived_capabilities(Radau, order=5)
     assert radau.uses_jacobian and radau.implicit and radau.sparse_jacobian and radau.order == 5
     assert derived_capabilities(RK45).order == 5 and not derived_capabilities(RK45).uses_jacobian

@@ -60,6 +60,46 @@ def report_notes():
                 warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
+#: how a query part the query leaves at its default reads in a refusal
+_DEFAULT_TEXT = {"problems": "all", "methods": "all", "error": "each problem's default",
+                 "cost": "the default (wall_median, nfev)", "targets": "the default"}
+
+
+def query_differences(old: dict, query: dict) -> list[str]:
+    """What ``query`` asks that differs from the recorded query ``old`` (``report.json``'s), one text per part
+    of :data:`~gear_harness.report_query.QUERY_KEYS`: ``"error err_final here, each problem's default in the
+    recorded report"``."""
+    from ..report_query import QUERY_KEYS
+
+    def shown(key: str, value: object) -> str:
+        if value is None:
+            return _DEFAULT_TEXT.get(key, "none")
+        return ", ".join(map(str, value)) if isinstance(value, list) else str(value)
+
+    return [f"{key} {shown(key, query[key])} here, {shown(key, old.get(key))} in the recorded report"
+            for key in QUERY_KEYS if old.get(key) != query[key]]
+
+
+def replace_refusal(name: str, query: dict, replace: bool) -> str | None:
+    """Why ``gear-harness report`` refuses to write ``query`` into results/<name>/ (a report of another query
+    is there and not ``replace``: :func:`gear_harness.report_query.check_replace`), starting with what differs
+    (:func:`query_differences`); None when it may write there. Checked before the command says anything
+    else, so that a refusal is never preceded by an announcement of the report it will not make."""
+    from ..report import RESULTS_DIR
+    from ..report_query import QUERY_FILE, check_replace, previous_report
+
+    folder = RESULTS_DIR / name
+    previous, exists = previous_report(folder)
+    try:
+        check_replace(folder, name, query, previous, exists, replace)
+    except ValueError as exc:
+        if previous is None:  # an unknown query: the message says so, there is nothing to compare
+            return str(exc)
+        differs = "; ".join(query_differences(previous["query"], query))
+        return f"this query differs from the one recorded in {folder / QUERY_FILE}: {differs}. {exc}"
+    return None
+
+
 def report_command(args: argparse.Namespace) -> int:
     """``gear-harness report``: the report of the query (the one recorded in results/<name>/report.json when
     neither -p nor -m is given); bad options exit 2, a report that cannot be made (no rows, another query's
@@ -78,6 +118,9 @@ def report_command(args: argparse.Namespace) -> int:
     _check_selection(args)
     options = {"error": args.error, "cost": args.cost, "targets": args.targets}
     query, recorded = report.resolve_query(args.name, args.db, args.problem, args.method, args.title, **options)
+    refusal = replace_refusal(args.name, query, getattr(args, "replace", False))
+    if refusal is not None:  # said before anything else, the announcement below included
+        return error(refusal, EXIT_FAILED)
     if recorded:
         print(f"no -p/-m given: making the query recorded in {report.RESULTS_DIR / args.name / report.QUERY_FILE} "
               f"again ({one_line(report.report_command(query))}); give -p or -m to choose other rows")
