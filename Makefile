@@ -56,7 +56,7 @@ lock:
 	(its build requirements; NumPy at the version of lock.txt))
 
 ## reproduce Wang & Wen (2006) whole -> results/wang-wen-2006/report.md (Table 1, Figure 3, a verdict per claim;
-## 16 minutes on 2 cores from an empty store, every timing in three interleaved rounds; resumes)
+## 12 minutes on 2 cores from an empty store, every timing in three interleaved rounds; resumes)
 reproduce: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness reproduce wang-wen-2006
 
