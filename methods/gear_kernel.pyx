@@ -140,7 +140,7 @@ cdef class StepLoop:
     cdef int[::1] damped
     # the history (the solver's own arrays) and work vectors
     cdef double[:, ::1] zn, zp
-    cdef double[::1] ewt, acor, acor_saved, psi, r, fpred
+    cdef double[::1] ewt, acor, acor_saved, psi, r
     cdef double[::1] M
     cdef int[::1] ipiv
     # the solver's state while the loop runs
@@ -234,7 +234,6 @@ cdef class StepLoop:
         self.psi = np.zeros(self.n)
         self.r_array = np.zeros(self.n)
         self.r = self.r_array
-        self.fpred = np.zeros(self.n)
         self.M = None  # n × n, made at the first dense factorization (a sparse M never needs it)
         self.ipiv = np.zeros(self.n, dtype=np.intc)
 
@@ -281,6 +280,15 @@ cdef class StepLoop:
                 raise ValueError(f"the right-hand side returned an array of shape {f.shape}; "
                                  f"expected ({self.n},)")
         return f
+
+    cdef object iterate(self):
+        """A new array y_pred + acor (y_pred = zp[0]): the corrector's iterate."""
+        cdef Py_ssize_t i
+        y = self.vector()
+        cdef double* out = <double*>cnp.PyArray_DATA(y)
+        for i in range(self.n):
+            out[i] = self.zp[0, i] + self.acor[i]
+        return y
 
     cdef object copy_row(self, double[:, ::1] z, int j):
         y = self.vector()
@@ -422,11 +430,10 @@ cdef class StepLoop:
             self.linsys.J is None or previous == CONV_FAIL or self.nsteps >= self.nstlj + self.MSBJ)
         y_pred = self.copy_row(self.zp, 0)
         f_pred = self.call_fun(t_new, y_pred)
-        memcpy(&self.fpred[0], cnp.PyArray_DATA(f_pred), n * sizeof(double))
         tol = self.CORRECTOR_COEF / self.tq[q]
         while True:
             if fresh_m:
-                if fresh_j and not all_finite(&self.fpred[0], n):
+                if fresh_j and not all_finite(<double*>cnp.PyArray_DATA(f_pred), n):
                     return NONFINITE
                 if not self.setup(t_new, y_pred, f_pred, gamma, fresh_j):
                     if fresh_j or self.constant:
@@ -505,12 +512,10 @@ cdef class StepLoop:
         cdef double crate = self.crate
         cdef double dnorm, delp = 0.0, rate
         cdef double* f
-        cdef double* y
         cdef double* r = &self.r[0]
         cdef double* acor = &self.acor[0]
         cdef double* psi = &self.psi[0]
         cdef double* ewt = &self.ewt[0]
-        cdef double[:, ::1] zp = self.zp
         fobj = f_pred
         yobj = None
         for m in range(self.MAX_CORRECTOR_ITERS):
@@ -533,10 +538,7 @@ cdef class StepLoop:
             else:
                 for i in range(n):
                     acor[i] = acor[i] + r[i]
-            yobj = self.vector()
-            y = <double*>cnp.PyArray_DATA(yobj)
-            for i in range(n):
-                y[i] = zp[0, i] + acor[i]
+            yobj = self.iterate()
             dnorm = wrms_norm(r, ewt, n)
             if not isfinite(dnorm):
                 stop = STOP_NONFINITE_CORRECTION
@@ -567,7 +569,6 @@ cdef class StepLoop:
         cdef double tol = self.CORRECTOR_COEF / self.tq[q]
         cdef double crate = 1.0, dnorm, delp = 0.0, a
         cdef double* f
-        cdef double* y
         cdef double* r = &self.r[0]
         cdef double* acor = &self.acor[0]
         cdef double* psi = &self.psi[0]
@@ -585,10 +586,7 @@ cdef class StepLoop:
                 a = a - psi[i]
                 r[i] = a - acor[i]  # delta
                 acor[i] = a
-            yobj = self.vector()
-            y = <double*>cnp.PyArray_DATA(yobj)
-            for i in range(n):
-                y[i] = zp[0, i] + acor[i]
+            yobj = self.iterate()
             dnorm = wrms_norm(r, ewt, n)
             if not isfinite(dnorm):
                 return NONFINITE
@@ -671,17 +669,15 @@ cdef class StepLoop:
         """GearBDF._choose_order: the largest of the step ratios at q−1, q, q+1 (ties: keep, then lower)."""
         cdef int q = self.q
         cdef Py_ssize_t i, n = self.n
-        cdef double eta_down = 0.0, eta_up = 0.0, cquot, dup, best, s, w
+        cdef double eta_down = 0.0, eta_up = 0.0, cquot, dup, best
         if q > 1:
             eta_down = step_ratio(wrms_norm(&self.zn[q, 0], &self.ewt[0], n) * self.tq_down[q], q,
                                   self.BIAS_DOWN, self.ETA_ADDON)
         if q < self.qmax and self.has_saved:
             cquot = pow(self.h / self.h_saved, <double>(q + 1))
-            s = 0.0
-            for i in range(n):  # wrms_norm(acor − cquot · acor_saved)
-                w = (self.acor[i] - cquot * self.acor_saved[i]) * self.ewt[i]
-                s = w * w if i == 0 else s + w * w
-            dup = (sqrt(s / n) if n else 0.0) * self.tq_up[q]
+            for i in range(n):  # r is free between steps
+                self.r[i] = self.acor[i] - cquot * self.acor_saved[i]
+            dup = wrms_norm(&self.r[0], &self.ewt[0], n) * self.tq_up[q]
             eta_up = step_ratio(dup, q + 2, self.BIAS_UP, self.ETA_ADDON)
         best = eta_down
         if eta_q > best:

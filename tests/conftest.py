@@ -8,6 +8,7 @@ import pytest
 # computed references made by the tests go to a scratch cache, not the user's results/.cache
 os.environ.setdefault("GEAR_HARNESS_CACHE", tempfile.mkdtemp(prefix="gear-harness-test-cache-"))
 
+import gear_harness
 from gear_harness.registry import Unavailable, methods
 
 IN_CI = os.environ.get("CI", "").lower() == "true"
@@ -32,3 +33,11 @@ def method_or_skip(name):
 @pytest.fixture
 def db(tmp_path):
     return str(tmp_path / "results.sqlite")
+
+
+@pytest.fixture(scope="session")
+def base_db(tmp_path_factory):
+    """A store holding one real row (pendulum, rk4, h=0.01), read and copied by the report tests, never written."""
+    path = tmp_path_factory.mktemp("base") / "base.sqlite"
+    gear_harness.run(["pendulum"], ["rk4"], h=[0.01], db=str(path), repeats=1, progress=False)
+    return path

@@ -20,7 +20,6 @@ import matplotlib.cbook
 import pandas as pd
 import pytest
 
-import gear_harness
 from gear_harness import report
 from gear_harness.figures import work_precision_plot
 from gear_harness.markdown import escape, plain
@@ -32,14 +31,6 @@ MATH = "$x^$"  #: unbalanced mathtext: matplotlib raises ParseSyntaxException wh
 BIDI = "\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069\u200e\u200f\u061c"
 BIDI_CONTROLS = re.compile(f"[{BIDI}]")
 NO_ERROR = {"err_final": None, "err_traj": None, "scd": None}
-
-
-@pytest.fixture(scope="module")
-def base_db(tmp_path_factory):
-    """A store holding one real row: pendulum, rk4, h=0.01."""
-    path = tmp_path_factory.mktemp("base") / "base.sqlite"
-    gear_harness.run(["pendulum"], ["rk4"], h=[0.01], db=str(path), repeats=1, progress=False)
-    return path
 
 
 @pytest.fixture

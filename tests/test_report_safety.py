@@ -14,21 +14,12 @@ import sqlite3
 import matplotlib.figure
 import pytest
 
-import gear_harness
 from gear_harness.cli import main
 from gear_harness.report import escape, plain, write_report
 from gear_harness.text import clean_text
 
 DROP = object()  #: a crafted row's field set to this is left out of the row
 UNMEASURED = {"err_final": DROP, "err_traj": DROP, "scd": DROP, "mescd": DROP, "at_reference_accuracy": DROP}
-
-
-@pytest.fixture(scope="module")
-def base_db(tmp_path_factory):
-    """A store holding one real row: pendulum, rk4, h=0.01."""
-    path = tmp_path_factory.mktemp("base") / "base.sqlite"
-    gear_harness.run(["pendulum"], ["rk4"], h=[0.01], db=str(path), repeats=1, progress=False)
-    return path
 
 
 @pytest.fixture
