@@ -39,7 +39,7 @@ from .core import (
     Solution,
     Status,
 )
-from .export import load
+from .export import load, load_sweep_points
 from .registry import Variant, get_method, get_problem, register_method, register_problem, register_variant
 from .switching import RESTART_SUFFIX, RestartedMethod, not_restartable
 
@@ -53,7 +53,7 @@ __all__ = [
     "PublishedReference", "QuantityOfInterest", "Request", "SecondOrderForm", "Setting", "Solution", "Status",
     "get_method", "get_problem", "list_methods", "list_problems", "load", "register_method", "register_problem",
     "run", "write_report", "reproduce_study", "FixedStepMethod", "AdaptiveMethod", "OdeSolverMethod",
-    "restarted_solve", "RestartedMethod",
+    "restarted_solve", "RestartedMethod", "load_sweep_points",
 ]
 
 #: the plugin bases, imported on first use (``gear_harness.OdeSolverMethod``): importing the package stays light

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import resource
 import signal
 import subprocess
@@ -56,8 +57,13 @@ def _cli_process(args: list[str], cwd: Path, timeout: float = CLI_TIMEOUT,
     return subprocess.CompletedProcess(args, proc.returncode, out, err)
 
 
+def _without_progress(err: str) -> str:
+    """``err`` without the `k/N points` progress lines of a sweep (gear_harness.cli.studies.PointProgress)."""
+    return "".join(line for line in err.splitlines(keepends=True) if not re.match(r"gear-harness: \d+/\d+ points", line))
+
+
 def _one_error_line(err: str) -> str:
-    lines = err.strip().splitlines()
+    lines = _without_progress(err).strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("gear-harness: error: "), err
     return lines[0]
 
@@ -229,9 +235,11 @@ def test_the_sweep_command_reports_contract_breaches_as_failed_points(tmp_path, 
     for cls in BREAKING:
         argv = _sweep(tmp_path)
         argv[argv.index("scipy-dop853")] = cls.name
-        assert cli.main(argv) == 0, cls.name
+        assert cli.main(argv) == cli.EXIT_FAILED, cls.name  # points not solved: exit 1, the first one's reason
         captured = capsys.readouterr()
-        assert "2 points, 0 ok" in captured.out and captured.err == "", captured
+        line = _one_error_line(captured.err)
+        assert "2 of 2 points not solved" in line and f"{cls.name} broke its contract: {cls.said}" in line, line
+        assert "2 points, 0 ok" in captured.out, captured
         # the message, not only a count: what a run's failed cell says
         assert f"  not solved: 2 failed (Omega 0.7, 0.72): {cls.name} broke its contract: {cls.said}" in captured.out
     with SweepStore(tmp_path / "s.sqlite") as store:
@@ -317,7 +325,7 @@ def test_an_incomplete_sweep_says_so_draws_no_conclusion_and_a_rerun_resumes(tmp
         assert cli.main(argv) == 0
         captured = capsys.readouterr()
         assert log.read_text().split() == ["0.74", "True"]  # only the missing point is solved again
-        assert "3 points, 3 ok" in captured.out and captured.err == ""
+        assert "3 points, 3 ok" in captured.out and _without_progress(captured.err) == ""
         assert "branches" in captured.out
     finally:
         registry.unregister("method", KilledOnce.name)

@@ -209,7 +209,11 @@ def build_parser() -> argparse.ArgumentParser:
     _report_options(p)
     p.set_defaults(func=report_command)
 
-    p = sub.add_parser("export", help="write the stored rows to a CSV, JSON or Parquet file")
+    p = sub.add_parser("export", help="write the stored rows to a CSV, JSON or Parquet file",
+                       description="Write the stored rows to a CSV, JSON or Parquet file: one row per cell of a "
+                                   "results database, or one row per point of a sweep store (its sweep's method, "
+                                   "rtol or h, direction, … then the swept value, status, message, amplitude, "
+                                   "regime, period, …).")
     p.add_argument("--format", choices=("csv", "json", "parquet"), default="csv",
                    help="file format; parquet needs pyarrow or fastparquet installed (default csv)")
     p.add_argument("--out", required=True, help="the file to write (replaced atomically; required)")
@@ -233,7 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="sweep the gear pair's mesh frequency Ω with continuation (results/sweeps.sqlite)",
                        description="Sweep gear-pair over Omega, each point from the previous point's end state, and "
                                    "print the regimes, periods and (with --direction both) the jumps. Each point is "
-                                   "stored as it ends: a rerun resumes.")
+                                   "stored as it ends: a rerun resumes. Progress on stderr (a bar on a terminal, "
+                                   "k/N points lines otherwise). A fixed-step method needs --h. Exit 1 when a point "
+                                   "is not solved (the first one's reason is printed) or a sweep is incomplete; "
+                                   "export the points with `gear-harness export --db results/sweeps.sqlite`.")
     p.add_argument("--from", dest="start", type=number("from", any_float), default=0.4,
                    help="first Omega of the range (default 0.4)")
     p.add_argument("--to", dest="stop", type=number("to", any_float), default=1.2,

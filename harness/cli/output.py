@@ -144,9 +144,10 @@ def report_command(args: argparse.Namespace) -> int:
 
 
 def export_command(args: argparse.Namespace) -> int:
-    """``gear-harness export``: the stored rows of the selection to ``--out``; exit 1 when there are none, 2
-    (one line naming it, nothing written) when ``--out`` cannot take a file (:func:`check_out`) or the system
-    refuses to write it."""
+    """``gear-harness export``: the stored rows of the selection to ``--out`` (:func:`gear_harness.export.load_table`:
+    a results database's cells, or a sweep store's points, one row each with its sweep's spec); exit 1 when there
+    are none, 2 (one line naming it, nothing written) when ``--out`` cannot take a file (:func:`check_out`) or the
+    system refuses to write it."""
     from .. import export
 
     out = check_out(args.out)
@@ -156,14 +157,19 @@ def export_command(args: argparse.Namespace) -> int:
             export.parquet_engine()
         except export.ExportUnavailable as exc:
             raise BadInput(str(exc)) from None
-    frame = export.load(args.db, problems=args.problem, methods=args.method)
+    frame = export.load_table(args.db, problems=args.problem, methods=args.method)
+    sweeps = frame.attrs.get("kind") == "sweep store"
     if frame.empty:
-        return error(f"no stored results in {args.db or 'results/harness.sqlite'} for problems={args.problem!r}, "
-                     f"methods={args.method!r}; nothing written", EXIT_FAILED)
+        return error(f"no stored {'points' if sweeps else 'results'} in {args.db or 'results/harness.sqlite'} for "
+                     f"problems={args.problem!r}, methods={args.method!r}; nothing written", EXIT_FAILED)
     try:
         check_out(args.out)  # again: the folders may have changed while the rows were read
         path = export.export(frame, out, args.format)
     except OSError as exc:  # a folder that cannot be made, or refuses the file (permissions, a full disk)
         raise BadInput(f"--out {args.out!r} cannot be written: {exc.strerror or type(exc).__name__}") from None
-    print(f"wrote {len(frame)} rows to {path}")
+    if sweeps:
+        count = frame["sweep_id"].nunique()
+        print(f"wrote {len(frame)} rows (points of {count} sweep{'s' if count != 1 else ''}) to {path}")
+    else:
+        print(f"wrote {len(frame)} rows to {path}")
     return 0

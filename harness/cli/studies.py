@@ -5,10 +5,11 @@ frequency-response report). They read the options and print; the studies do the 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
 from typing import TYPE_CHECKING
 
@@ -23,10 +24,10 @@ from .checks import (
     error,
     memory_limit_bytes,
 )
-from .run import all_unavailable, executor_for, progress_lines, progress_unit, summary
+from .run import PROGRESS_INTERVAL, all_unavailable, executor_for, progress_lines, progress_unit, summary
 
 if TYPE_CHECKING:
-    from ..studies.sweep import SweepSpec
+    from ..studies.sweep import SweepPoint, SweepSpec
 
 #: the paper's comparison (Wang & Wen 2006, Table 1): the pendulum, every built-in method, tolerances and steps
 #: the study `reproduce` runs when none is named
@@ -79,14 +80,91 @@ def reproduce_command(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
+#: without a terminal, a progress line at least every this fraction of a run's points (so every point when there
+#: are 10 or fewer), and after :data:`~gear_harness.cli.run.PROGRESS_INTERVAL` seconds without one
+PROGRESS_FRACTION = 0.1
+
+
+class PointProgress:
+    """The progress of a run of sweep points on stderr, as ``run`` shows its cells': a tqdm bar on a terminal;
+    otherwise (a log, a pipe) lines ``gear-harness: k/N points[, F not solved], S s elapsed``: one before the first
+    solve, then one every :data:`PROGRESS_FRACTION` of the points or :data:`~gear_harness.cli.run.PROGRESS_INTERVAL`
+    seconds, whichever comes first, and one at the last point. Called as ``on_progress(done, total)`` of
+    :func:`gear_harness.studies.sweep.run_sweeps`; :meth:`point` is its ``on_point`` (it counts the points not
+    solved). Nothing is shown when every point is stored already (``total`` 0). Several runs in a row (a study
+    that calls ``run_sweeps`` more than once) add up: each ``done`` 0 starts one, whose points are added to the
+    total, and ``k`` counts the points of all of them."""
+
+    def __init__(self, tty: bool):
+        self.tty = tty
+        self.bar = None
+        self.not_solved = 0
+        self.start = self.last_time = time.monotonic()
+        self.last_done = -1
+        self.before = 0  # the points of the runs before this one
+        self.current = 0  # the points done in this one
+
+    def point(self, spec: SweepSpec, point: SweepPoint) -> None:
+        if not point.ok:
+            self.not_solved += 1
+
+    def __call__(self, done: int, total: int) -> None:
+        if done == 0:  # a run begins: the points done so far are its offset
+            self.before += self.current
+        self.current = done
+        done, total = self.before + done, self.before + total
+        if total == self.before and self.current == 0:  # nothing to solve in this run
+            return
+        if self.tty:
+            if self.bar is None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, unit="point", dynamic_ncols=True, file=sys.stderr)
+            elif self.bar.total != total:
+                self.bar.total = total
+            if self.not_solved:
+                self.bar.set_postfix_str(f"{self.not_solved} not solved", refresh=False)
+            self.bar.update(done - self.bar.n)
+            return
+        now = time.monotonic()
+        every = max(1, math.ceil(total * PROGRESS_FRACTION))
+        due = done - self.last_done >= every or now - self.last_time >= PROGRESS_INTERVAL
+        if self.current == 0 or done == total or due:
+            self.last_done, self.last_time = done, now
+            failed = f", {self.not_solved} not solved" if self.not_solved else ""
+            try:
+                print(f"{PROG}: {done}/{total} points{failed}, {now - self.start:.0f} s elapsed", file=sys.stderr,
+                      flush=True)
+            except (OSError, ValueError):  # a closed stderr costs the progress lines, not the sweep
+                pass
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+@contextlib.contextmanager
+def point_progress() -> Iterator[PointProgress]:
+    """A :class:`PointProgress` for stderr (a bar when it is a terminal), its bar closed however the block ends."""
+    progress = PointProgress(sys.stderr.isatty())
+    try:
+        yield progress
+    finally:
+        progress.close()
+
+
 def sweep_command(args: argparse.Namespace) -> int:
     """``gear-harness sweep``: run the sweeps of :func:`sweep_specs` (side by side with ``--jobs``/``--executor``),
     each point stored as it ends (a rerun resumes), and print what they found: per sweep its points, regimes and
     periods, and what the points not solved say; with both directions, where the branches part. Bad input (a
     ``ValueError``: a value out of range, too many points, :func:`sweep_specs`): exit 2, one line, before the
-    store is opened. A sweep that ends without all its points (a point's process killed, a worker lost) is named
-    with its missing points, no conclusion is drawn from the branches, and the exit code is 1; a rerun solves only
-    the missing points."""
+    store is opened. Progress on stderr as the points end (:class:`PointProgress`). A sweep that ends without all
+    its points (a point's process killed, a worker lost) is named with its missing points, no conclusion is drawn
+    from the branches, and the exit code is 1; a rerun solves only the missing points. A sweep with points not
+    solved (a failed or diverged solve, a value the problem refuses) exits 1 too, after its summary, with one line:
+    how many points are not solved and the first one's status and message (a rerun keeps them: they are the
+    result of this method and setting)."""
     check_names([], [args.method])  # an unknown name is bad input, with the closest names
     check_jobs(args.jobs)
     check_executor(args)
@@ -103,8 +181,9 @@ def _sweep(args: argparse.Namespace, specs: Sequence[SweepSpec], executor: Execu
     from ..studies.sweep import DEFAULT_SWEEP_DB, SweepStore, Unfinished, detect_jumps, run_sweeps
 
     unfinished: list[Unfinished] = []
-    with SweepStore(args.db or DEFAULT_SWEEP_DB) as store:
-        results = run_sweeps(specs, db=store, jobs=args.jobs, executor=executor, on_unfinished=unfinished.append)
+    with SweepStore(args.db or DEFAULT_SWEEP_DB) as store, point_progress() as progress:
+        results = run_sweeps(specs, db=store, jobs=args.jobs, executor=executor, on_unfinished=unfinished.append,
+                             on_point=progress.point, on_progress=progress)
     for spec, points in zip(specs, results):
         ok = solved(points)
         total = len(spec.values())
@@ -122,7 +201,8 @@ def _sweep(args: argparse.Namespace, specs: Sequence[SweepSpec], executor: Execu
         compared = ", so the branches are not compared" if len(results) == 2 else ""
         return error(f"incomplete: {stopped}{compared}; run the same command again to solve the missing points "
                      "(the stored ones are kept)", EXIT_FAILED)
-    if len(results) == 2:
+    refusal = not_solved_text(specs, results)
+    if len(results) == 2 and all(solved(points) for points in results):
         jumps = detect_jumps(*results)
         for j in jumps:
             print(f"branches part on Ω ∈ [{j.low:g}, {j.high:g}]"
@@ -131,8 +211,26 @@ def _sweep(args: argparse.Namespace, specs: Sequence[SweepSpec], executor: Execu
                   + (f"; down-sweep jumps between {j.down_change.before:g} and {j.down_change.after:g}"
                      if j.down_change else ""))
         if not jumps:
-            print("the up- and down-sweep branches do not part (no hysteresis at this step)")
-    return 0
+            print("the up- and down-sweep branches do not part (no hysteresis at this step"
+                  f"{', on the solved points' if refusal else ''})")
+    elif len(results) == 2:
+        print("the branches are not compared: a branch has no solved point")
+    return 0 if refusal is None else error(refusal, EXIT_FAILED)
+
+
+def not_solved_text(specs: Sequence[SweepSpec], results: Sequence[Sequence[SweepPoint]]) -> str | None:
+    """Why a sweep run failed when some of its points are not solved (status not ok: a failed, diverged or
+    timed-out solve, an ``"invalid"`` value): ``"2 of 6 points not solved; the first, up-sweep Omega 0.6 (rk4 h 5):
+    diverged: non-finite state at t=20; …"``; None when every point is solved."""
+    bad = [(spec, p) for spec, points in zip(specs, results) for p in points if not p.ok]
+    if not bad:
+        return None
+    total = sum(len(points) for points in results)
+    spec, first = bad[0]
+    setting = f"h {spec.h:g}" if spec.h is not None else f"rtol {spec.rtol:g}"
+    return (f"{len(bad)} of {total} points not solved; the first, {spec.direction}-sweep {spec.parameter} "
+            f"{first.value:g} ({spec.method} {setting}): {first.status}: {first.message or 'no message'}; a rerun "
+            "keeps these points (they are what this method and setting give): try another --method, --rtol or --h")
 
 
 def _fixed(items: Sequence[str] | None) -> dict[str, str]:
@@ -212,18 +310,21 @@ def _step_for(method: str, h: float | None) -> float | None:
 
 
 def dynamics_command(args: argparse.Namespace) -> int:
-    """``gear-harness dynamics``: run (or resume) the report's sweeps (side by side with ``--jobs``/``--executor``)
-    and write results/gear-dynamics/report.md; when a sweep ends without all its points, no report, its missing
-    points named and exit 1 (a rerun solves them)."""
+    """``gear-harness dynamics``: run (or resume) the report's sweeps (side by side with ``--jobs``/``--executor``,
+    their progress on stderr as the points end: :class:`PointProgress`) and write results/gear-dynamics/report.md;
+    when a sweep ends without all its points, no report, its missing points named and exit 1 (a rerun solves
+    them)."""
     from ..studies.dynamics import run_dynamics, write_dynamics_report
-    from ..studies.sweep import DEFAULT_SWEEP_DB, Unfinished
+    from ..studies.sweep import DEFAULT_SWEEP_DB, Unfinished, sweep_progress
 
     check_jobs(args.jobs)
     check_executor(args)
     unfinished: list[Unfinished] = []
     with executor_for(args) as executor:
         started = time.monotonic()
-        run_dynamics(args.db or DEFAULT_SWEEP_DB, jobs=args.jobs, executor=executor, on_unfinished=unfinished.append)
+        with point_progress() as progress, sweep_progress(progress):  # run_sweeps reports to it
+            run_dynamics(args.db or DEFAULT_SWEEP_DB, on_point=progress.point, jobs=args.jobs, executor=executor,
+                         on_unfinished=unfinished.append)
         if unfinished:  # the report needs every point of every sweep
             return error(f"incomplete: {'; '.join(s.describe() for s in unfinished)}; no report written; run the "
                          "same command again to solve the missing points (the stored ones are kept)", EXIT_FAILED)

@@ -36,6 +36,7 @@ is T = 2π/Ω (the mesh stiffness k(τ) and the transmission error both vary at 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import dataclasses
 import functools
 import hashlib
@@ -91,6 +92,30 @@ from .sweep_store import DEFAULT_SWEEP_DB, SweepStore, sweep_db_beside
 
 #: seconds after which a point run in a child process of its own (:func:`solve_point_isolated`) is killed
 POINT_HARD_LIMIT = 900.0
+
+#: the progress callback of the enclosing :func:`sweep_progress` block
+_PROGRESS: contextvars.ContextVar[Callable[[int, int], None] | None] = contextvars.ContextVar(
+    "gear_harness_sweep_progress", default=None)
+
+
+@contextlib.contextmanager
+def sweep_progress(on_progress: Callable[[int, int], None] | None):
+    """Within the block, :func:`run_sweeps` (and so :func:`run_sweep`, and a study that calls them, such as
+    :func:`gear_harness.studies.dynamics.run_dynamics`) reports its progress to ``on_progress(done, total)`` when
+    it is given no ``on_progress`` of its own; ``None`` reports none. What ``gear-harness dynamics`` shows its
+    progress with, without a parameter through every study."""
+    token = _PROGRESS.set(on_progress)
+    try:
+        yield on_progress
+    finally:
+        _PROGRESS.reset(token)
+
+
+def current_progress() -> Callable[[int, int], None] | None:
+    """The progress callback of the enclosing :func:`sweep_progress` block (None outside one): for a study that
+    solves points itself (:func:`solve_point`), to report them as :func:`run_sweeps` does (``(0, total)`` first,
+    then ``(done, total)`` after each)."""
+    return _PROGRESS.get()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -158,7 +183,9 @@ def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, f
     point is held to the method contract as a cell is: a method that raises, times out or returns a solution that
     breaks the contract (:func:`gear_harness.solve.contract_breach`: not a Solution, ``y_eval`` of another shape,
     not an array of real numbers, …) is a ``"failed"`` point whose message says so; another failed solve
-    is a point with the solve's status and message. Never raises for any of them. The point carries its
+    is a point with the solve's status and message. Never raises for any of them. The warnings of a solve that
+    fails are dropped (the point's message says why; the overflows on its way there are noise); those of an ok
+    solve are issued again, once each. The point carries its
     :func:`point_fingerprint` and the host that solved it (the caller that stores it adds the commit)."""
     host = socket.gethostname()
     try:
@@ -192,7 +219,12 @@ def solve_point(spec: SweepSpec, index: int, value: float, start: tuple[float, f
     # the runner's guarded call: exceptions, a time-out, a non-finite state and breaches of the method contract
     # (gear_harness.solve.contract_breach: y_eval not a real array of shape (len(grid), n), …) are a failed
     # solution, as they are a failed cell; an ok solution's y_eval is then real (negligible imaginary parts dropped)
-    solution = guarded_solve(method, instrument(problem, counter), counter, request, POINT_HARD_LIMIT)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        solution = guarded_solve(method, instrument(problem, counter), counter, request, POINT_HARD_LIMIT)
+    if solution.status is Status.OK:  # a failed point's message says why; the overflows on its way there are noise
+        for w in {(str(w.message), w.category, w.filename, w.lineno): w for w in caught}.values():
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     common.update(nfev=counter.nfev, nsteps=solution.counters.nsteps, wall_s=time.perf_counter() - began)
     if solution.status is not Status.OK:
         return SweepPoint(status=solution.status.value, message=solution.message, **common)
@@ -295,7 +327,8 @@ def current_points(spec: SweepSpec, stored: Sequence[SweepPoint]) -> dict[int, S
 
 def run_sweep(spec: SweepSpec, *, db: SweepStore | str | os.PathLike | None = None,
               on_point: Callable[[SweepPoint], None] | None = None, jobs: int = 1,
-              executor: Executor | None = None) -> list[SweepPoint]:
+              executor: Executor | None = None,
+              on_progress: Callable[[int, int], None] | None = None) -> list[SweepPoint]:
     """The points of ``spec``, in sweep order, with continuation (unless ``spec.continuation`` is off).
 
     1. :func:`sweep_values` checks the spec against the registry (``ValueError``/``RuntimeError`` before
@@ -317,10 +350,10 @@ def run_sweep(spec: SweepSpec, *, db: SweepStore | str | os.PathLike | None = No
        the same spec keeps the stored points that are current (:func:`current_points`) and solves the rest.
        ``on_point`` is called with each new point after it is stored (an exception there stops the sweep,
        with the points so far stored).
-    ``jobs``/``executor``: as for :func:`run_sweeps` (which this is, for one spec).
+    ``jobs``/``executor``/``on_progress``: as for :func:`run_sweeps` (which this is, for one spec).
     """
     each = None if on_point is None else (lambda _spec, point: on_point(point))
-    return run_sweeps([spec], db=db, on_point=each, jobs=jobs, executor=executor)[0]
+    return run_sweeps([spec], db=db, on_point=each, jobs=jobs, executor=executor, on_progress=on_progress)[0]
 
 
 @dataclass(frozen=True)
@@ -391,7 +424,8 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
                on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, jobs: int = 1,
                executor: Executor | None = None, hard_limit: float = POINT_HARD_LIMIT,
                memory_limit: int | None = None,
-               on_unfinished: Callable[[Unfinished], None] | None = None) -> list[list[SweepPoint]]:
+               on_unfinished: Callable[[Unfinished], None] | None = None,
+               on_progress: Callable[[int, int], None] | None = None) -> list[list[SweepPoint]]:
     """The points of several sweeps, each in sweep order (one list per spec, as :func:`run_sweep` gives it),
     run side by side.
 
@@ -413,8 +447,11 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
     of address space a point's child process may take (``memory_limit`` None: the runner's default for
     ``jobs`` cells, :func:`gear_harness.options.default_memory_limit`; 0: none; not applied to points run
     here, serially). ``on_point(spec, point)`` is called with each new point after it is stored (``spec`` as
-    :func:`canonical` makes it). All specs are checked (:func:`sweep_values`) before any solve; a spec given
-    twice is run once.
+    :func:`canonical` makes it). ``on_progress(done, total)`` (default: the one of an enclosing
+    :func:`sweep_progress` block, if any): ``total`` the points this call solves (those of every spec not stored
+    and current already), called once with ``done`` 0 before the first solve, then after each point is stored
+    and given to ``on_point`` (a sweep that stops early leaves ``done`` short of ``total``). All specs are checked
+    (:func:`sweep_values`) before any solve; a spec given twice is run once.
     """
     if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
         raise ValueError(f"jobs={jobs!r} must be an integer ≥ 1")
@@ -432,6 +469,10 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
             stored = current_points(spec, store.points(spec)) if store is not None else {}
             values = spec.values()
             cursors[spec.key] = _Cursor(spec, values, stored, [i for i in range(len(values)) if i not in stored])
+    if on_progress is None:
+        on_progress = _PROGRESS.get()
+    total = sum(len(cursor.todo) for cursor in cursors.values())
+    done = [0]
     executor, own = executor_for(jobs, executor)
     work = solve_point_here if own and jobs == 1 else solve_point_isolated
     if memory_limit is None:
@@ -470,7 +511,12 @@ def run_sweeps(specs: Sequence[SweepSpec], *, db: SweepStore | str | os.PathLike
         cursor.points[index] = point
         if on_point is not None:
             on_point(cursor.spec, point)
+        done[0] += 1
+        if on_progress is not None:
+            on_progress(done[0], total)
 
+    if on_progress is not None:
+        on_progress(0, total)
     try:
         dispatch(next_job, on_done, jobs, executor, own)
     finally:
@@ -497,7 +543,7 @@ __all__ = [
     "ABRUPT_FRACTION", "DEFAULT_SWEEP_DB", "DOUBLE_SIDED", "INVALID", "MAX_PERIOD", "NOT_PERIODIC", "NO_IMPACT",
     "PERIOD_TOL", "POINT_HARD_LIMIT", "REL_TOL", "RESTART_SUFFIX", "SINGLE_SIDED", "AbruptChange", "Jump",
     "ResponseSummary", "SweepPoint", "SweepSpec", "SweepStore", "Unfinished", "abrupt_changes", "canonical",
-    "classify_response", "contact_regime", "current_fingerprint", "current_points", "detect_jumps", "output_grid",
-    "point_fingerprint", "response_period", "run_sweep", "run_sweeps", "solve_point", "solve_point_here",
-    "solve_point_isolated", "sweep_db_beside", "sweep_values",
+    "classify_response", "contact_regime", "current_fingerprint", "current_points", "current_progress",
+    "detect_jumps", "output_grid", "point_fingerprint", "response_period", "run_sweep", "run_sweeps", "solve_point",
+    "solve_point_here", "solve_point_isolated", "sweep_db_beside", "sweep_progress", "sweep_values",
 ]

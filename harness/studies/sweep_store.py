@@ -7,12 +7,18 @@ This module holds that and where the file is.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..points import POINT_SCHEMA_VERSION, PointStore
 from .sweep_spec import SweepPoint, SweepSpec, canonical
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 DEFAULT_SWEEP_DB = Path("results") / "sweeps.sqlite"
 #: the schema version of the sweep store (:data:`gear_harness.points.POINT_SCHEMA_VERSION`)
@@ -22,6 +28,25 @@ SWEEP_SCHEMA_VERSION = POINT_SCHEMA_VERSION
 def sweep_db_beside(results_db: str | os.PathLike) -> Path:
     """The sweep store that goes with a results database: ``sweeps.sqlite`` in its folder."""
     return Path(results_db).parent / DEFAULT_SWEEP_DB.name
+
+
+#: the columns of :meth:`SweepStore.points_frame` that say which sweep a point is of (the spec's fields, after
+#: ``sweep_id``), in this order
+SPEC_COLUMNS = ("sweep_id", "problem", "method", "rtol", "atol", "h", "direction", "parameter", "start", "stop",
+                "step", "fixed", "settle_periods", "measured_periods", "points_per_period", "period_tol",
+                "max_period", "restart_at_switches", "continuation")
+#: the columns of the point itself, in this order, after :data:`SPEC_COLUMNS`; the rest (the sweep's key) last
+POINT_FIELDS = ("index", "value", "status", "message", "amplitude", "rms", "mean", "min", "max", "regime", "period",
+                "nfev", "nsteps", "wall_s", "continued", "start_state", "end_state", "poincare_x", "poincare_v",
+                "fingerprint", "commit", "host", "finished")
+#: the characters of a sweep's ``sweep_id`` (the start of the SHA-256 of its key)
+SWEEP_ID_CHARS = 12
+
+
+def sweep_id(key: str) -> str:
+    """A short name of the sweep whose key is ``key``: the first :data:`SWEEP_ID_CHARS` hex digits of its SHA-256
+    (one per sweep, for grouping the rows of :meth:`SweepStore.points_frame`)."""
+    return hashlib.sha256(key.encode("utf-8")).hexdigest()[:SWEEP_ID_CHARS]
 
 
 class SweepStore(PointStore):
@@ -51,6 +76,31 @@ class SweepStore(PointStore):
         key = self.key_of(spec)
         return [self.decoded(key, index, SweepPoint.from_json, text) for index, text in self.indexed_records(key)]
 
+    def points_frame(self) -> pd.DataFrame:
+        """The stored points as one table, a row per point, sweeps oldest first, points by index (what
+        ``gear-harness export`` writes for a sweep store and :func:`gear_harness.load_sweep_points` gives):
+        :data:`SPEC_COLUMNS` (``sweep_id``, :func:`sweep_id` of the key, then the fields of the sweep's spec, those a
+        key leaves out at their defaults: ``h`` None, ``restart_at_switches`` False, ``continuation`` True; ``fixed``
+        as JSON text), then :data:`POINT_FIELDS` (the swept ``value`` of the ``parameter``, ``status`` and
+        ``message``, the response's numbers, ``regime``, ``period`` (NaN when not periodic or not solved), the cost,
+        the states and Poincaré samples as lists, where and when it was computed), then ``sweep_key`` (the spec's
+        canonical JSON) and any other field. Stale points are included (``fingerprint`` tells). Empty (no columns)
+        when nothing is stored."""
+        frame = self.frame()
+        if frame.empty:
+            return frame
+        defaults = {f.name: f.default for f in dataclasses.fields(SweepSpec)
+                    if f.default is not dataclasses.MISSING}
+        for name in SPEC_COLUMNS[1:]:  # the fields a key leaves out at their defaults, filled in
+            default = defaults.get(name)
+            if name not in frame.columns:
+                frame[name] = default
+            elif default is not None:
+                frame[name] = frame[name].where(frame[name].notna(), default)
+        frame.insert(0, "sweep_id", [sweep_id(key) for key in frame["sweep_key"]])
+        first = [c for c in (*SPEC_COLUMNS, *POINT_FIELDS) if c in frame.columns]
+        return frame[first + [c for c in frame.columns if c not in first]]
+
     def specs(self) -> list[SweepSpec]:
         """The specs of the stored sweeps."""
         return [self.decoded(key, None, self._spec, key) for key in self.keys()]
@@ -62,4 +112,5 @@ class SweepStore(PointStore):
         return SweepSpec(**data)
 
 
-__all__ = ["DEFAULT_SWEEP_DB", "SWEEP_SCHEMA_VERSION", "PointStore", "SweepStore", "sweep_db_beside"]
+__all__ = ["DEFAULT_SWEEP_DB", "POINT_FIELDS", "SPEC_COLUMNS", "SWEEP_ID_CHARS", "SWEEP_SCHEMA_VERSION", "PointStore",
+           "SweepStore", "sweep_db_beside", "sweep_id"]
