@@ -39,8 +39,9 @@ from .core import (
     Solution,
     Status,
 )
-from .export import load, load_sweep_points
+from .export import load
 from .registry import Variant, get_method, get_problem, register_method, register_problem, register_variant
+from .studies.sweep_store import load_sweep_points
 from .switching import RESTART_SUFFIX, RestartedMethod, not_restartable
 
 #: ``"<name>+restart"``: a method with the ``terminal_events`` trait restarted at the switches of each problem

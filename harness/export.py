@@ -1,9 +1,8 @@
 """The stored rows for analysis elsewhere: :func:`load` them as a DataFrame, or :func:`export` them to a
 CSV, JSON or Parquet file (``gear-harness export``). The file is a results database (one row per cell,
 :meth:`gear_harness.store.Store.frame`) or a sweep store (one row per point,
-:meth:`gear_harness.points.PointStore.frame`), whichever it is; :func:`load_sweep_points` reads a sweep store's
-points with the columns of its sweeps' specs first (:meth:`gear_harness.studies.sweep_store.SweepStore.points_frame`),
-and :func:`load_table` either kind, the sweep store's that way (what ``gear-harness export`` writes). The store is
+:meth:`gear_harness.points.PointStore.frame`), whichever it is; a sweep store's points with the columns of their
+sweeps' specs first are :func:`gear_harness.studies.sweep_store.load_sweep_points`' (the studies' layer). The store is
 opened read-only: nothing is created or changed beside it, and a missing, damaged or foreign database is a
 :class:`gear_harness.sqlite_file.StoreError`."""
 
@@ -41,51 +40,6 @@ def load(db: str | os.PathLike | None = None, problems: Sequence[str] | None = N
     with open_readonly(DEFAULT_DB if db is None else db, (Store, PointStore)) as store:
         frame = store.frame()
     return select(frame, problems, methods).reset_index(drop=True)
-
-
-def load_sweep_points(db: str | os.PathLike | None = None, problems: Sequence[str] | None = None,
-                      methods: Sequence[str] | None = None) -> pd.DataFrame:
-    """The points stored in the sweep store ``db`` (default ``results/sweeps.sqlite``), read-only, as a
-    DataFrame with one row per point: which sweep (``sweep_id`` and the fields of its spec: ``problem``,
-    ``method``, ``rtol``, ``atol``, ``h``, ``direction``, ``parameter``, ``start``, ``stop``, ``step``, ``fixed``,
-    the periods, …), then the point (``index``, ``value`` of the swept parameter, ``status``, ``message``,
-    ``amplitude``, ``rms``, ``mean``, ``min``, ``max``, ``regime``, ``period``, ``nfev``, ``nsteps``, ``wall_s``,
-    the start and end states and Poincaré samples as lists, ``fingerprint``, ``commit``, ``host``, ``finished``),
-    then ``sweep_key`` (:meth:`gear_harness.studies.sweep_store.SweepStore.points_frame`). ``problems``/``methods``:
-    only the sweeps of these (as :func:`load`). Stale points are included (``fingerprint`` tells). A results
-    database, a missing or a damaged file: :class:`gear_harness.sqlite_file.StoreError` naming it. Example::
-
-        points = gear_harness.load_sweep_points("results/sweeps.sqlite", methods=["cvode-bdf"])
-        points[points.status == "ok"].groupby("sweep_id").plot(x="value", y="amplitude")
-    """
-    from .sqlite_file import open_readonly
-    from .studies.sweep_store import DEFAULT_SWEEP_DB, SweepStore
-
-    with open_readonly(DEFAULT_SWEEP_DB if db is None else db, (SweepStore,)) as store:
-        frame = store.points_frame()
-    return select(frame, problems, methods).reset_index(drop=True)
-
-
-def load_table(db: str | os.PathLike | None = None, problems: Sequence[str] | None = None,
-               methods: Sequence[str] | None = None) -> pd.DataFrame:
-    """What ``gear-harness export`` writes: :func:`load` of a results database (default
-    ``results/harness.sqlite``), :func:`load_sweep_points` of a sweep store, whichever ``db`` is; the frame's
-    ``attrs["kind"]`` names which (``"results database"`` or ``"sweep store"``). A missing file is a
-    :class:`gear_harness.sqlite_file.StoreError` naming it as a sweep store when it is called ``sweeps.sqlite``, as
-    a results database otherwise."""
-    from .sqlite_file import open_readonly
-    from .store import DEFAULT_DB, Store
-    from .studies.sweep_store import SweepStore
-
-    path = Path(DEFAULT_DB if db is None else db)
-    # a file of either kind opens as what it is; a missing one is named as the kind its name says
-    kinds = (SweepStore, Store) if path.name == SweepStore.KIND.file_name else (Store, SweepStore)
-    with open_readonly(path, kinds) as store:
-        kind = store.KIND.name
-        frame = store.points_frame() if isinstance(store, SweepStore) else store.frame()
-    frame = select(frame, problems, methods).reset_index(drop=True)
-    frame.attrs["kind"] = kind
-    return frame
 
 
 def select(frame: pd.DataFrame, problems: Sequence[str] | None = None,

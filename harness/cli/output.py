@@ -12,11 +12,17 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .checks import EXIT_FAILED, PROG, BadInput, check_db, check_names, error, one_line
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def _check_selection(args: argparse.Namespace) -> None:
@@ -144,7 +150,7 @@ def report_command(args: argparse.Namespace) -> int:
 
 
 def export_command(args: argparse.Namespace) -> int:
-    """``gear-harness export``: the stored rows of the selection to ``--out`` (:func:`gear_harness.export.load_table`:
+    """``gear-harness export``: the stored rows of the selection to ``--out`` (:func:`load_table`:
     a results database's cells, or a sweep store's points, one row each with its sweep's spec); exit 1 when there
     are none, 2 (one line naming it, nothing written) when ``--out`` cannot take a file (:func:`check_out`) or the
     system refuses to write it."""
@@ -157,7 +163,7 @@ def export_command(args: argparse.Namespace) -> int:
             export.parquet_engine()
         except export.ExportUnavailable as exc:
             raise BadInput(str(exc)) from None
-    frame = export.load_table(args.db, problems=args.problem, methods=args.method)
+    frame = load_table(args.db, problems=args.problem, methods=args.method)
     sweeps = frame.attrs.get("kind") == "sweep store"
     if frame.empty:
         return error(f"no stored {'points' if sweeps else 'results'} in {args.db or 'results/harness.sqlite'} for "
@@ -173,3 +179,27 @@ def export_command(args: argparse.Namespace) -> int:
     else:
         print(f"wrote {len(frame)} rows to {path}")
     return 0
+
+
+def load_table(db: str | os.PathLike | None = None, problems: Sequence[str] | None = None,
+               methods: Sequence[str] | None = None) -> pd.DataFrame:
+    """What ``gear-harness export`` writes: :func:`gear_harness.export.load` of a results database (default
+    ``results/harness.sqlite``), :func:`gear_harness.studies.sweep_store.load_sweep_points` of a sweep store,
+    whichever ``db`` is; the frame's
+    ``attrs["kind"]`` names which (``"results database"`` or ``"sweep store"``). A missing file is a
+    :class:`gear_harness.sqlite_file.StoreError` naming it as a sweep store when it is called ``sweeps.sqlite``, as
+    a results database otherwise."""
+    from ..export import select
+    from ..sqlite_file import open_readonly
+    from ..store import DEFAULT_DB, Store
+    from ..studies.sweep_store import SweepStore
+
+    path = Path(DEFAULT_DB if db is None else db)
+    # a file of either kind opens as what it is; a missing one is named as the kind its name says
+    kinds = (SweepStore, Store) if path.name == SweepStore.KIND.file_name else (Store, SweepStore)
+    with open_readonly(path, kinds) as store:
+        kind = store.KIND.name
+        frame = store.points_frame() if isinstance(store, SweepStore) else store.frame()
+    frame = select(frame, problems, methods).reset_index(drop=True)
+    frame.attrs["kind"] = kind
+    return frame

@@ -2,7 +2,7 @@
 
 The store itself is the engine's sweep store (:class:`gear_harness.points.PointStore`: the same checks,
 errors and read-only opening as the results store); :class:`SweepStore` reads and writes it by sweep spec.
-This module holds that and where the file is.
+This module holds that, where the file is, and :func:`load_sweep_points` (the points as a DataFrame).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import dataclasses
 import hashlib
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -112,5 +113,28 @@ class SweepStore(PointStore):
         return SweepSpec(**data)
 
 
+def load_sweep_points(db: str | os.PathLike | None = None, problems: Sequence[str] | None = None,
+                      methods: Sequence[str] | None = None) -> pd.DataFrame:
+    """The points stored in the sweep store ``db`` (default ``results/sweeps.sqlite``), read-only, as a
+    DataFrame with one row per point: which sweep (``sweep_id`` and the fields of its spec: ``problem``,
+    ``method``, ``rtol``, ``atol``, ``h``, ``direction``, ``parameter``, ``start``, ``stop``, ``step``, ``fixed``,
+    the periods, …), then the point (``index``, ``value`` of the swept parameter, ``status``, ``message``,
+    ``amplitude``, ``rms``, ``mean``, ``min``, ``max``, ``regime``, ``period``, ``nfev``, ``nsteps``, ``wall_s``,
+    the start and end states and Poincaré samples as lists, ``fingerprint``, ``commit``, ``host``, ``finished``),
+    then ``sweep_key`` (:meth:`SweepStore.points_frame`). ``problems``/``methods``:
+    only the sweeps of these (as :func:`load`). Stale points are included (``fingerprint`` tells). A results
+    database, a missing or a damaged file: :class:`gear_harness.sqlite_file.StoreError` naming it. Example::
+
+        points = gear_harness.load_sweep_points("results/sweeps.sqlite", methods=["cvode-bdf"])
+        points[points.status == "ok"].groupby("sweep_id").plot(x="value", y="amplitude")
+    """
+    from ..export import select
+    from ..sqlite_file import open_readonly
+
+    with open_readonly(DEFAULT_SWEEP_DB if db is None else db, (SweepStore,)) as store:
+        frame = store.points_frame()
+    return select(frame, problems, methods).reset_index(drop=True)
+
+
 __all__ = ["DEFAULT_SWEEP_DB", "POINT_FIELDS", "SPEC_COLUMNS", "SWEEP_ID_CHARS", "SWEEP_SCHEMA_VERSION", "PointStore",
-           "SweepStore", "sweep_db_beside", "sweep_id"]
+           "SweepStore", "load_sweep_points", "sweep_db_beside", "sweep_id"]
