@@ -7,13 +7,15 @@
     check_problem(my_problem)
 
 :func:`check_method` solves small problems with known solutions (shape of outputs, counters, status on
-failure, accuracy, events); :func:`check_problem` checks a problem's data (shapes, Jacobian against
-finite differences, the reference, the suggested tolerances, the second-order form).
+failure, accuracy, events, the shape of an adaptive step's error estimate, the stated order: see
+:func:`check_order`); :func:`check_problem` checks a problem's data (shapes, Jacobian against finite
+differences, the reference, the suggested tolerances, the second-order form).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 
@@ -39,6 +41,24 @@ from .options import Cell, RunOptions
 
 COUNTER_NAMES = ("nfev", "njev", "nlu", "nsteps", "nreject", "nfev_backend")
 
+#: the observed order must lie within this of the stated one (:func:`check_order`)
+ORDER_SLACK = 0.5
+#: the step ladder of the fixed-step order check, on :func:`rotation` over [0, 2]: 10, 20, 40 and 80 steps
+ORDER_STEPS = (0.2, 0.1, 0.05, 0.025)
+#: errors of the fixed-step order check below this are left out: on a solution of size 1 they are rounding,
+#: or the inner tolerance of an implicit method's iteration (``gear-k6`` levels off near 6e-10), not its order
+ORDER_FLOOR_FIXED = 1e-9
+#: the tolerance ladder of the adaptive order check (atol = rtol), on the oscillator over [0, 10]
+ORDER_RTOLS = (1e-6, 1e-8, 1e-10)
+#: the span of the adaptive order check: long enough that the controller takes many steps (DOP853, order 8,
+#: takes 10 at rtol 1e-6), so that the first step's choice and the last, shortened step weigh little
+ORDER_SPAN = 10.0
+#: errors of the adaptive order check below this are left out (rounding accumulates to ~1e-13 here)
+ORDER_FLOOR_ADAPTIVE = 1e-12
+#: the adaptive ladder stops after its second solve or any later one of at least this many steps: the
+#: asymptotic regime is reached, the tighter tolerances would only add cost (Radau IIA takes 78, 242, 761 steps)
+ORDER_ENOUGH_STEPS = 150
+
 
 def oscillator() -> Problem:
     """y'' = −y, y(0) = 1, y'(0) = 0 on [0, 2]: y = cos t. A smooth, nonstiff check problem."""
@@ -52,6 +72,151 @@ def oscillator() -> Problem:
         second_order=SecondOrderForm(accel=lambda t, x, v: -x, n_dof=1),
         description="harmonic oscillator (conformance check)",
         atol_for=lambda rtol: rtol,
+    )
+
+
+def rotation() -> Problem:
+    """The oscillator's solution, y = (cos t, −sin t) on [0, 2], through a nonlinear right-hand side:
+    y' = ω(y) (y₁, −y₀) with ω(y) = (1 + y₀² + y₁²)/2, which is 1 on the solution (|y| = 1 is kept by the
+    exact flow). Smooth, nonstiff, with an exact solution, and not linear: exponential integrators are exact
+    on the linear oscillator, not on this, so their order shows (:func:`check_order`)."""
+    def rhs(t, y):
+        w = 0.5 * (1.0 + y[0] ** 2 + y[1] ** 2)
+        return np.array([w * y[1], -w * y[0]])
+
+    def jac(t, y):
+        w = 0.5 * (1.0 + y[0] ** 2 + y[1] ** 2)
+        return np.array([[y[0] * y[1], w + y[1] ** 2], [-w - y[0] ** 2, -y[0] * y[1]]])
+
+    return Problem(
+        name="check-rotation",
+        rhs=rhs,
+        jac=jac,
+        y0=np.array([1.0, 0.0]),
+        t_span=(0.0, 2.0),
+        reference=ExactReference(lambda t: np.column_stack([np.cos(t), -np.sin(t)]), 2.0, "y = (cos t, -sin t)"),
+        description="nonlinear rotation with the oscillator's solution (conformance check of the order)",
+        symbolic=lambda ops, t, y: [0.5 * (1.0 + y[0] ** 2 + y[1] ** 2) * y[1],
+                                    -0.5 * (1.0 + y[0] ** 2 + y[1] ** 2) * y[0]],
+    )
+
+
+def _long_oscillator() -> Problem:
+    """:func:`oscillator` over [0, ORDER_SPAN]."""
+    base = oscillator()
+    return Problem(name=base.name, rhs=base.rhs, jac=base.jac, y0=base.y0, t_span=(0.0, ORDER_SPAN),
+                   reference=ExactReference(lambda t: np.column_stack([np.cos(t), -np.sin(t)]), ORDER_SPAN,
+                                            "y = cos t"),
+                   second_order=base.second_order, description=base.description, atol_for=base.atol_for)
+
+
+@dataclasses.dataclass(frozen=True)
+class ObservedOrder:
+    """What :func:`check_order` measured: the ``stated`` order (``None`` when the method states none), the
+    ``order`` observed (NaN when none was), the ``measure`` x of the slope (``"h"``: the step of a fixed-step
+    method; ``"mean step"`` or ``"span / nfev"``: of an adaptive one), the two ``points`` ``(x, error)`` the
+    slope was taken between, and the ``reason`` the order was not checked ("" when it was)."""
+
+    stated: int | None
+    order: float
+    measure: str
+    points: tuple[tuple[float, float], ...]
+    reason: str = ""
+
+
+def check_order(method: Method) -> ObservedOrder:
+    """Check that ``method`` converges with the order it states, ``capabilities.order``: the observed order
+    must be within ORDER_SLACK (0.5) of it; AssertionError naming both otherwise.
+
+    The observed order is the slope of log(error) against log(x), where the error is the max-norm error of
+    ``y_final`` against the exact solution and x is
+
+    - for a ``fixed_step`` method, the step h, on the nonlinear :func:`rotation` over [0, 2] with h = 0.2,
+      0.1, 0.05, 0.025 (ORDER_STEPS), errors below ORDER_FLOOR_FIXED (1e-9) left out;
+    - for an ``adaptive`` method (not also fixed-step), the mean step span / nsteps, on the linear
+      :func:`oscillator` over [0, 10] at rtol = atol = 1e-6, 1e-8, 1e-10 (ORDER_RTOLS; the ladder stops
+      after the second solve, or a later one, of ORDER_ENOUGH_STEPS, 150, steps or more), errors below
+      ORDER_FLOOR_ADAPTIVE (1e-12) left out; ``nsteps`` is the method's count of accepted steps, or the
+      harness's ``nfev`` when the method reports none (then x is span / nfev, proportional to the mean step
+      for a method with a fixed number of stages). On this problem the local error's norm is the same all
+      along the orbit, so the controller takes steps of nearly one size and the global error behaves as
+      C·(mean step)^p. (The error against the tolerance would not do: with local extrapolation it is
+      proportional to the tolerance whatever the order.)
+
+    The slope is taken between the two points of smallest x that are left, the most nearly asymptotic
+    pair; the larger x are there for when the smallest falls below the floor.
+
+    A method that needs a second-order form, or refuses the rotation (``unsupported_reason``), is checked
+    on the oscillator over [0, 2] instead. A solve that does not end ``ok`` is left out (a step too large
+    for the method's stability, a tolerance it refuses). Not checked (the reason in the result): a method
+    that states no ``order`` (a variable-order method, which states only ``max_order``, or one that states
+    nothing), and one with fewer than two errors at or above the floor (for instance one exact on the
+    problem). Cost: four fixed-step solves of 10 to 80 steps, or two or three adaptive ones (320 steps in
+    all for the 5th-order Radau IIA, 370 for RK45, 57 for the 8th-order DOP853).
+    """
+    caps = method.capabilities
+    stated = caps.order
+    if not isinstance(stated, int) or isinstance(stated, bool) or stated < 1:
+        why = f"states max_order={caps.max_order}, no fixed order" if caps.max_order else "states no order"
+        return ObservedOrder(None, math.nan, "", (), f"{method.name} {why}: not checked")
+    if caps.fixed_step:
+        problem, measure = rotation(), "h"
+        if caps.needs_second_order or method.unsupported_reason(problem) is not None:
+            problem = oscillator()
+        exact = problem.reference.final()
+        points = []
+        for h in ORDER_STEPS:
+            solution = method.solve(problem, Request(h=h))
+            if solution.status is Status.OK:  # a step too large for the method is left out
+                points.append((h, float(np.max(np.abs(np.asarray(solution.y_final) - exact)))))
+        floor = ORDER_FLOOR_FIXED
+    else:
+        problem, measure = _long_oscillator(), "mean step"
+        exact = problem.reference.final()
+        points = []
+        for rtol in ORDER_RTOLS:
+            counter = CallCounter()
+            solution = method.solve(instrument(problem, counter), Request(rtol=rtol, atol=rtol))
+            if solution.status is not Status.OK:  # a tolerance the method refuses is left out
+                continue
+            steps = solution.counters.nsteps
+            if not steps:
+                steps, measure = counter.nfev, "span / nfev"
+            points.append((ORDER_SPAN / steps, float(np.max(np.abs(np.asarray(solution.y_final) - exact)))))
+            if len(points) >= 2 and steps >= ORDER_ENOUGH_STEPS:
+                break
+        floor = ORDER_FLOOR_ADAPTIVE
+    kept = [(x, e) for x, e in sorted(points, reverse=True) if e >= floor][-2:]
+    if len(kept) < 2:
+        return ObservedOrder(stated, math.nan, measure, tuple(kept),
+                             f"{method.name}: fewer than two errors above the floor, {points}: not checked")
+    (x0, e0), (x1, e1) = kept
+    observed = math.log(e0 / e1) / math.log(x0 / x1)
+    table = ", ".join(f"{measure}={p[0]:.3g}: {p[1]:.3g}" for p in kept)
+    assert abs(observed - stated) <= ORDER_SLACK, (
+        f"{method.name}: states order {stated} but converges with order {observed:.2f} on {problem.name} "
+        f"(errors {table}; the kit allows ±{ORDER_SLACK})"
+    )
+    return ObservedOrder(stated, observed, measure, tuple(kept))
+
+
+def check_error_estimate(method: Method) -> None:
+    """For a :class:`~gear_harness.methods.adaptive.AdaptiveMethod`: one ``attempt`` on the oscillator must
+    return an error estimate of the state's shape (one unscaled entry per component), not a scalar or a
+    norm; other methods have no step to check."""
+    from gear_harness.methods.adaptive import AdaptiveMethod
+
+    if not isinstance(method, AdaptiveMethod):
+        return
+    problem = oscillator()
+    y = np.array(problem.y0, dtype=float)
+    result = method.attempt(problem, problem.t0, y, problem.rhs(problem.t0, y), 0.1)
+    assert isinstance(result, tuple) and len(result) in (3, 4), (
+        f"{method.name}: attempt must return (y_new, f_new, err) or (y_new, f_new, err, stages), got {result!r}")
+    err = result[2]
+    assert np.shape(err) == y.shape, (
+        f"{method.name}: attempt returned an error estimate of shape {np.shape(err)} ({type(err).__name__}); "
+        f"it must have the state's shape {y.shape}: one unscaled estimate per component, not a norm"
     )
 
 
@@ -85,7 +250,11 @@ def _check_counters(method: Method, solution: Solution) -> None:
 
 
 def check_method(method: Method) -> None:
-    """Check ``method`` against the contract of :class:`gear_harness.core.Method`; raise AssertionError if not."""
+    """Check ``method`` against the contract of :class:`gear_harness.core.Method`; raise AssertionError if not.
+
+    Beside the solves of the oscillator (see the README, "What a method must do"): the error estimate of an
+    adaptive step has the state's shape (:func:`check_error_estimate`), and the method converges with the
+    order it states (:func:`check_order`)."""
     assert isinstance(method, Method), f"{method!r} is not a gear_harness.Method"
     assert isinstance(method.name, str) and method.name, "a method needs a non-empty name"
     caps = method.capabilities
@@ -95,6 +264,7 @@ def check_method(method: Method) -> None:
         f"{method.name}: give a citation (where the method comes from: a paper, a book, a library)"
     reason = method.availability()
     assert reason is None, f"{method.name} is unavailable here: {reason}"
+    check_error_estimate(method)
 
     problem = oscillator()
     counter = CallCounter()
@@ -137,6 +307,8 @@ def check_method(method: Method) -> None:
             f"{row['status']!r} (message {row.get('message')!r}), expected one of {sorted(map(str, allowed))}"
         )
         assert row.get("message"), f"{method.name}: a failure must come with a message"
+
+    check_order(method)
 
 
 def _run_row(method: Method, problem: Problem) -> dict:

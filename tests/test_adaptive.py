@@ -1,5 +1,6 @@
 """The adaptive one-step base class: Bogacki–Shampine 3(2) written on it, checked against the contract,
-its exact solutions, its order, and SciPy's RK23 (the same pair)."""
+its exact solutions, its order, and SciPy's RK23 (the same pair); Dormand–Prince 5(4) with and without its
+own continuous extension, against SciPy's RK45 and the Hermite default."""
 
 from __future__ import annotations
 
@@ -7,11 +8,14 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from scipy.integrate import RK45, solve_ivp
+from scipy.interpolate import CubicHermiteSpline
 
 from gear_harness.core import Event, ExactReference, Problem, Request, Status
 from gear_harness.instrument import CallCounter, instrument
-from gear_harness.methods.adaptive import AdaptiveMethod, select_initial_step
+from gear_harness.interpolate import hermite_dense
+from gear_harness.methods.adaptive import AdaptiveMethod, rk_extension, select_initial_step
+from gear_harness.metrics import err_final, err_traj, trajectory_grid
 from gear_harness.testing import check_method, oscillator
 
 
@@ -215,3 +219,119 @@ def test_initial_step_matches_scipy():
     ours = select_initial_step(problem, 0.0, problem.y0, f0, 2, 1e-6, 1e-8)
     theirs = scipy_select(problem.rhs, 0.0, problem.y0, problem.t_end, np.inf, f0, 1, 2, 1e-6, 1e-8)
     assert ours == pytest.approx(theirs, rel=1e-12)
+
+
+# --- the pair's own continuous extension (issue 22) -------------------------------------------------------
+
+
+class DormandPrinceHermite(AdaptiveMethod):
+    """Dormand & Prince's 5(4) pair, FSAL, with SciPy ``RK45``'s coefficients and the default Hermite dense output."""
+
+    name, order, error_order = "dp54-hermite", 5, 4
+    description = "Dormand-Prince 5(4), FSAL, cubic Hermite dense output (test)"
+    citation = "Dormand & Prince, J. Comput. Appl. Math. 6 (1980) 19-26"
+
+    def attempt(self, problem, t, y, f, h):
+        K = np.empty((7, y.size))
+        K[0] = f
+        for i in range(1, 6):
+            K[i] = problem.rhs(t + RK45.C[i] * h, y + h * RK45.A[i, :i] @ K[:i])
+        y_new = y + h * RK45.B @ K[:6]
+        K[6] = problem.rhs(t + h, y_new)
+        return y_new, K[6], h * RK45.E @ K, K
+
+
+class DormandPrince(DormandPrinceHermite):
+    """The same pair with its own continuous extension of order 4 (Shampine 1986; SciPy's ``RK45.P``)."""
+
+    name, dense_order = "dp54", 4
+    description = "Dormand-Prince 5(4), FSAL, its order-4 continuous extension (test)"
+
+    def continuous_extension(self, t, h, y, f, y_new, f_new, stages):
+        return rk_extension(y, h, stages, RK45.P)
+
+
+def _trajectory_ratio(method, problem, rtol):
+    """err_traj / err_final (the harness's metrics) of ``method`` on ``problem`` at rtol = atol."""
+    grid = trajectory_grid(problem)
+    solution = method.solve(problem, Request(rtol=rtol, atol=rtol, t_eval=grid))
+    exact = problem.reference.values(grid)
+    return err_traj(solution.y_eval, exact), err_final(solution.y_final, exact[-1])
+
+
+@pytest.mark.parametrize("rtol", [1e-6, 1e-8])
+def test_the_pairs_own_extension_keeps_the_trajectory_error_at_the_final_error(rtol):
+    """On the oscillator the order-4 extension's trajectory error is the error at the steps (measured: ratio
+    0.91 at rtol 1e-6, 0.95 at 1e-8); the Hermite cubic's is 18 and 44 times larger (its O(h^4) between
+    the steps against the 5th-order pair's error at them)."""
+    problem = oscillator()
+    traj, final = _trajectory_ratio(DormandPrince(), problem, rtol)
+    hermite_traj, hermite_final = _trajectory_ratio(DormandPrinceHermite(), problem, rtol)
+    assert hermite_final == final  # the same steps: only the dense output differs
+    assert traj < 1.5 * final
+    assert hermite_traj > 10 * hermite_final
+
+
+def test_the_extension_gives_scipy_rk45s_dense_output():
+    """The same pair, controller and extension as SciPy's RK45: the same steps and the same values between them."""
+    problem = kepler()
+    grid = np.linspace(0.0, problem.t_end, 37)
+    counter = CallCounter()
+    ours = DormandPrince().solve(instrument(problem, counter), Request(rtol=1e-7, atol=1e-9, t_eval=grid))
+    theirs = solve_ivp(problem.rhs, problem.t_span, problem.y0, method="RK45", rtol=1e-7, atol=1e-9, t_eval=grid)
+    assert ours.status is Status.OK and counter.nfev == theirs.nfev
+    np.testing.assert_allclose(ours.y_eval, theirs.y.T, rtol=1e-9, atol=1e-11)
+    assert np.allclose(ours.dense(grid), ours.y_eval) and ours.dense(grid[5]).shape == (4,)
+    assert np.all(np.isnan(ours.dense(np.array([-1.0, problem.t_end + 1.0]))))
+
+
+def test_the_dense_order_is_declared():
+    assert DormandPrinceHermite().dense_order == 3 == bs32.dense_order
+    assert DormandPrince().dense_order == 4
+    assert DormandPrince.has_extension() and not DormandPrinceHermite.has_extension()
+
+
+def test_an_extension_without_its_order_is_refused_when_the_class_is_made():
+    with pytest.raises(TypeError, match="dense_order"):
+        class Undeclared(DormandPrinceHermite):
+            def continuous_extension(self, t, h, y, f, y_new, f_new, stages):
+                return rk_extension(y, h, stages, RK45.P)
+
+
+def test_without_an_extension_the_dense_output_is_the_hermite_spline_as_before():
+    """A pair that gives no extension keeps the one spline over all steps (its rows do not change), and the
+    default continuous_extension is that spline's piece on one step."""
+    problem = oscillator()
+    grid = trajectory_grid(problem)
+    solution = bs32.solve(problem, Request(rtol=1e-6, atol=1e-8, t_eval=grid))
+    assert isinstance(solution.dense, CubicHermiteSpline)
+    y, f = problem.y0, problem.rhs(0.0, problem.y0)
+    y_new, f_new, _ = bs32.attempt(problem, 0.0, y, f, 0.1)
+    piece = bs32.continuous_extension(0.0, 0.1, y, f, y_new, f_new, None)
+    spline = hermite_dense(np.array([0.0, 0.1]), np.array([y, y_new]), np.array([f, f_new]))
+    np.testing.assert_allclose(piece(np.array([0.0, 0.3, 1.0])), spline(np.array([0.0, 0.03, 0.1])), atol=1e-15)
+
+
+def test_terminal_and_other_events_are_located_on_the_extension():
+    """y = (cos t, −sin t): sin t = 1/2 at π/6 (recorded), cos t = 1/2 at π/3 (terminal: the solve stops)."""
+    problem = oscillator()
+    passing = Event("sin_half", lambda t, y: y[1] + 0.5, direction=-1.0)
+    stop = Event("cos_half", lambda t, y: y[0] - 0.5, direction=-1.0, terminal=True)
+    solution = DormandPrince().solve(problem, Request(rtol=1e-10, atol=1e-10, events=(passing, stop)))
+    assert solution.status is Status.OK
+    assert solution.t_events[0] == pytest.approx([math.pi / 6], abs=1e-9)
+    assert solution.t_final == pytest.approx(math.pi / 3, abs=1e-9)
+    assert solution.t_events[1] == pytest.approx([solution.t_final], abs=1e-15)
+    np.testing.assert_allclose(solution.y_final, [0.5, -math.sqrt(3) / 2], atol=1e-9)
+
+
+def test_an_error_estimate_of_the_wrong_shape_is_refused_with_both_shapes():
+    class NormOnly(BogackiShampine):
+        name = "bs32-norm"
+
+        def attempt(self, problem, t, y, f, h):
+            y_new, f_new, err = super().attempt(problem, t, y, f, h)
+            return y_new, f_new, float(np.linalg.norm(err))
+
+    with pytest.raises(ValueError, match=r"error estimate of shape \(\).*state's shape \(2,\)"):
+        NormOnly().solve(oscillator(), Request(rtol=1e-6))
