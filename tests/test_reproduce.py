@@ -119,6 +119,18 @@ def test_the_report_has_table_1_every_k_and_the_verdicts(small):
     assert (small["tmp"] / "results" / "small-study" / "wp-pendulum-peak.png").stat().st_size > 1000
 
 
+def test_the_findings_come_first_and_the_details_after_them(small):
+    """Verdicts, Table 1, Figure 3 and each stage's summary, then what was run, the stages' tables and every row."""
+    text = small["text"]
+    headings = ("## Findings", "## Verdict on each claim", "## Table 1, reproduced", "## Figure 3",
+                "## Summary of each stage", "### Summary: pendulum", "## What was run", "## Columns",
+                "## Which method reaches a given precision", "## Stiff problems", "## All rows", "## Provenance")
+    at = [text.index(h) for h in headings]
+    assert at == sorted(at), [h for h, i in sorted(zip(headings, at), key=lambda item: item[1])]
+    summary = text[text.index("## Summary of each stage"):text.index("## What was run")]
+    assert "**The rule.**" in summary and summary.count("**The rule.**") == 1 and "- At rtol 1e-5: use `" in summary
+
+
 def test_table_1_shows_both_readings_a_verdict_at_each_and_the_floor(small):
     """Each reading of the paper's Taylor and State space rows is a row of its own; the ratios to gear-k carry
     their bootstrap interval (the stages time each cell in interleaved rounds, so every row holds samples)."""

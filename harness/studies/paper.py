@@ -9,11 +9,14 @@ and order automatically and suits large systems.
 :data:`WANG_WEN_2006` runs five stages (:data:`STAGES`): the pendulum with every built-in method (the
 paper's four rows among them, every k of the k-step Gear formula); the gear pair with both backlash
 models; two stiff problems of the IVP Test Set; and a large sparse problem. :func:`write` turns their
-stored rows into ``results/wang-wen-2006/report.md``: Table 1 beside ours, the work-precision diagrams
-and cost-to-accuracy tables, Figure 3, the step and order of Gear along two solutions, the large
-problem's time and memory, and the verdict table. Every verdict is computed from the rows by the rules of
-:mod:`gear_harness.studies.verdicts`, stated beside it, and those that rest on times are recomputed on resampled
-timings; nothing in the report is written by hand, so another machine changes its times, not its reasoning.
+stored rows into ``results/wang-wen-2006/report.md``, its findings first: the verdict table, Table 1 beside
+ours, Figure 3 and a summary of each stage (the fastest method per problem at each error target and rtol, a
+ranking over the stage's problems and a recommendation, :mod:`gear_harness.report_summary`); then the details
+they rest on: what was run, the work-precision diagrams and cost-to-accuracy tables, the step and order of
+Gear along two solutions, the large problem's time and memory, and every row. Every verdict is computed from
+the rows by the rules of :mod:`gear_harness.studies.verdicts`, stated beside it, and those that rest on times
+are recomputed on resampled timings; nothing in the report is written by hand, so another machine changes its
+times, not its reasoning.
 Table 1 itself, as printed and reproduced, is :mod:`gear_harness.studies.table1`'s; the sections shared with
 the generic report (summary, cost to accuracy, glossary, provenance) are :mod:`gear_harness.report_sections`'.
 
@@ -29,7 +32,7 @@ import json
 import math
 import platform
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +42,7 @@ from ..atomic import Staged
 from ..figures import closing, numeric, save_png, work_precision_plot
 from ..markdown import escape, plain
 from ..report_sections import ReportOptions, cost_section, glossary_section, provenance_section, summary_table
+from ..report_summary import rule_text, summary_section
 from ..tables import fmt, time_unit
 from ..text import clean_text
 from .comparison import GEAR_K, PEAK_TARGETS, READINGS, number, ok_rows, without_twins
@@ -153,7 +157,10 @@ def _problem_part(staged: Staged, frame: pd.DataFrame, slug: str, title: str, un
 
 
 def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str | Path | None = None) -> Path:
-    """Write the study's report to ``out_dir/report.md`` with its figures (see the module docstring)."""
+    """Write the study's report to ``out_dir/report.md`` with its figures (see the module docstring): the
+    findings first (the verdict on each claim, Table 1, Figure 3 and a summary of each stage,
+    :func:`_summaries_part`), then the details they rest on (what was run, the columns, the methods, each stage's
+    diagrams and cost tables, the step and order traces, the large problem, every row, the provenance)."""
     from ..provenance import distribution_version
     from ..store import DEFAULT_DB, Store
 
@@ -164,6 +171,29 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
     pendulum = frames["pendulum"]
     stiff = {name: frames[name] for name in ("rober", "vdpol") if name in frames}
     with Staged(out_dir) as staged:
+        # --- what the findings rest on, computed before any of it is placed
+        k_lines, orders = gear_k_table(pendulum, unit)
+        figure3 = _figure3_part(staged)
+        trace = _trace_part(staged)
+        large = frames.get("large", pd.DataFrame())
+        large_stage = next((s for s in study.stages if s.name == "large"), None)
+        memory = _memory(large, large_stage.problems[0]) if large_stage and not large.empty else {}
+        # the time verdicts for both of Gear's step loops (by_kernel); the others without the Python-loop twins,
+        # whose steps and counts are gear's own
+        single = {name: without_twins(frame) for name, frame in stiff.items()}
+        verdicts = [
+            *(verdict_precision(without_twins(pendulum), reading) for reading in READINGS),
+            *by_kernel(verdict_efficiency, pendulum),
+            verdict_stiff(single),
+            verdict_order(orders),
+            verdict_poly7(figure3.poly7_distance, figure3.poly7_evidence),
+            *by_kernel(lambda rows: verdict_large(rows, memory), large),
+            verdict_adaptivity(trace.summaries),
+            verdict_work_per_step(single),
+            verdict_experiment(),
+            verdict_universal({name: without_twins(frame) for name, frame in frames.items()}),
+        ]
+
         parts = [f"# {study.title}", "",
                  f"Made by: `gear-harness reproduce {study.name}` (`make reproduce`), from the rows of the results "
                  "database; nothing in it is written by hand. Times are medians on this machine (see "
@@ -171,8 +201,27 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
                  "**The question.** Wang & Wen (2006) solve a nonlinear pendulum (its Table 1) and a spur gear pair "
                  "with backlash (its eq. 9 and Figure 3) with Gear's method, and claim that it is more precise and "
                  "more efficient than the other methods, solves stiff equations they cannot, adapts its step and "
-                 "order, and suits large systems. Each claim is tested below on the paper's own examples and on "
-                 "stiff and large ones; the verdicts are at the end and are computed from the rows.", ""]
+                 "order, and suits large systems. Each claim is tested on the paper's own examples and on stiff and "
+                 "large ones; the verdicts are computed from the rows.", "",
+                 "## Findings", "",
+                 "First what was found: the verdict on each claim, Table 1 and Figure 3 reproduced, and a summary "
+                 "of each stage (which method is fastest at each error target and rtol). The details they rest on "
+                 "follow from \"What was run\" on: the settings, the columns, the methods, each stage's diagrams and "
+                 "cost tables, every row and the provenance.", ""]
+
+        # --- the findings: verdicts, Table 1, Figure 3, the summary of each stage
+        parts += ["## Verdict on each claim", "", *verdict_table(verdicts), ""]
+        parts += ["## Table 1, reproduced", "",
+                  *pendulum_text(pendulum), "", *table_1(pendulum, unit), "", paper_table_note(), ""]
+        parts += ["### Every k of eq. 18", "", *k_lines, "",
+                  f"The order fits leave out errors below {ORDER_FLOOR:g} (relative; {100 * ORDER_FLOOR:g} % for the "
+                  "peak angle): eq. 18's Newton corrector stops at corrections of 1e-12 relative and round-off is "
+                  "near, so the error curve flattens there. A local error O(h^{k+1}) gives a global error O(h^k): the "
+                  "observed global order should be k.", ""]
+        parts += figure3.lines
+        parts += _summaries_part(study, frames, unit)
+
+        # --- the details
         parts += ["## What was run", "", *stage_summary(frames, study.stages), "",
                   *[f"- **{s.name}**: {plain(s.why)}" for s in study.stages], "",
                   f"Machine: {plain(platform.processor() or platform.machine())}, Python {platform.python_version()}; "
@@ -184,16 +233,6 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
                   "The paper names its Table 1 methods but defines none of them. Each is implemented as the classic "
                   "method its name stands for; the descriptions below are the methods' own (their docstrings say "
                   "more):", "", *_methods_section(frames), ""]
-
-        # --- Table 1
-        parts += ["## Table 1, reproduced", "",
-                  *pendulum_text(pendulum), "", *table_1(pendulum, unit), "", paper_table_note(), ""]
-        k_lines, orders = gear_k_table(pendulum, unit)
-        parts += ["### Every k of eq. 18", "", *k_lines, "",
-                  f"The order fits leave out errors below {ORDER_FLOOR:g} (relative; {100 * ORDER_FLOOR:g} % for the "
-                  "peak angle): eq. 18's Newton corrector stops at corrections of 1e-12 relative and round-off is "
-                  "near, so the error curve flattens there. A local error O(h^{k+1}) gives a global error O(h^k): the "
-                  "observed global order should be k.", ""]
         parts += _setup_part(everything, unit)
 
         # --- work-precision on the pendulum
@@ -212,9 +251,9 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
         parts += cost_section(pendulum, "err_traj", ReportOptions("err_traj", ("wall_median", "nfev"), None, unit),
                               "###")
 
-        # --- gear pair
+        # --- gear pair, with Figure 3's assumptions
         gp = frames.get("gear-pair", pd.DataFrame())
-        if not gp.empty:
+        if not gp.empty or figure3.details:
             parts += ["## The gear pair (eq. 9), both backlash models", "",
                       "The poly7 coefficients are our least-squares fit of the dead zone on x = −3 … 3 (the paper "
                       "gives none). The exact dead zone has kinks at x = ±1: its reference is restarted there; the "
@@ -224,6 +263,7 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
             parts += [f"### backlash = {model}", ""]
             parts += _problem_part(staged, rows, f"gear-pair-{model}", f"gear-pair, backlash={model}: err_traj "
                                    "against cost", unit)
+        parts += figure3.details
 
         # --- stiff
         if stiff:
@@ -236,34 +276,11 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
             parts += [f"### {name}", "", f"{plain(stage.why)}; {stage.settings_text()}.", ""]
             parts += _problem_part(staged, rows, name, f"{name}: err_final against cost", unit, error="err_final")
 
-        # --- Figure 3, traces, large
-        figure3 = _figure3_part(staged)
-        parts += figure3.lines
-        trace = _trace_part(staged)
+        # --- traces, large
         parts += trace.lines
-        large = frames.get("large", pd.DataFrame())
-        large_stage = next((s for s in study.stages if s.name == "large"), None)
-        memory = _memory(large, large_stage.problems[0]) if large_stage and not large.empty else {}
         if large_stage is not None:
             parts += _large_part(large, memory, large_stage.problems[0])
 
-        # --- verdicts
-        # the time verdicts for both of Gear's step loops (by_kernel); the others without the Python-loop twins,
-        # whose steps and counts are gear's own
-        single = {name: without_twins(frame) for name, frame in stiff.items()}
-        verdicts = [
-            *(verdict_precision(without_twins(pendulum), reading) for reading in READINGS),
-            *by_kernel(verdict_efficiency, pendulum),
-            verdict_stiff(single),
-            verdict_order(orders),
-            verdict_poly7(figure3.poly7_distance, figure3.poly7_evidence),
-            *by_kernel(lambda rows: verdict_large(rows, memory), large),
-            verdict_adaptivity(trace.summaries),
-            verdict_work_per_step(single),
-            verdict_experiment(),
-            verdict_universal({name: without_twins(frame) for name, frame in frames.items()}),
-        ]
-        parts += ["## Verdict on each claim", "", *verdict_table(verdicts), ""]
         parts += ["## All rows", "", "Every stored row this report uses, by stage (times in "
                   f"{uname}).", ""]
         for stage in study.stages:
@@ -283,6 +300,40 @@ def write(study: Study, frames: dict[str, pd.DataFrame], out_dir: Path, db: str 
         staged.write("report.json", lambda target: target.write_text(json.dumps(record, indent=2) + "\n"))
         staged.commit()
     return out_dir / "report.md"
+
+
+#: the summaries of the findings: (title, the stages whose rows it compares, error column, error targets); the
+#: pendulum on Table 1's metric and targets, the gear pair on err_traj (both backlash models, a problem each),
+#: the stiff problems together on err_final (their published references give no trajectory)
+SUMMARIES = (
+    ("pendulum, on the peak-angle error (Table 1's metric)", ("pendulum",), "peak_angle_pct_err", PEAK_TARGETS),
+    ("the gear pair, both backlash models", ("gear-pair",), "err_traj", None),
+    ("the stiff problems", ("rober", "vdpol"), "err_final", None),
+    ("the large problem", ("large",), None, None),
+)
+
+
+def _summaries_part(study: Study, frames: dict[str, pd.DataFrame], unit: tuple[str, float]) -> list[str]:
+    """A summary of each stage (:func:`gear_harness.report_summary.summary_section`, its rule stated once): the
+    fastest method per problem at each error target and rtol, the ranking over the stage's problems and the
+    recommendation by that rule; without the Python-loop twins (their steps and counts are gear's own)."""
+    names = {s.name for s in study.stages}
+    sections = []
+    for title, stages, error, targets in SUMMARIES:
+        rows = [frames[s] for s in stages if s in names and s in frames and not frames[s].empty]
+        if not rows:
+            continue
+        frame = without_twins(pd.concat(rows, ignore_index=True))
+        if error is not None and (error not in frame or not numeric(frame, error).notna().any()):
+            error = None  # a column these rows do not hold: each problem's default
+        options = ReportOptions(error, ("wall_median", "nfev"), targets, unit)
+        sections += summary_section(frame, options, level="###", title=f"Summary: {title}", rule=False)
+    if not sections:
+        return []
+    return ["## Summary of each stage", "",
+            "Which method is fastest on each stage's problems at each error target (the cost tables' least cost to "
+            "reach it) and at each rtol, how the methods rank over the stage's problems, and a recommendation "
+            "(the Python-loop twins of gear are left out: their steps are gear's).", "", rule_text(), "", *sections]
 
 
 def _setup_part(frame: pd.DataFrame, unit: tuple[str, float]) -> list[str]:
@@ -313,6 +364,7 @@ class _Part:
     poly7_distance: float | None = None
     poly7_evidence: str = ""
     summaries: tuple = ()
+    details: list = field(default_factory=list)  # what the details of the report show of it (after the findings)
 
 
 #: mesh periods of settling before Figure 3's four: more than the problem's default 40, since the exact dead
@@ -396,10 +448,14 @@ def _figure3_part(staged: Staged) -> _Part:
               f"peak-to-peak: the transient has died out to that level (the report asks for {FIGURE3_PERIODIC:g}). "
               "The mean mesh force of a periodic response is k_m b F_m = torque / R_p whatever the backlash model; "
               "its relative difference is in brackets.", "", _poly7_paragraph(compare, responses), "",
-              "### What the paper omits, and what we assumed", "", *assumptions_table(), ""]
+              "The paper's example gear, as far as it gives it, and what we assumed for the rest: \"What the paper "
+              "omits, and what we assumed\", under \"The gear pair\" below.", ""]
+    details = ["### What the paper omits, and what we assumed", "",
+               "Figure 3's gear (and the gear-pair stage's): what the paper gives and what we assumed, with sources.",
+               "", *assumptions_table(), ""]
     evidence = (f"Figure 3: max |DTE_poly7 − DTE_exact| = {compare.max_difference_um:.3g} µm = "
                 f"{compare.max_difference_rel:.3g} × the exact response's peak-to-peak ({compare.ptp_exact_um:.3g} µm)")
-    return _Part(lines, compare.max_difference_rel, evidence)
+    return _Part(lines, compare.max_difference_rel, evidence, details=details)
 
 
 def _poly7_paragraph(compare, responses) -> str:
