@@ -1,7 +1,7 @@
 """Figures of a report: work-precision diagrams (matplotlib, Agg backend, PNG).
 
 A figure is a matplotlib Figure made from stored rows only; :mod:`gear_harness.report` writes it
-(atomically) beside the report. Nothing here reads the store or the registry.
+(atomically) beside the report. Nothing here reads the store; only :func:`method_family` reads the registry.
 
 The public pieces:
 
@@ -9,6 +9,9 @@ The public pieces:
   panel per cost column, every cell shown (a cell that did not give a plottable error is an edge marker
   with its status), one legend outside the panels.
 - :func:`method_style` is the colour and marker of a method, the same in every figure of every report.
+- :func:`method_family` is the family a method is drawn with when a diagram has more than
+  :data:`MAX_METHODS_PER_DIAGRAM` methods (:func:`diagram_groups`: one diagram per family), and
+  :func:`figure_name` the file name of a diagram (``wp-<problem>[-<parameters>][-<family>].png``).
 - :func:`validate_axes` checks an error column and cost columns before plotting (for the command line);
   :data:`COST_LABELS` and :func:`error_columns` name what may be chosen.
 
@@ -25,8 +28,9 @@ import contextlib
 import hashlib
 import json
 import math
+import re
 import textwrap
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -56,35 +60,49 @@ QOI_ERROR_SUFFIXES = {"_pct_err": "error [%]", "_abs_err": "absolute error"}
 #: the default cost axes: time and right-hand side evaluations
 DEFAULT_COSTS = ("wall_median", "nfev")
 
-#: fixed styles of the built-in methods (and of planned ones): one hue family per origin (ours: reds and
-#: oranges; fixed-step and the paper's methods: greys, browns, olive, purples; CVODE: blues; SciPy: greens
-#: and teals), markers distinct within a family, every colour distinct. No light colour: a point's label
-#: is written in its colour. "x" is not here: it marks the cells that are not ok.
+#: fixed styles of the built-in methods: one per method, the same in every figure. Every marker differs from
+#: the others of the method's family (:func:`method_family`: the methods a split diagram shows together) and of
+#: its origin (ours ``gear*``, ``cvode-*``, ``scipy-*``); the colours were chosen (a search over muted hues, a few
+#: kept: gear red, CVODE's BDF blue, SciPy's BDF green, euler grey, rk4 black) so that any two are at least 19
+#: apart in CIELAB (ΔE76) and any two of one family at least 38 (tests/test_figures.py checks 15 and 30). No light
+#: colour: a point's label is written in its colour. "x" is not here: it marks the cells that are not ok.
 BUILTIN_STYLES = {
+    # implicit (adaptive, solving nonlinear systems)
     "gear": ("#d62728", "o"),
-    "gear-k": ("#ff7f0e", "s"),
-    "gear-adams": ("#a50f15", "^"),
-    "adams": ("#e7298a", "D"),
+    "gear-python": ("#70102d", "H"),
+    "cvode-bdf": ("#1f77b4", "s"),
+    "cvode-bdf-spgmr": ("#cd1daa", "D"),
+    "cvode-bdf-spgmr-lu": ("#5c1070", "P"),
+    "scipy-bdf": ("#2ca02c", "^"),
+    "scipy-lsoda": ("#9f9328", "p"),
+    "scipy-radau": ("#19665e", "h"),
+    # explicit (adaptive)
+    "gear-adams": ("#bc592f", "^"),
+    "gear-adams-python": ("#289f9f", "v"),
+    "cvode-adams": ("#289f58", "o"),
+    "heyoka": ("#5c5123", "*"),
+    "scipy-rk45": ("#832165", "<"),
+    "scipy-dop853": ("#1d41cd", "D"),
+    # the paper's rows (Table 1, both readings)
+    "gear-k": ("#9f19ae", "s"),
+    "instantaneous-linear": ("#6f9f28", "<"),
+    "taylor": ("#28409f", "h"),
+    "taylor-2": ("#235c29", "d"),
+    "state-space": ("#bc2f4b", ">"),
+    "state-space-etd2": ("#2d5276", "8"),
+    # the other fixed-step methods
+    "adams": ("#19ae90", "D"),
     "euler": ("#7f7f7f", "v"),
     "rk4": ("#252525", "p"),
-    "instantaneous-linear": ("#bcbd22", "<"),
-    "state-space": ("#8c564b", ">"),
-    "state-space-etd2": ("#543005", "8"),
-    "taylor": ("#9467bd", "h"),
-    "taylor-2": ("#7a0177", "d"),
-    "heyoka": ("#54278f", "*"),
-    "cvode-bdf": ("#1f77b4", "o"),
-    "cvode-adams": ("#74a9cf", "D"),
-    "cvode-bdf-spgmr": ("#08306b", "s"),
-    "cvode-bdf-spgmr-lu": ("#6a51f3", "^"),
-    "scipy-bdf": ("#2ca02c", "s"),
-    "scipy-lsoda": ("#00441b", "o"),
-    "scipy-radau": ("#66a61e", "^"),
-    "scipy-rk45": ("#17becf", "v"),
-    "scipy-dop853": ("#35978f", "D"),
+    "gear-k1": ("#237010", "<"),
+    "gear-k2": ("#45235c", ">"),
+    "gear-k3": ("#2d148f", "8"),
+    "gear-k5": ("#8f1414", "h"),
+    "gear-k6": ("#cd1d75", "d"),
 }
-#: colours and markers a method without a fixed style draws from, by a hash of its name
-HASHED_COLORS = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d", "#31a354",
+#: colours and markers a method without a fixed style draws from, by a hash of its name (no colour of
+#: :data:`BUILTIN_STYLES`: a plugin never looks exactly like a built-in method)
+HASHED_COLORS = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#b15928", "#31a354",
                  "#756bb1", "#636363", "#ad494a", "#a55194")
 HASHED_MARKERS = ("o", "s", "^", "v", "D", "<", ">", "p", "h", "*", "d", "8")
 
@@ -162,8 +180,10 @@ def method_style(name: str) -> dict[str, str]:
     """The colour and marker of method ``name``: ``{"color": "#rrggbb", "marker": <matplotlib marker>}``.
 
     The same name always gets the same style, whatever else a figure shows, in every process: a built-in
-    method its entry in :data:`BUILTIN_STYLES` (all distinct), any other name a colour and a marker picked
-    by a SHA-256 of the name (not Python's salted ``hash``), which may coincide with another method's."""
+    method its entry in :data:`BUILTIN_STYLES` (every registered built-in has one, all distinct), any other
+    name (a plugin's, a derived ``<name>+restart``) a colour and a marker picked by a SHA-256 of the name (not
+    Python's salted ``hash``) from :data:`HASHED_COLORS` and :data:`HASHED_MARKERS`: never a built-in's
+    colour, but it may coincide with another such name's."""
     if name in BUILTIN_STYLES:
         color, marker = BUILTIN_STYLES[name]
     else:
@@ -171,6 +191,121 @@ def method_style(name: str) -> dict[str, str]:
         color = HASHED_COLORS[digest[0] % len(HASHED_COLORS)]
         marker = HASHED_MARKERS[digest[1] % len(HASHED_MARKERS)]
     return {"color": color, "marker": marker}
+
+
+#: the families a crowded diagram is split by (:func:`method_family`), in the order their diagrams come, each
+#: with the words a title names it by. File-name safe: they end the figures' names (``wp-<problem>-<family>.png``)
+FAMILIES = {
+    "paper-rows": "the paper's Table 1 methods",
+    "implicit": "adaptive implicit methods",
+    "explicit": "adaptive explicit methods",
+    "fixed-step": "other fixed-step methods",
+    "other": "methods of unknown traits",
+}
+#: the methods of the paper's Table 1 rows, at both readings: the methods of
+#: :data:`gear_harness.studies.comparison.READINGS` (not imported: that module imports this one; a test checks
+#: that the two agree)
+PAPER_ROW_METHODS = frozenset({"instantaneous-linear", "taylor", "taylor-2", "state-space", "state-space-etd2",
+                               "gear-k"})
+#: a diagram with more methods than this is split into one diagram per family (see :func:`diagram_groups`)
+MAX_METHODS_PER_DIAGRAM = 8
+
+
+def family_of(name: str, capabilities: object | None) -> str:
+    """The family of method ``name`` with ``capabilities`` (a :class:`~gear_harness.core.Capabilities`, or
+    None when not known), a key of :data:`FAMILIES`, by the first rule that holds:
+
+    1. ``"paper-rows"``: ``name`` is one of :data:`PAPER_ROW_METHODS` (the paper's Table 1);
+    2. ``"implicit"``: ``adaptive`` and ``implicit`` (an adaptive method with both traits counts as adaptive);
+    3. ``"explicit"``: ``adaptive`` and not ``implicit``;
+    4. ``"fixed-step"``: ``fixed_step`` (implicit or not);
+    5. ``"other"``: no capabilities, or neither trait."""
+    if name in PAPER_ROW_METHODS:
+        return "paper-rows"
+    adaptive = bool(getattr(capabilities, "adaptive", False))
+    if adaptive:
+        return "implicit" if getattr(capabilities, "implicit", False) else "explicit"
+    if getattr(capabilities, "fixed_step", False):
+        return "fixed-step"
+    return "other"
+
+
+def method_family(name: str) -> str:
+    """The family of the method registered as ``name`` (or a derived name such as ``<name>+restart``):
+    :func:`family_of` its registered capabilities. A name the registry does not know, a plugin that is
+    unavailable and a method whose ``capabilities`` raises have no known traits: ``"other"`` (but a paper's row
+    is ``"paper-rows"`` by its name). Reads the registry (loading the plugins' entry points); never raises."""
+    from .registry import get_method
+
+    try:
+        capabilities = get_method(name).capabilities
+    except Exception:  # noqa: BLE001 - unknown, unavailable or a plugin's hook that raises: no known traits
+        capabilities = None
+    return family_of(name, capabilities)
+
+
+def diagram_groups(methods: Iterable[str], family: Callable[[str], str] = method_family,
+                   limit: int = MAX_METHODS_PER_DIAGRAM) -> dict[str | None, list[str]]:
+    """How one problem's ``methods`` are drawn: ``{None: all of them}`` (one diagram) when there are at most
+    ``limit``, else one diagram per family present, ``{family: its methods}`` in the order of
+    :data:`FAMILIES` (an unknown family's name last); methods sorted, duplicates once. A family larger than
+    ``limit`` is still one diagram: the split is by family, never within one."""
+    names = sorted({str(m) for m in methods})
+    if len(names) <= limit:
+        return {None: names} if names else {}
+    groups: dict[str, list[str]] = {}
+    for name in names:
+        groups.setdefault(family(name), []).append(name)
+    order = list(FAMILIES)
+    return {f: groups[f] for f in sorted(groups, key=lambda f: (order.index(f) if f in order else len(order), f))}
+
+
+#: the longest file name of a figure (:func:`figure_name`), ".png" included
+FIGURE_NAME_LIMIT = 80
+#: the length of the hash suffix that tells two figures apart whose names would otherwise be the same
+NAME_HASH_LENGTH = 8
+
+
+def name_part(text: object) -> str:
+    """``text`` as a part of a file name: lower case, each run of characters other than ``a-z`` and ``0-9``
+    one ``-``, none at either end (``"Omega=0.8, zeta=0.05"`` -> ``"omega-0-8-zeta-0-05"``)."""
+    return re.sub(r"[^a-z0-9]+", "-", one_line(text).lower()).strip("-")
+
+
+def figure_name(problem: str, params: str = "", family: str | None = None, taken: Collection[str] = (),
+                key: str = "") -> str:
+    """The file name of a work-precision diagram: ``wp-<problem>[-<params>][-<family>].png``, each part
+    sanitised by :func:`name_part` (so the name is ``[a-z0-9-]`` and ``.png``): ``problem`` the problem's name,
+    ``params`` what tells its parameter set from the problem's others (``"backlash=exact"``; ``""`` when it has
+    one), ``family`` the family of the methods shown (None: all of them), e.g.
+    ``wp-gear-pair-backlash-exact-implicit.png``.
+
+    At most :data:`FIGURE_NAME_LIMIT` characters: the parameters' part is cut first, then the problem's (the
+    family's never). Unique among ``taken`` (the names already used in the report): only when the name is
+    taken (two parameter sets that differ past the cut, or in case only) is a short hash added,
+    ``-<8 hex digits>`` of SHA-256 of ``problem``, ``key`` (what identifies the set: its parameters' JSON) and
+    ``family``, and, should that be taken too, ``-2``, ``-3`` … after it."""
+    tail = f"-{name_part(family)}" if family and name_part(family) else ""
+
+    def name(suffix: str = "") -> str:
+        room = FIGURE_NAME_LIMIT - len("wp-.png") - len(tail) - len(suffix)
+        head = name_part(problem) or "figure"
+        extra = name_part(params)
+        if extra and len(head) + 1 + len(extra) > room:
+            extra = extra[: max(room - len(head) - 1, 0)].rstrip("-")
+        head = (f"{head}-{extra}" if extra else head)[: max(room, 1)].rstrip("-")
+        return f"wp-{head}{tail}{suffix}.png"
+
+    plain_name = name()
+    if plain_name not in taken:
+        return plain_name
+    digest = hashlib.sha256("\0".join((str(problem), str(key), str(family or ""))).encode("utf-8", "surrogatepass"))
+    suffix = "-" + digest.hexdigest()[:NAME_HASH_LENGTH]
+    candidate, count = name(suffix), 1
+    while candidate in taken:
+        count += 1
+        candidate = name(f"{suffix}-{count}")
+    return candidate
 
 
 def error_columns(columns: Iterable[str]) -> list[str]:
@@ -244,11 +379,13 @@ def _float(value: object) -> float:
         return math.nan
 
 
-def figure_title(frame: pd.DataFrame, problem: str, width: int = 100) -> str:
-    """The default title: the problem and, when ``frame`` has one parameter set, its ``key=value`` pairs
+def figure_title(frame: pd.DataFrame, problem: str, width: int = 100, group: str | None = None) -> str:
+    """The default title: the problem, the ``group`` of methods shown when given (``"gear-pair: work-precision
+    of the adaptive implicit methods"``), and, when ``frame`` has one parameter set, its ``key=value`` pairs
     (numbers in 4 significant digits; wrapped at ``width`` characters, and cut with "…" past
     :data:`TITLE_PARAMS_LIMIT`); with several sets, how many. Drawn literally (:func:`figure_text`)."""
-    head = f"{figure_text(problem)}: work-precision (lower left is better)"
+    of = f" of {figure_text(group)}" if group else ""
+    head = f"{figure_text(problem)}: work-precision{of} (lower left is better)"
     values = frame["params"].dropna().unique() if "params" in frame else []
     if len(values) > 1:
         return f"{head}\n{len(values)} parameter sets"
@@ -286,7 +423,7 @@ def _edge_reason(row: pd.Series, error: float) -> str:
 
 
 def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None = None,
-                        costs: Sequence[str] = DEFAULT_COSTS, title: str | None = None):
+                        costs: Sequence[str] = DEFAULT_COSTS, title: str | None = None, group: str | None = None):
     """The work-precision diagram of one problem's rows ``frame`` (a matplotlib Figure), or None.
 
     1. Axes: ``error`` on a shared log y axis (None: :func:`error_column` of ``frame``), one log-log
@@ -303,8 +440,8 @@ def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None 
        (and of which methods) it could not place because their cost is missing or not positive.
     4. One legend for all panels, to the right of the last panel (outside every axes): the methods in
        ``frame`` (sorted) and, when there are edge markers, what they mean.
-    5. Title: ``title`` when given (as one line of clean text), else :func:`figure_title`; centred over
-       the panels.
+    5. Title: ``title`` when given (as one line of clean text), else :func:`figure_title` (naming ``group``,
+       the methods shown, when given: e.g. ``FAMILIES["implicit"]``); centred over the panels.
     6. Log axes: at most about :data:`MAX_LOG_TICKS` labelled major ticks (see :func:`_fix_log_ticks`),
        no label on a minor tick.
     7. Row text is drawn literally (:func:`figure_text`: never mathtext) and values are clamped to
@@ -362,7 +499,7 @@ def work_precision_plot(frame: pd.DataFrame, problem: str, *, error: str | None 
                ncols=1 if len(handles) <= 22 else 2)
     title_width = int(TITLE_CHARS_PER_INCH * (PANEL_WIDTH * len(costs) - 0.6))
     heading = fig.suptitle(figure_text(title, limit=None) if title is not None
-                           else figure_title(frame, problem, title_width), fontsize=10)
+                           else figure_title(frame, problem, title_width, group), fontsize=10)
     edge_top = math.log10(y_high) - EDGE_BAND * (math.log10(y_high) - math.log10(y_low))
     fig.draw_without_rendering()  # the layout and the limits fixed before labels are measured
     heading.set_x((axes[0].get_position().x0 + axes[-1].get_position().x1) / 2)  # over the panels

@@ -9,15 +9,18 @@ so), are :mod:`gear_harness.report_query`'s; replacing removes the files the old
 new report does not write, and only those the old report provably wrote (their recorded SHA-256 unchanged):
 any other listed file is kept and said so (:class:`KeptFileWarning`), and no unlisted file is touched.
 
-What a report shows, per problem and parameter set: the work-precision figure (the chosen error against
-each chosen cost), the summary table (one time unit for the whole report, chosen by its median time; the
-IQR only when some cell was timed more than once; the status says when errors could not be measured),
-the cost to reach each error target and the observed order of the fixed-step methods
-(:mod:`gear_harness.tables` computes both and documents the interpolation and the fit), whatever extra
-sections the caller passes (``sections``: :data:`Section` callables, e.g. a paper's table beside the rows of
-its problem; the report does not know what they hold), and, once, a glossary of every column. The sections
-themselves are :mod:`gear_harness.report_sections`'; this module selects the rows (current and stale: what
-changed, and the commands that compute the stale ones again), puts the sections together and writes the files.
+What a report shows: first the summary across problems (:mod:`gear_harness.report_summary`: per error target and
+per rtol the fastest method on each problem, the ranking, the recommendation and its rule); then, per problem and
+parameter set, the work-precision figure (the chosen error against each chosen cost; one per family of methods,
+and an overview of each family's best, when more than :data:`~gear_harness.figures.MAX_METHODS_PER_DIAGRAM`
+methods share it), the summary table (one time unit for the whole report, chosen by its median time; the IQR only
+when some cell was timed more than once; the status says when errors could not be measured), the cost to reach
+each error target and the observed order of the fixed-step methods (:mod:`gear_harness.tables` computes both and
+documents the interpolation and the fit), whatever extra sections the caller passes (``sections``:
+:data:`Section` callables, e.g. a paper's table beside the rows of its problem; the report does not know what
+they hold), and, once, a glossary of every column. The sections themselves are
+:mod:`gear_harness.report_sections`'; this module selects the rows (current and stale: what changed, and the
+commands that compute the stale ones again), puts the sections together and writes the files.
 
 Safety of what it writes:
 
@@ -38,7 +41,6 @@ Safety of what it writes:
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
@@ -52,7 +54,17 @@ import pandas as pd
 from .atomic import Staged, check_file_target, check_folder_target, write_atomic
 from .atomic import TargetError as TargetError  # re-exported: the CLI catches it from here
 from .export import select
-from .figures import closing, error_column, numeric, save_png, work_precision_plot
+from .figures import (
+    FAMILIES,
+    MAX_METHODS_PER_DIAGRAM,
+    closing,
+    diagram_groups,
+    error_column,
+    figure_name,
+    numeric,
+    save_png,
+    work_precision_plot,
+)
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
 from .markdown import code_span, escape, plain
 from .report_query import (
@@ -85,8 +97,9 @@ from .report_sections import (
     untimed_section,
 )
 from .report_sections import lock_text as lock_text  # re-exported: tests and callers read it from here
+from .report_summary import summary_section
 from .store import DEFAULT_DB, Store
-from .tables import DEFAULT_COSTS, time_unit
+from .tables import DEFAULT_COSTS, cost_to_accuracy, default_targets, time_unit
 from .text import clean_text, display_text
 
 #: an extra section of a report: ``section(problem, rows, options, level) -> lines`` gets a problem's name,
@@ -231,6 +244,7 @@ def write_report(
                      f"Made by: {code_span(report_command(query))}", "", headline(frame), "",
                      f"Times are in {options.unit[0]} throughout this report's tables (the figures' axes say "
                      "their own unit).", ""]
+            parts += summary_section(frame, options)  # the answer first: [] when fewer than two methods compare
             parts += glossary_section(options)
             if not old.empty:
                 parts += _stale_section(old, reasons, db)
@@ -351,26 +365,43 @@ def _stale_section(old: pd.DataFrame, reasons: pd.Series, db: str | Path | None)
     return parts + [""]
 
 
-def _differing_params(group: pd.DataFrame) -> dict[str, str]:
-    """For each parameter set of a problem's rows, the parameters in which the sets differ (``key=value``)."""
+def _varying(group: pd.DataFrame) -> tuple[dict[str, dict], list[str]]:
+    """A problem's parameter sets (``params`` text -> its values) and the keys in which they differ, sorted."""
     sets = {text: json.loads(text) for text in group["params"].unique()}
     keys = sorted({k for values in sets.values() for k in values})
-    varying = [k for k in keys if len({json.dumps(v.get(k), sort_keys=True) for v in sets.values()}) > 1]
+    return sets, [k for k in keys if len({json.dumps(v.get(k), sort_keys=True) for v in sets.values()}) > 1]
+
+
+def _differing_params(group: pd.DataFrame) -> dict[str, str]:
+    """For each parameter set of a problem's rows, the parameters in which the sets differ (``key=value``)."""
+    sets, varying = _varying(group)
     return {text: ", ".join(f"{k}={values.get(k)}" for k in varying) for text, values in sets.items()}
+
+
+def _name_params(group: pd.DataFrame) -> dict[str, str]:
+    """For each parameter set of a problem's rows, the text its figures' names carry: the parameters in which
+    the sets differ, ``key=value`` with numbers in 4 significant digits (``""`` with one set)."""
+    sets, varying = _varying(group)
+
+    def value(v: object) -> str:
+        return f"{v:.4g}" if isinstance(v, float) else json.dumps(v) if isinstance(v, (list, dict)) else str(v)
+
+    return {text: " ".join(f"{k}={value(values.get(k))}" for k in varying) for text, values in sets.items()}
 
 
 def _problem_section(problem: str, group: pd.DataFrame, staged: Staged,
                      options: ReportOptions = ReportOptions(), sections: Sequence[Section] = ()) -> list[str]:
-    """The markdown of one problem: per parameter set its description, work-precision figure (written to
-    ``staged``), summary table, cost-to-accuracy and observed-order tables, the extra ``sections`` (each
-    called on the set's rows, in order), warnings, rows whose errors were not measured, and rows that are
-    not ok."""
+    """The markdown of one problem: per parameter set its description, work-precision diagrams (written to
+    ``staged``, see :func:`_diagrams`), summary table, cost-to-accuracy and observed-order tables, the extra
+    ``sections`` (each called on the set's rows, in order), warnings, rows whose errors were not measured, and
+    rows that are not ok."""
     first = group.iloc[0]
     parts = [f"## {plain(problem)}", ""]
     if isinstance(first.get("problem_citation"), str):
         parts += [f"- **Citation**: {plain(first['problem_citation'])}", ""]
     several = group["params"].nunique() > 1
-    labels = _differing_params(group)
+    labels, name_params = _differing_params(group), _name_params(group)
+    taken = set(staged.names)  # the names of this report's files so far, and (below) those this problem takes
     level = "###" if several else "##"
     for params, sub in group.groupby("params", sort=True):
         if several:
@@ -381,14 +412,11 @@ def _problem_section(problem: str, group: pd.DataFrame, staged: Staged,
             if isinstance(row.get(column), str) and row.get(column):
                 parts.append(f"- **{label}**: {plain(row[column])}")
         parts.append("")
-        slug = problem  # a registry name: already safe in a file name, and unique
-        if several:
-            slug += "-" + hashlib.sha256(params.encode()).hexdigest()[:8]
         error = options.error or error_column(sub)
         measured = numeric(sub, error).notna().any()
         if not measured:
             parts += [f"No {escape(error)} was measured for these cells: no diagram, cost or order table.", ""]
-        parts += _figure(sub, problem, f"wp-{slug}.png", staged, error=error, costs=options.cost)
+        parts += _diagrams(sub, problem, params, name_params[params], staged, taken, error, options)
         parts += [summary_table(sub.sort_values(["method", "rtol", "h"], na_position="last"), options.unit), ""]
         if measured:
             parts += cost_section(sub, error, options, level)
@@ -413,12 +441,74 @@ def _problem_section(problem: str, group: pd.DataFrame, staged: Staged,
     return parts
 
 
+def _diagrams(sub: pd.DataFrame, problem: str, params: str, name_params: str, staged: Staged, taken: set[str],
+              error: str, options: ReportOptions) -> list[str]:
+    """The work-precision diagrams of one parameter set's rows ``sub`` and the markdown showing them.
+
+    With at most :data:`~gear_harness.figures.MAX_METHODS_PER_DIAGRAM` methods, one diagram of them all,
+    ``wp-<problem>[-<params>].png``. With more, one per family of methods present
+    (:func:`~gear_harness.figures.diagram_groups`, :func:`~gear_harness.figures.method_family`: the paper's
+    Table 1 methods, adaptive implicit, adaptive explicit, other fixed-step), ``wp-<problem>[-<params>]-<family>.png``,
+    each titled by its family, after an overview of each family's best (:func:`_family_bests`),
+    ``…-best.png``. Names by :func:`~gear_harness.figures.figure_name`, unique among ``taken`` (the report's
+    names so far, to which each name is added); ``name_params`` is the set's part of them (``""``: the only set)."""
+    groups = diagram_groups(sub["method"])
+    if list(groups) == [None]:
+        return _figure(sub, problem, _take(problem, name_params, None, taken, params), staged, error=error,
+                       costs=options.cost)
+    count = sum(len(members) for members in groups.values())
+    counts = ", ".join(f"{FAMILIES.get(f, f)}: {len(m)}" for f, m in groups.items())
+    parts = [f"{count} methods, too many for one diagram (at most {MAX_METHODS_PER_DIAGRAM}): one diagram per "
+             f"family, by the methods' traits ({counts}). Each method has the same colour and marker in every "
+             "figure.", ""]
+    bests = _family_bests(sub, groups, error, options)
+    if len(bests) > 1:
+        parts += [f"Overview: each family's best, {_BEST_RULE.format(cost=options.cost[0])}: "
+                  + ", ".join(f"{escape(m)} ({FAMILIES.get(f, f)})" for f, m in bests.items()) + ".", ""]
+        parts += _figure(sub[sub["method"].isin(list(bests.values()))], problem,
+                         _take(problem, name_params, "best", taken, params), staged, error=error, costs=options.cost,
+                         group="each family's best")
+    for family, members in groups.items():
+        parts += _figure(sub[sub["method"].isin(members)], problem, _take(problem, name_params, family, taken, params),
+                         staged, error=error, costs=options.cost, group=FAMILIES.get(family, family))
+    return parts
+
+
+#: how :func:`_family_bests` picks a family's best (``cost``: the first cost column)
+_BEST_RULE = "the cheapest by {cost} at the tightest error target it reaches"
+
+
+def _family_bests(sub: pd.DataFrame, groups: dict, error: str, options: ReportOptions) -> dict[str, str]:
+    """Each family's best method on ``error``: of the family's methods, the cheapest by the first cost at the
+    tightest error target any of them reaches (the report's targets, else the problem's default ones:
+    :func:`~gear_harness.tables.default_targets`; the cost interpolated as in the cost-to-accuracy table,
+    :func:`~gear_harness.tables.cost_to_accuracy`). A family none of whose methods reaches a target has none."""
+    targets = sorted(options.targets or default_targets(sub, error))
+    bests = {}
+    for family, members in groups.items():
+        rows = sub[sub["method"].isin(members)]
+        reach = cost_to_accuracy(rows, error, options.cost[:1], targets)
+        reached = reach[reach["rank"] == 1]
+        if not reached.empty:
+            bests[family] = str(reached.sort_values("target").iloc[0]["method"])
+    return bests
+
+
+def _take(problem: str, name_params: str, family: str | None, taken: set[str], key: str) -> str:
+    """:func:`~gear_harness.figures.figure_name` of a diagram, unique among ``taken``, to which it is added."""
+    name = figure_name(problem, name_params, family, taken, key)
+    taken.add(name)
+    return name
+
+
 def _figure(sub: pd.DataFrame, problem: str, name: str, staged: Staged, *, error: str | None = None,
-            costs: Sequence[str] = DEFAULT_COSTS) -> list[str]:
+            costs: Sequence[str] = DEFAULT_COSTS, group: str | None = None) -> list[str]:
     """The work-precision figure of ``sub`` on ``error`` against ``costs`` written to ``staged`` as
-    ``name``, and the markdown showing it (nothing when it has no point to plot)."""
+    ``name``, and the markdown showing it (nothing when it has no point to plot); ``group`` names the methods
+    it shows, in its title and its alternative text (None: all of the problem's)."""
+    of = f" ({escape(group)})" if group else ""
     try:
-        fig = work_precision_plot(sub, problem, error=error, costs=tuple(costs))
+        fig = work_precision_plot(sub, problem, error=error, costs=tuple(costs), group=group)
         if fig is None:
             return []
         with closing(fig):
@@ -427,8 +517,9 @@ def _figure(sub: pd.DataFrame, problem: str, name: str, staged: Staged, *, error
         raise  # the folder refuses the file: the report cannot be written (a TargetError)
     except Exception as exc:  # noqa: BLE001 - one row's value must not fail the report: said, not raised
         reason = f"{type(exc).__name__}: {clean_text(str(exc))}"
-        warnings.warn(f"the work-precision figure of {problem} ({name}) could not be drawn and is left out of the "
-                      f"report: {reason}", FigureWarning, stacklevel=2)
-        return [f"The work-precision diagram could not be drawn ({escape(reason)}); the tables below hold "
+        shown = f" ({group})" if group else ""
+        warnings.warn(f"the work-precision figure of {problem}{shown} ({name}) could not be drawn and is left out "
+                      f"of the report: {reason}", FigureWarning, stacklevel=2)
+        return [f"The work-precision diagram{of} could not be drawn ({escape(reason)}); the tables below hold "
                 "every row.", ""]
-    return [f"![work-precision diagram of {escape(problem)}]({name})", ""]
+    return [f"![work-precision diagram of {escape(problem)}{of}]({name})", ""]

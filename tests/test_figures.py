@@ -2,7 +2,9 @@
 
 import itertools
 import json
+import math
 import os
+import re
 import subprocess
 import sys
 
@@ -14,16 +16,28 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from gear_harness import registry
+from gear_harness.core import Capabilities, Method
 from gear_harness.figures import (
     BUILTIN_STYLES,
     COST_LABELS,
     EDGE_BAND,
     EDGE_MARKER,
+    FAMILIES,
+    FIGURE_NAME_LIMIT,
+    HASHED_COLORS,
     MAX_LOG_TICKS,
+    MAX_METHODS_PER_DIAGRAM,
+    PAPER_ROW_METHODS,
     closing,
+    diagram_groups,
     error_columns,
+    family_of,
+    figure_name,
     figure_title,
+    method_family,
     method_style,
+    name_part,
     setting_label,
     short_number,
     validate_axes,
@@ -85,6 +99,138 @@ def test_builtin_styles_are_distinct_and_leave_the_edge_marker_free():
     for family in ("cvode-", "scipy-", "gear"):
         markers = [method_style(n)["marker"] for n in BUILTIN_STYLES if n.startswith(family)]
         assert len(set(markers)) == len(markers), family
+
+
+def builtin_methods():
+    """The names of the registered methods this package registers (not a third-party plugin's)."""
+    return sorted(n for n in registry.methods() if not registry.from_plugin("method", n))
+
+
+def lab(color):
+    """An sRGB ``#rrggbb`` in CIELAB (D65)."""
+    rgb = [int(color[i:i + 2], 16) / 255 for i in (1, 3, 5)]
+    r, g, b = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgb]
+    xyz = (0.4124 * r + 0.3576 * g + 0.1805 * b) / 0.95047, 0.2126 * r + 0.7152 * g + 0.0722 * b, \
+        (0.0193 * r + 0.1192 * g + 0.9505 * b) / 1.08883
+    fx, fy, fz = [t ** (1 / 3) if t > 0.008856 else 7.787 * t + 16 / 116 for t in xyz]
+    return 116 * fy - 16, 500 * (fx - fy), 200 * (fy - fz)
+
+
+def delta_e(a, b):
+    return math.dist(lab(a), lab(b))
+
+
+def test_every_registered_builtin_method_has_its_own_fixed_style():
+    names = builtin_methods()
+    assert len(names) >= 20 and "gear-python" in names and "gear-k6" in names
+    missing = [n for n in names if n not in BUILTIN_STYLES]
+    assert not missing, f"built-in methods drawn with a hashed style: {missing}"
+    pairs = {n: (method_style(n)["color"].lower(), method_style(n)["marker"]) for n in names}
+    assert len(set(pairs.values())) == len(names)
+    assert len({color for color, _ in pairs.values()}) == len(names)  # no colour twice either
+    for a, b in itertools.combinations(names, 2):  # and none near another (scipy-bdf/radau were 16 apart)
+        assert delta_e(pairs[a][0], pairs[b][0]) >= 15, (a, b)
+    assert not {c.lower() for c in HASHED_COLORS} & {color for color, _ in pairs.values()}
+
+
+def test_the_methods_of_one_family_have_distinct_colours_and_markers():
+    groups = {}
+    for name in builtin_methods():
+        groups.setdefault(method_family(name), []).append(name)
+    assert set(groups) == {"paper-rows", "implicit", "explicit", "fixed-step"}
+    for family, names in groups.items():
+        styles = [method_style(n) for n in names]
+        assert len({s["marker"] for s in styles}) == len(names), family
+        for a, b in itertools.combinations(names, 2):
+            assert delta_e(method_style(a)["color"], method_style(b)["color"]) >= 30, (family, a, b)
+
+
+def test_the_paper_rows_are_the_methods_of_table_1():
+    from gear_harness.studies.comparison import READINGS
+
+    assert PAPER_ROW_METHODS == {m for reading in READINGS for m in reading.methods.values()}
+
+
+class Stub(Method):
+    description = "a method for its traits only"
+
+    def __init__(self, name, **traits):
+        self.name, self.capabilities = name, Capabilities(**traits)
+
+    def solve(self, problem, request):
+        raise NotImplementedError
+
+
+def test_a_family_follows_the_traits():
+    assert [method_family(n) for n in ("gear-k", "taylor-2", "gear", "scipy-lsoda", "scipy-rk45", "heyoka",
+                                       "rk4", "gear-k1", "adams")] == \
+        ["paper-rows", "paper-rows", "implicit", "implicit", "explicit", "explicit", "fixed-step", "fixed-step",
+         "fixed-step"]
+    assert family_of("x", Capabilities(adaptive=True, fixed_step=True, implicit=True)) == "implicit"
+    assert family_of("x", Capabilities(fixed_step=True, implicit=True)) == "fixed-step"
+    assert family_of("x", None) == family_of("x", Capabilities()) == "other"
+    assert family_of("taylor", None) == "paper-rows"
+    from gear_harness.testing import registered
+
+    with registered(Stub("my-fixed-plugin", fixed_step=True)), registered(Stub("my-stiff-plugin", adaptive=True,
+                                                                                  implicit=True)):
+        assert method_family("my-fixed-plugin") == "fixed-step"
+        assert method_family("my-stiff-plugin") == "implicit"
+    assert method_family("my-fixed-plugin") == "other"  # no longer registered: no known traits
+    assert method_family("scipy-bdf+restart") == "implicit"  # a derived form has its base's traits
+
+
+def test_a_crowded_diagram_is_split_by_family():
+    few = ["gear", "rk4", "taylor"][:MAX_METHODS_PER_DIAGRAM]
+    assert diagram_groups(few) == {None: sorted(few)}
+    assert diagram_groups([]) == {}
+    many = ["scipy-rk45", "gear", "rk4", "taylor", "scipy-bdf", "euler", "heyoka", "state-space", "cvode-bdf",
+            "gear", "unknown-one"]
+    assert len(set(many)) > MAX_METHODS_PER_DIAGRAM
+    groups = diagram_groups(many)
+    assert list(groups) == ["paper-rows", "implicit", "explicit", "fixed-step", "other"]
+    assert groups == {"paper-rows": ["state-space", "taylor"], "implicit": ["cvode-bdf", "gear", "scipy-bdf"],
+                      "explicit": ["heyoka", "scipy-rk45"], "fixed-step": ["euler", "rk4"], "other": ["unknown-one"]}
+    assert set(FAMILIES) >= set(groups)
+    # a family of its own larger than the limit stays one diagram
+    assert diagram_groups([f"m{i}" for i in range(12)], family=lambda n: "other", limit=4) == \
+        {"other": sorted(f"m{i}" for i in range(12))}
+
+
+def test_a_figure_is_named_by_its_problem_parameters_and_family():
+    assert figure_name("gear-pair", "backlash=exact", "implicit") == "wp-gear-pair-backlash-exact-implicit.png"
+    assert figure_name("e5") == "wp-e5.png"
+    assert figure_name("gear-pair", "Omega=0.8 zeta=0.05", "fixed-step") == \
+        "wp-gear-pair-omega-0-8-zeta-0-05-fixed-step.png"
+    assert name_part("A  b/../$c\u202e") == "a-b-c"
+    long = figure_name("gear-pair", "x=" + "1" * 200, "paper-rows")
+    assert len(long) <= FIGURE_NAME_LIMIT and long.startswith("wp-gear-pair-x-11") and long.endswith("-paper-rows.png")
+    for name in (long, figure_name("P" * 80, "a=1", "explicit"), figure_name("gear-pair", "label=$ü €", None)):
+        assert re.fullmatch(r"wp-[a-z0-9-]+\.png", name) and "--" not in name and len(name) <= FIGURE_NAME_LIMIT
+    assert not re.search(r"-[0-9a-f]{8}\.png$", figure_name("gear-pair", "backlash=poly7", "implicit", taken={
+        "wp-gear-pair-backlash-exact-implicit.png"}))
+
+
+def test_a_name_collision_is_resolved_by_a_hash_and_only_then():
+    taken = {"wp-p-label-a-b.png"}
+    first = figure_name("p", "label=a b", None, taken, key='{"label": "a b"}')
+    assert re.fullmatch(r"wp-p-label-a-b-[0-9a-f]{8}\.png", first)
+    second = figure_name("p", "label=a-b", None, taken, key='{"label": "a-b"}')
+    assert second != first and re.fullmatch(r"wp-p-label-a-b-[0-9a-f]{8}\.png", second)
+    again = figure_name("p", "label=a b", None, taken | {first}, key='{"label": "a b"}')
+    assert again == first.replace(".png", "-2.png")
+    names = set()  # names cut to the limit (the parameters lost) stay within it with their suffix
+    for i in range(3):
+        name = figure_name("q" * 90, f"a={i}", "implicit", names, key=str(i))
+        assert len(name) <= FIGURE_NAME_LIMIT and re.fullmatch(r"wp-q+-implicit(-[0-9a-f]{8})?\.png", name)
+        names.add(name)
+    assert len(names) == 3
+
+
+def test_the_title_names_the_family_shown(plot):
+    fig = plot(frame_of(adaptive("gear"), adaptive("scipy-bdf", 2.0)), group=FAMILIES["implicit"])
+    assert fig._suptitle.get_text().startswith("p: work-precision of adaptive implicit methods (lower left")
+    assert figure_title(frame_of(adaptive("gear")), "p").startswith("p: work-precision (lower left")
 
 
 def test_a_name_without_a_fixed_style_gets_the_same_style_in_every_process():

@@ -90,3 +90,22 @@ def test_the_verdicts_the_readme_quotes_are_the_committed_reports():
     assert bold == [v["verdict"] for v in verdicts], (
         "the README's verdicts (bold, in order) differ from results/wang-wen-2006/report.json's: "
         f"{bold} against {[v['verdict'] for v in verdicts]}")
+
+
+#: a figure the README links: ``results/<report>/<file>.png`` (an image or a plain link)
+FIGURE_LINK = re.compile(r"\]\((?P<path>results/(?P<report>[^)/#]+)/(?P<file>[^)/#]+\.png))\)")
+
+
+def test_every_figure_the_readme_links_is_a_file_its_report_wrote():
+    """A figure's name changes when its report is written again (issue 22: names by problem, parameters and
+    family): a README link to a figure the committed report no longer writes fails here, naming it."""
+    import json
+
+    links = list(FIGURE_LINK.finditer(README.read_text(encoding="utf-8")))
+    for link in links:
+        record = ROOT / "results" / link["report"] / "report.json"
+        assert record.exists(), f"the README links {link['path']}, but results/{link['report']} holds no report.json"
+        files = json.loads(record.read_text(encoding="utf-8"))["files"]
+        assert link["file"] in files and (ROOT / link["path"]).is_file(), (
+            f"the README links {link['path']}, which results/{link['report']}/report.json does not list (it lists "
+            f"{', '.join(f for f in files if f.endswith('.png'))})")

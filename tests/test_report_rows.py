@@ -456,3 +456,68 @@ def test_export_from_python_refuses_a_folder_before_making_anything(tmp_path):
     with pytest.raises(TargetError, match="folder"):
         export(pd.DataFrame({"a": [1]}), folder)
     assert list(folder.iterdir()) == []
+
+
+# --- crowded diagrams split by family, descriptive figure names (issue 22) ------------------------------------
+
+def curves(methods, params=None, problem="second"):
+    """Rows of each of ``methods`` at two settings (an rtol pair or an h pair, by the method's family), in the
+    parameter set ``params`` (a dict; None: the base row's) of ``problem``."""
+    from gear_harness.figures import method_family
+
+    rows = []
+    for i, method in enumerate(methods):
+        fixed = method_family(method) in ("fixed-step", "paper-rows")
+        for j, value in enumerate((1e-2, 1e-3) if fixed else (1e-4, 1e-7)):
+            change = {"problem": problem, "method": method, "setting": f"h={value:g}" if fixed else f"rtol={value:g}",
+                      "h": value if fixed else None, "rtol": None if fixed else value,
+                      "err_final": (1 + i) * value ** (2 if fixed else 1), "err_traj": None,
+                      "nfev": 1000 * (1 + i) * (j + 1), "wall_median": 1e-3 * (1 + i) * (j + 1)}
+            if params is not None:
+                change["params"] = json.dumps(params, sort_keys=True)
+            rows.append(change)
+    return rows
+
+
+@pytest.fixture
+def current(monkeypatch):
+    """Every row current: the crafted rows take the names of built-in methods whose fingerprints they lack."""
+    monkeypatch.setattr(report, "stale_reasons", lambda frame: pd.Series("", index=frame.index, dtype=object))
+
+
+CROWDED = ["taylor", "state-space", "gear", "scipy-bdf", "scipy-radau", "scipy-rk45", "scipy-dop853", "rk4", "euler"]
+
+
+def test_a_crowded_problem_gets_one_diagram_per_family_with_descriptive_names(craft, current, tmp_path):
+    from gear_harness.figures import FAMILIES, MAX_METHODS_PER_DIAGRAM
+
+    assert len(CROWDED) > MAX_METHODS_PER_DIAGRAM
+    folder = write_report("r", db=craft(*curves(CROWDED)), results_dir=tmp_path).parent
+    figures = {p.name for p in folder.glob("*.png")}
+    assert figures == {"wp-second-best.png", "wp-second-paper-rows.png", "wp-second-implicit.png",
+                       "wp-second-explicit.png", "wp-second-fixed-step.png"}
+    text = (folder / "report.md").read_text()
+    for family in ("paper-rows", "implicit", "explicit", "fixed-step"):
+        assert f"![work-precision diagram of second ({escape(FAMILIES[family])})](wp-second-{family}.png)" in text
+    assert "9 methods, too many for one diagram" in text and "Overview: each family's best" in text
+    assert set(json.loads((folder / "report.json").read_text())["files"]) >= figures
+
+
+def test_a_few_methods_share_one_diagram(craft, current, tmp_path):
+    folder = write_report("r", db=craft(*curves(CROWDED[:3])), results_dir=tmp_path).parent
+    assert {p.name for p in folder.glob("*.png")} == {"wp-second.png"}
+
+
+def test_parameter_sets_name_their_figures_by_what_differs_and_only_a_collision_gets_a_hash(craft, current,
+                                                                                         tmp_path):
+    db = craft(*curves(CROWDED[:2], {"length": 1.0, "g": 9.8}), *curves(CROWDED[:2], {"length": 2.5, "g": 9.8}),
+               *curves(CROWDED[:2], {"label": "a b"}, "third"), *curves(CROWDED[:2], {"label": "a-b"}, "third"))
+    folder = write_report("r", db=db, results_dir=tmp_path).parent
+    figures = sorted(p.name for p in folder.glob("*.png"))
+    assert figures[:2] == ["wp-second-length-1.png", "wp-second-length-2-5.png"]
+    third = figures[2:]
+    assert len(third) == 2 and "wp-third-label-a-b.png" in third  # the two sets' names would be the same
+    (other,) = set(third) - {"wp-third-label-a-b.png"}
+    assert re.fullmatch(r"wp-third-label-a-b-[0-9a-f]{8}\.png", other)
+    text = (folder / "report.md").read_text()
+    assert all(f"]({name})" in text for name in figures)
