@@ -529,6 +529,8 @@ def recommendation(result: Ranking) -> str:
         among = " of the methods that reach as many" if at_target else " of the methods with as many ok rows"
         text += (f" and its geometric-mean {_cost_name(board)} ratio to the fastest, {spread_text(first.ratio)}, is "
                  "the least" + (among if fewer else ""))
+    elif len(standings) == 1:
+        text += ", the only method that " + ("does" if at_target else "has one")
     else:
         text += " at the least cost"
     if not at_target and math.isfinite(first.error):
@@ -674,16 +676,16 @@ class Summary:
 
 def summarize(frame: pd.DataFrame, options: ReportOptions = ReportOptions()) -> Summary:
     """The rankings of ``frame`` at each target (:func:`targets_of`) and at each rtol (:func:`rtols_of`); a
-    board where fewer than two methods have a cost is left out (nothing to compare)."""
+    board where no method has a cost is left out (one that only one method reaches is kept: that is an answer)."""
     targets = []
     for target in targets_of(frame, options):
         board = board_at_target(frame, target, options)
-        if sum(1 for m in board.methods if any(m in board.cells[p] for p in board.problems)) >= 2:
+        if any(m in board.cells[p] for m in board.methods for p in board.problems):
             targets.append(ranking(board))
     rtols = []
     for rtol in rtols_of(frame):
         board = board_at_rtol(frame, rtol, options)
-        if sum(1 for m in board.methods if any(m in board.cells[p] for p in board.problems)) >= 2:
+        if any(m in board.cells[p] for m in board.methods for p in board.problems):
             rtols.append(ranking(board))
     fixed = tuple(sorted(set(frame.loc[numeric(frame, "h").notna(), "method"])))
     return Summary(tuple(targets), tuple(rtols), fixed)
@@ -695,8 +697,8 @@ def summary_section(frame: pd.DataFrame, options: ReportOptions = ReportOptions(
     target and per rtol (the answer first), the rule they follow, then a table of the fastest per problem at each
     target, one ranking table over the targets, and the same by rtol (``title``: the heading, at ``level``;
     ``rule=False`` leaves the rule out, for a report that states it once above several summaries,
-    :func:`rule_text`). ``[]`` when there is nothing to compare (fewer than two methods with a cost at every
-    target and rtol). Times in ``options.unit``; every text from the rows passes
+    :func:`rule_text`). ``[]`` when there is nothing to compare (fewer than two methods, or none with a cost at
+    any target or rtol). Times in ``options.unit``; every text from the rows passes
     :func:`~gear_harness.markdown.escape` or :func:`~gear_harness.markdown.plain`."""
     if frame.empty or frame["method"].nunique() < 2:
         return []

@@ -163,3 +163,16 @@ def test_a_bad_target_is_refused_naming_it():
         rs.board_at_target(_ranking_rows(), 0)
     with pytest.raises(ValueError, match="rtol=nan"):
         rs.board_at_rtol(_ranking_rows(), math.nan)
+
+
+def test_a_written_report_opens_with_its_summary(tmp_path):
+    """write_report puts the summary before the glossary and the per-problem sections (two methods compared)."""
+    import gear_harness
+
+    db = tmp_path / "two.sqlite"
+    gear_harness.run(["pendulum"], ["rk4", "euler"], h=[0.01, 0.005], db=str(db), repeats=1, progress=False)
+    text = gear_harness.write_report("two", db=str(db), results_dir=tmp_path / "out").read_text()
+    summary, columns, problem = text.index("## Summary"), text.index("## Columns"), text.index("## pendulum")
+    assert summary < columns < problem
+    assert "use `rk4` — it reaches the target on the one problem compared (pendulum), the only method that does" \
+        in text[summary:columns]

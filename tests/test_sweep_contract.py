@@ -59,7 +59,8 @@ def _cli_process(args: list[str], cwd: Path, timeout: float = CLI_TIMEOUT,
 
 def _without_progress(err: str) -> str:
     """``err`` without the `k/N points` progress lines of a sweep (gear_harness.cli.studies.PointProgress)."""
-    return "".join(line for line in err.splitlines(keepends=True) if not re.match(r"gear-harness: \d+/\d+ points", line))
+    return "".join(line for line in err.splitlines(keepends=True)
+                   if not re.match(r"gear-harness: \d+/\d+ points", line))
 
 
 def _one_error_line(err: str) -> str:
