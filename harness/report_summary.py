@@ -518,7 +518,7 @@ def recommendation(result: Ranking) -> str:
                 "any problem; nothing to recommend.")
     first = standings[0]
     where = (f"the one problem compared ({escape(board.problems[0])})" if n == 1
-             else f"all {n} problems" if first.reached == n
+             else ("both problems" if n == 2 else f"all {n} problems") if first.reached == n
              else f"{first.reached} of {n} problems (no method {'reaches' if at_target else 'solves'} all)")
     text = (f"At {escape(board.what)}: use `{escape(first.method)}` — it "
             + (f"reaches the target on {where}" if at_target else f"has an ok, timed row on {where}"))

@@ -77,7 +77,7 @@ def test_the_ranking_is_by_problems_reached_then_by_the_geometric_mean():
 
 def test_the_recommendation_names_the_first_its_count_and_who_ranks_after_for_missing_problems():
     text = rs.recommendation(rs.ranking(rs.board_at_target(_ranking_rows(), 1e-6, TARGET)))
-    assert text.startswith("At err_final ≤ 1e-6: use `x` — it reaches the target on all 2 problems")
+    assert text.startswith("At err_final ≤ 1e-6: use `x` — it reaches the target on both problems")
     assert "ratio to the fastest, 2" in text and "next: `y`" in text
     assert "`w` has a lower mean (1" in text and "only 1 of 2" in text
 
@@ -131,7 +131,7 @@ def test_by_rtol_compares_ok_timed_rows_and_leaves_fixed_step_methods_to_the_tar
     result = rs.ranking(board)
     assert [(s.method, s.reached) for s in result.standings] == [("b", 2), ("a", 1)]
     lines = "\n".join(rs.summary_section(frame, TARGET))
-    assert "At rtol 1e-6: use `b` — it has an ok, timed row on all 2 problems" in lines
+    assert "At rtol 1e-6: use `b` — it has an ok, timed row on both problems" in lines
     assert "Fixed-step methods (`rk4`) have no rtol" in lines
 
 
