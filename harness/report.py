@@ -12,7 +12,7 @@ any other listed file is kept and said so (:class:`KeptFileWarning`), and no unl
 What a report shows: first the summary across problems (:mod:`gear_harness.report_summary`: per error target and
 per rtol the fastest method on each problem, the ranking, the recommendation and its rule); then, per problem and
 parameter set, the work-precision figure (the chosen error against each chosen cost; one per family of methods,
-and an overview of each family's best, when more than :data:`~gear_harness.figures.MAX_METHODS_PER_DIAGRAM`
+and an overview of each family's best, when more than :data:`~gear_harness.styles.MAX_METHODS_PER_DIAGRAM`
 methods share it), the summary table (one time unit for the whole report, chosen by its median time; the IQR only
 when some cell was timed more than once; the status says when errors could not be measured), the cost to reach
 each error target and the observed order of the fixed-step methods (:mod:`gear_harness.tables` computes both and
@@ -54,17 +54,7 @@ import pandas as pd
 from .atomic import Staged, check_file_target, check_folder_target, write_atomic
 from .atomic import TargetError as TargetError  # re-exported: the CLI catches it from here
 from .export import select
-from .figures import (
-    FAMILIES,
-    MAX_METHODS_PER_DIAGRAM,
-    closing,
-    diagram_groups,
-    error_column,
-    figure_name,
-    numeric,
-    save_png,
-    work_precision_plot,
-)
+from .figures import closing, error_column, numeric, save_png, work_precision_plot
 from .fingerprint import CurrentFingerprints, Fingerprints, changed
 from .markdown import code_span, escape, plain
 from .report_query import (
@@ -99,6 +89,7 @@ from .report_sections import (
 from .report_sections import lock_text as lock_text  # re-exported: tests and callers read it from here
 from .report_summary import summary_section
 from .store import DEFAULT_DB, Store
+from .styles import FAMILIES, MAX_METHODS_PER_DIAGRAM, diagram_groups, figure_name
 from .tables import DEFAULT_COSTS, cost_to_accuracy, default_targets, time_unit
 from .text import clean_text, display_text
 
@@ -445,12 +436,12 @@ def _diagrams(sub: pd.DataFrame, problem: str, params: str, name_params: str, st
               error: str, options: ReportOptions) -> list[str]:
     """The work-precision diagrams of one parameter set's rows ``sub`` and the markdown showing them.
 
-    With at most :data:`~gear_harness.figures.MAX_METHODS_PER_DIAGRAM` methods, one diagram of them all,
+    With at most :data:`~gear_harness.styles.MAX_METHODS_PER_DIAGRAM` methods, one diagram of them all,
     ``wp-<problem>[-<params>].png``. With more, one per family of methods present
-    (:func:`~gear_harness.figures.diagram_groups`, :func:`~gear_harness.figures.method_family`: the paper's
+    (:func:`~gear_harness.styles.diagram_groups`, :func:`~gear_harness.styles.method_family`: the paper's
     Table 1 methods, adaptive implicit, adaptive explicit, other fixed-step), ``wp-<problem>[-<params>]-<family>.png``,
     each titled by its family, after an overview of each family's best (:func:`_family_bests`),
-    ``…-best.png``. Names by :func:`~gear_harness.figures.figure_name`, unique among ``taken`` (the report's
+    ``…-best.png``. Names by :func:`~gear_harness.styles.figure_name`, unique among ``taken`` (the report's
     names so far, to which each name is added); ``name_params`` is the set's part of them (``""``: the only set)."""
     groups = diagram_groups(sub["method"])
     if list(groups) == [None]:
@@ -495,7 +486,7 @@ def _family_bests(sub: pd.DataFrame, groups: dict, error: str, options: ReportOp
 
 
 def _take(problem: str, name_params: str, family: str | None, taken: set[str], key: str) -> str:
-    """:func:`~gear_harness.figures.figure_name` of a diagram, unique among ``taken``, to which it is added."""
+    """:func:`~gear_harness.styles.figure_name` of a diagram, unique among ``taken``, to which it is added."""
     name = figure_name(problem, name_params, family, taken, key)
     taken.add(name)
     return name

@@ -19,29 +19,31 @@ import pytest
 from gear_harness import registry
 from gear_harness.core import Capabilities, Method
 from gear_harness.figures import (
-    BUILTIN_STYLES,
     COST_LABELS,
     EDGE_BAND,
     EDGE_MARKER,
-    FAMILIES,
-    FIGURE_NAME_LIMIT,
-    HASHED_COLORS,
     MAX_LOG_TICKS,
-    MAX_METHODS_PER_DIAGRAM,
-    PAPER_ROW_METHODS,
     closing,
-    diagram_groups,
     error_columns,
-    family_of,
-    figure_name,
     figure_title,
-    method_family,
-    method_style,
-    name_part,
     setting_label,
     short_number,
     validate_axes,
     work_precision_plot,
+)
+from gear_harness.styles import (
+    BUILTIN_STYLES,
+    FAMILIES,
+    FIGURE_NAME_LIMIT,
+    HASHED_COLORS,
+    MAX_METHODS_PER_DIAGRAM,
+    PAPER_ROW_METHODS,
+    diagram_groups,
+    family_of,
+    figure_name,
+    method_family,
+    method_style,
+    name_part,
 )
 
 GEAR_PAIR = {"backlash": "exact", "zeta": 0.05, "Omega": 0.6648359696654728}
@@ -234,7 +236,7 @@ def test_the_title_names_the_family_shown(plot):
 
 
 def test_a_name_without_a_fixed_style_gets_the_same_style_in_every_process():
-    code = "from gear_harness.figures import method_style; print(method_style('my-plugin-solver'))"
+    code = "from gear_harness.styles import method_style; print(method_style('my-plugin-solver'))"
     outputs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                               env={**os.environ, "PYTHONHASHSEED": seed}).stdout for seed in ("1", "2")}
     assert len(outputs) == 1 and outputs.pop().strip() == str(method_style("my-plugin-solver"))

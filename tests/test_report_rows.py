@@ -463,7 +463,7 @@ def test_export_from_python_refuses_a_folder_before_making_anything(tmp_path):
 def curves(methods, params=None, problem="second"):
     """Rows of each of ``methods`` at two settings (an rtol pair or an h pair, by the method's family), in the
     parameter set ``params`` (a dict; None: the base row's) of ``problem``."""
-    from gear_harness.figures import method_family
+    from gear_harness.styles import method_family
 
     rows = []
     for i, method in enumerate(methods):
@@ -489,7 +489,7 @@ CROWDED = ["taylor", "state-space", "gear", "scipy-bdf", "scipy-radau", "scipy-r
 
 
 def test_a_crowded_problem_gets_one_diagram_per_family_with_descriptive_names(craft, current, tmp_path):
-    from gear_harness.figures import FAMILIES, MAX_METHODS_PER_DIAGRAM
+    from gear_harness.styles import FAMILIES, MAX_METHODS_PER_DIAGRAM
 
     assert len(CROWDED) > MAX_METHODS_PER_DIAGRAM
     folder = write_report("r", db=craft(*curves(CROWDED)), results_dir=tmp_path).parent

@@ -64,9 +64,10 @@ from gear_harness.problems.gear_pair import PAPER, PAPER_GEAR, dead_zone
 from .. import references
 from ..atomic import write_atomic
 from ..core import Request, Solution, Status
-from ..figures import TITLE_CHARS_PER_INCH, closing, method_style, save_png
+from ..figures import TITLE_CHARS_PER_INCH, closing, save_png
 from ..instrument import CallCounter, instrument
 from ..registry import get_method, get_problem, get_problem_factory
+from ..styles import method_style
 from ..text import one_line
 
 #: the method of the paper's Figure 3

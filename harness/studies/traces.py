@@ -28,8 +28,9 @@ import numpy as np
 
 from ..atomic import write_atomic
 from ..core import Problem, Request
-from ..figures import closing, method_style, save_png
+from ..figures import closing, save_png
 from ..registry import get_method, get_problem
+from ..styles import method_style
 from ..text import one_line
 
 #: the rtol of the traces: the middle of the range the harness's runs cover
