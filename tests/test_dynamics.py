@@ -1,4 +1,5 @@
-"""The frequency-response report (harness/dynamics.py) and the `sweep` and `dynamics` commands."""
+"""The frequency-response report (harness/dynamics.py) and the `sweep` and `dynamics` commands (the solver
+comparison's ladder: tests/test_ladder.py)."""
 
 from __future__ import annotations
 
@@ -90,45 +91,6 @@ def test_every_report_sweep_is_a_valid_spec_of_the_registered_problem():
         assert sweep_values(up) == tuple(reversed(sweep_values(down))), label
         assert up.method == down.method and dataclasses.replace(up, direction="down", start=up.stop,
                                                                 stop=up.start) == down
-
-
-def test_the_comparison_finds_a_missed_jump_a_wrong_regime_and_an_amplitude_error():
-    same = dynamics.compare_with_reference((UP, DOWN), (UP, DOWN))
-    assert same["jump_errors"] == [0.0, 0.0] and same["misclassified"] == 0 and same["amplitude"] == {"up": 0.0,
-                                                                                                "down": 0.0}
-    # a method that never leaves the lower branch: no hysteresis, the up-sweep's amplitudes far off
-    flat = dynamics.compare_with_reference((UP, DOWN), (DOWN, DOWN))
-    assert all(e != e for e in flat["jump_errors"])  # NaN: not found
-    assert flat["amplitude"]["up"] > 0.5
-    wrong = [dataclasses.replace(p, regime="single-sided impact") if p.value == 0.7 else p for p in UP]
-    assert dynamics.compare_with_reference((UP, DOWN), (wrong, DOWN))["misclassified"] == 1
-
-
-def test_the_comparison_covers_the_reference_and_every_method_over_the_same_values():
-    from gear_harness.studies.sweep import sweep_values
-
-    pairs = dynamics.comparison_pairs()
-    assert pairs[0][0] == dynamics.REFERENCE_LABEL and pairs[0][1].restart_at_switches
-    values = {sweep_values(up) for _, up, _ in pairs}
-    assert len(values) == 1 and len(pairs) == 1 + len(dynamics.COMPARED)
-
-
-def test_the_restart_table_pairs_each_method_with_its_restarted_form():
-    def result(amplitude, wall, nfev, misclassified=0):
-        return {"amplitude": {"up": amplitude, "down": amplitude / 2}, "wall": wall, "nfev": nfev,
-                "misclassified": misclassified}
-
-    results = {"gear, rtol 1e-6": result(0.02, 10.0, 1000, 3),
-               "gear, rtol 1e-6" + dynamics.RESTARTED: result(0.001, 15.0, 1500),
-               "rk4, h 0.05": result(0.1, 1.0, 10)}
-    lines = dynamics.restart_part(results)
-    rows = [line for line in lines if line.startswith("| gear")]
-    assert rows == ["| gear, rtol 1e-6 | 0.02 → 0.001 | 3 → 0 | 10.0 → 15.0 (1.5×) | 1000 → 1500 (1.5×) |"]
-    assert not any("rk4" in line for line in lines)  # no restarted form: no row
-    assert dynamics.restart_part({"rk4, h 0.05": result(0.1, 1.0, 10)}) == []
-    # every restarted row of the comparison has its plain row beside it
-    labels = [label for label, _ in dynamics.COMPARED]
-    assert all(label.removesuffix(dynamics.RESTARTED) in labels for label in labels if dynamics.RESTARTED in label)
 
 
 def test_the_report_says_where_its_points_were_computed_and_warns_when_hosts_differ():

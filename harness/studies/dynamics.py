@@ -9,7 +9,9 @@ gear, up and down, and the exact dead zone with constant stiffness at four trans
 :func:`write_dynamics_report` writes ``results/gear-dynamics/report.md`` from the stored points: the
 frequency-response curves with the contact regimes marked, a bifurcation diagram (the Poincaré samples,
 once per forcing period, against Ω), time series and phase portraits on both branches inside a hysteresis
-interval, and the jumps, located to the sweep step (:func:`gear_harness.studies.sweep.detect_jumps`).
+interval, and the jumps, located to the sweep step (:func:`gear_harness.studies.sweep.detect_jumps`). Its
+solver comparison (which method, at which setting, gets the response right, and how fast) is
+:mod:`gear_harness.studies.ladder`'s.
 
 Symbols: x the dynamic transmission error over the half backlash b (|x| ≤ 1 is inside the backlash), x' its
 derivative in τ = ω_n t, Ω the mesh frequency over ω_n, T = 2π/Ω the forcing period, F_ah the
@@ -27,6 +29,15 @@ from pathlib import Path
 
 from ..figures import save_png
 from ..options import resolve_atol
+from .ladder import (
+    LADDER_METHODS,
+    REFERENCE_LABEL,
+    comparison_part,
+    comparison_window,
+    reference_specs,
+    run_ladder,
+    stored_ladder,
+)
 from .sweep import (
     DEFAULT_SWEEP_DB,
     SweepPoint,
@@ -63,73 +74,41 @@ DYNAMICS_SWEEPS: tuple[tuple[str, SweepSpec, SweepSpec], ...] = (
 )
 
 
-#: the solver comparison: the exact dead zone of the paper's example over the main resonance's hysteresis, both
-#: of its jumps inside (the up-sweep's near 0.79, the down-sweep's near 0.53)
-COMPARISON_RANGE = (0.5, 0.85)
-COMPARISON_STEP = 0.01
-COMPARISON_FIXED = {"backlash": "exact"}
-#: the reference sweep: DOP853 at rtol 1e-10, restarted at every crossing of the kinks x = ±1
-REFERENCE_LABEL = "reference: scipy-dop853, rtol 1e-10, restarted at the kinks"
-REFERENCE_OPTIONS = {"method": "scipy-dop853", "rtol": 1e-10, "restart_at_switches": True}
-#: the methods compared (label, SweepSpec options): the adaptive codes at the report's rtol, the same DOP853
-#: restarted, and fixed-step methods (RK4 and two of the paper's rows) at two steps
-COMPARED = (
-    ("gear, rtol 1e-6", {"method": "gear", "rtol": 1e-6}),
-    ("gear-python, rtol 1e-6", {"method": "gear-python", "rtol": 1e-6}),
-    ("gear, rtol 1e-6, restarted at the kinks", {"method": "gear", "rtol": 1e-6, "restart_at_switches": True}),
-    ("cvode-bdf, rtol 1e-6", {"method": "cvode-bdf", "rtol": 1e-6}),
-    ("cvode-bdf, rtol 1e-6, restarted at the kinks", {"method": "cvode-bdf", "rtol": 1e-6,
-                                                      "restart_at_switches": True}),
-    ("scipy-lsoda, rtol 1e-6", {"method": "scipy-lsoda", "rtol": 1e-6}),
-    ("scipy-lsoda, rtol 1e-6, restarted at the kinks", {"method": "scipy-lsoda", "rtol": 1e-6,
-                                                        "restart_at_switches": True}),
-    ("scipy-dop853, rtol 1e-6", {"method": "scipy-dop853", "rtol": 1e-6}),
-    ("scipy-dop853, rtol 1e-6, restarted at the kinks", {"method": "scipy-dop853", "rtol": 1e-6,
-                                                          "restart_at_switches": True}),
-    ("rk4, h 0.05", {"method": "rk4", "h": 0.05}),
-    ("rk4, h 0.02", {"method": "rk4", "h": 0.02}),
-    ("gear-k, h 0.05", {"method": "gear-k", "h": 0.05}),
-    ("state-space, h 0.05", {"method": "state-space", "h": 0.05}),
-)
-#: the suffix of a compared label whose method is restarted at the kinks, beside the label without it
-RESTARTED = ", restarted at the kinks"
-#: a method gets a gear engineer's recommendation when it misclassifies no point, finds every jump where the
-#: reference does and stays within this relative amplitude error of it
-RECOMMEND_AMPLITUDE = 0.01
-
-
-def comparison_pairs() -> list[tuple[str, SweepSpec, SweepSpec]]:
-    """(label, up, down) of the reference and of every compared method."""
-    low, high = COMPARISON_RANGE
-    out = []
-    for label, options in ((REFERENCE_LABEL, REFERENCE_OPTIONS), *COMPARED):
-        up = SweepSpec(low, high, COMPARISON_STEP, "up", fixed=COMPARISON_FIXED, **options)
-        out.append((label, up, up.reversed()))
-    return out
-
-
 def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
                  on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, *, jobs: int = 1,
                  executor: Executor | None = None,
                  on_unfinished: Callable[[Unfinished], None] | None = None) -> dict[str, tuple[list, list]]:
-    """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` and of the solver comparison into the sweep store
+    """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` and the solver comparison into the sweep store
     ``db``, side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.studies.sweep.run_sweeps`, which
-    gives ``on_unfinished`` each sweep that ended without all its points); the points of each pair by label,
-    ``(up, down)``."""
-    pairs = [*DYNAMICS_SWEEPS, *comparison_pairs()]
-    specs = [spec for _, up, down in pairs for spec in (up, down)]
+    gives ``on_unfinished`` each sweep that ended without all its points): the report's sweeps with the
+    comparison's reference and the first rung of every ladder, then the rest of the comparison
+    (:func:`gear_harness.studies.ladder.run_ladder`: the walk up the ladders and the interleaved timing of the
+    picks), unless a sweep of the first ended unfinished. The points of each pair of :data:`DYNAMICS_SWEEPS` and of
+    the reference by label, ``(up, down)``."""
+    window = comparison_window()
+    firsts = [m.spec(m.settings[0], window) for m in LADDER_METHODS]
+    pairs = [*DYNAMICS_SWEEPS, (REFERENCE_LABEL, *reference_specs(window))]
+    specs = [spec for _, up, down in pairs for spec in (up, down)] + [s for up in firsts for s in (up, up.reversed())]
+    missed: list[Unfinished] = []
+
+    def note(unfinished: Unfinished) -> None:
+        missed.append(unfinished)
+        if on_unfinished is not None:
+            on_unfinished(unfinished)
+
     with SweepStore(db) as store:
-        branches = run_sweeps(specs, db=store, on_point=on_point, jobs=jobs, executor=executor,
-                              on_unfinished=on_unfinished)
+        branches = run_sweeps(specs, db=store, on_point=on_point, jobs=jobs, executor=executor, on_unfinished=note)
+    if not missed:
+        run_ladder(db, jobs=jobs, executor=executor, on_point=on_point, on_unfinished=note, window=window)
     return {label: (branches[2 * i], branches[2 * i + 1]) for i, (label, _, _) in enumerate(pairs)}
 
 
 def stored_dynamics(db: str | Path = DEFAULT_SWEEP_DB) -> dict[str, tuple[list, list]]:
     """The stored, current points (:func:`gear_harness.studies.sweep.current_points`) of every pair of
-    :data:`DYNAMICS_SWEEPS` and of the comparison (``ValueError`` when one is incomplete or stale)."""
+    :data:`DYNAMICS_SWEEPS` (``ValueError`` when one is incomplete or stale)."""
     out = {}
     with SweepStore(db) as store:
-        for label, up, down in (*DYNAMICS_SWEEPS, *comparison_pairs()):
+        for label, up, down in DYNAMICS_SWEEPS:
             branches = []
             for spec in (up, down):
                 points = current_points(spec, store.points(spec))
@@ -371,109 +350,6 @@ def _coexisting(up: Sequence[SweepPoint], down: Sequence[SweepPoint]) -> tuple[S
     return best
 
 
-def _jump_points(up, down) -> list[tuple[str, float]]:
-    """Where each branch jumps: ("up", Ω after the jump) and ("down", …), from the hysteresis intervals."""
-    out = []
-    for j in detect_jumps(up, down):
-        if j.up_change:
-            out.append(("up", j.up_change.after))
-        if j.down_change:
-            out.append(("down", j.down_change.after))
-    return out
-
-
-def compare_with_reference(reference: tuple, candidate: tuple) -> dict:
-    """How a method's sweep pair differs from the reference's: the error of each jump frequency (NaN: a jump
-    of the reference it does not find; ``extra``: jumps it finds that the reference does not), the largest
-    relative amplitude error along each branch, the points whose regime or period differ, the points not
-    solved, and its cost (solve seconds, nfev)."""
-    ref_jumps, jumps = _jump_points(*reference), _jump_points(*candidate)
-    errors = []
-    for branch, where in ref_jumps:
-        mine = [w for b, w in jumps if b == branch]
-        errors.append(min((abs(w - where) for w in mine), default=math.nan))
-    extra = max(0, len(jumps) - sum(1 for e in errors if math.isfinite(e)))
-    amplitude, misclassified, failed = {}, 0, 0
-    for name, ref_branch, branch in zip(("up", "down"), reference, candidate):
-        ref = {round(p.value, 9): p for p in ref_branch}
-        worst = 0.0
-        for p in branch:
-            r = ref.get(round(p.value, 9))
-            if p.status != "ok":
-                failed += 1
-                continue
-            if r is None or r.status != "ok":
-                continue
-            worst = max(worst, abs(p.amplitude - r.amplitude) / max(r.amplitude, 1e-12))
-            misclassified += int(p.regime != r.regime or p.period != r.period)
-        amplitude[name] = worst
-    points = (*candidate[0], *candidate[1])
-    return {"jump_errors": errors, "extra_jumps": extra, "amplitude": amplitude, "misclassified": misclassified,
-            "failed": failed, "wall": sum(p.wall_s for p in points if math.isfinite(p.wall_s)),
-            "nfev": sum(p.nfev or 0 for p in points), "points": len(points)}
-
-
-def restart_part(results: dict[str, dict]) -> list[str]:
-    """With and without the restart at the kinks, per method that has both rows: what the restart changes in
-    the largest amplitude error and in the cost (``results``: :func:`compare_with_reference` by label)."""
-    pairs = [(label, label + RESTARTED) for label in results if label + RESTARTED in results]
-    if not pairs:
-        return []
-    lines = ["", "With and without the restart at the kinks (`restart_at_switches`: the method's `<method>+restart` "
-             "form stops at every crossing of x = ±1 and starts afresh from the state there, so that no step "
-             "carries a kink):", "",
-             "| method | largest amplitude error, stepping across → restarted | misclassified | solve time [s] "
-             "(ratio) | nfev (ratio) |", "|---|---|---|---|---|"]
-    for plain, restarted in pairs:
-        a, b = results[plain], results[restarted]
-        lines.append(f"| {plain} | {max(a['amplitude'].values()):.2g} → {max(b['amplitude'].values()):.2g} | "
-                     f"{a['misclassified']} → {b['misclassified']} | {a['wall']:.1f} → {b['wall']:.1f} "
-                     f"({b['wall'] / a['wall'] if a['wall'] else math.nan:.2g}×) | {a['nfev']} → {b['nfev']} "
-                     f"({b['nfev'] / a['nfev'] if a['nfev'] else math.nan:.2g}×) |")
-    return lines
-
-
-def comparison_part(pairs: dict[str, tuple]) -> list[str]:
-    """The solver comparison on the frequency response: a table, and the recommendation its rule gives."""
-    reference = pairs[REFERENCE_LABEL]
-    ref_jumps = _jump_points(*reference)
-    low, high = COMPARISON_RANGE
-    lines = ["## Which solver gets the frequency response right, and how fast?", "",
-             f"The exact dead zone of the paper's example over Ω = {low:g} … {high:g} in steps of "
-             f"{COMPARISON_STEP:g}, up and down, each method against the {REFERENCE_LABEL}. The reference's jumps: "
-             + (", ".join(f"{b}-sweep at Ω = {w:g}" for b, w in ref_jumps) or "none") + ". A jump error is the "
-             "distance from the reference's jump (0: the same sweep step; NaN: not found).", "",
-             "| method | jump errors [Ω] | extra jumps | largest amplitude error (up / down) | regimes or periods "
-             "misclassified | not solved | solve time [s] | nfev |", "|---|---|---|---|---|---|---|---|"]
-    results = {}
-    for label, *_ in COMPARED:
-        c = compare_with_reference(reference, pairs[label])
-        results[label] = c
-        errors = ", ".join("not found" if not math.isfinite(e) else f"{e:.2g}" for e in c["jump_errors"]) or "–"
-        lines.append(f"| {label} | {errors} | {c['extra_jumps']} | {c['amplitude']['up']:.2g} / "
-                     f"{c['amplitude']['down']:.2g} | {c['misclassified']} of {c['points']} | {c['failed']} | "
-                     f"{c['wall']:.1f} | {c['nfev']} |")
-    ref_cost = compare_with_reference(reference, reference)
-    lines.append(f"| {REFERENCE_LABEL} | – | – | – | – | {ref_cost['failed']} | {ref_cost['wall']:.1f} | "
-                 f"{ref_cost['nfev']} |")
-    lines += restart_part(results)
-    good = [label for label, c in results.items()
-            if c["failed"] == 0 and c["misclassified"] == 0 and c["extra_jumps"] == 0
-            and all(math.isfinite(e) and e <= COMPARISON_STEP / 2 for e in c["jump_errors"])
-            and max(c["amplitude"].values()) <= RECOMMEND_AMPLITUDE]
-    lines.append("")
-    if good:
-        best = min(good, key=lambda label: results[label]["wall"])
-        lines.append(f"**For a gear engineer** (the rule: no point misclassified or unsolved, every jump at the "
-                     f"reference's sweep step, amplitudes within {RECOMMEND_AMPLITUDE:.0%}, then the least solve "
-                     f"time): **{best}**, {results[best]['wall']:.1f} s for the {results[best]['points']} points. "
-                     f"Also passing: {', '.join(g for g in good if g != best) or 'none'}.")
-    else:
-        lines.append(f"No method passes the rule (no point misclassified or unsolved, every jump at the reference's "
-                     f"sweep step, amplitudes within {RECOMMEND_AMPLITUDE:.0%}).")
-    return lines + [""]
-
-
 def points_provenance(pairs: dict[str, tuple]) -> list[str]:
     """Where the report's points were computed: the commits and hosts they record, with the count of each,
     and a warning when they come from several hosts (their solve times then do not compare)."""
@@ -502,6 +378,7 @@ def write_dynamics_report(db: str | Path = DEFAULT_SWEEP_DB, results_dir: str | 
     from ..text import clean_text
 
     pairs = stored_dynamics(db)
+    reference, outcomes, timing = stored_ladder(db)
     out = Path(results_dir) / "gear-dynamics"
     out.mkdir(parents=True, exist_ok=True)
     main = [f"backlash={m}" for m in MODELS]
@@ -563,14 +440,14 @@ def write_dynamics_report(db: str | Path = DEFAULT_SWEEP_DB, results_dir: str | 
         "",
         *jump_table({label: pairs[label] for label, *_ in DYNAMICS_SWEEPS}),
         "",
-        *comparison_part(pairs),
+        *comparison_part(reference, outcomes, timing),
         "## Provenance",
         "",
         f"gear-harness {prov.get('harness_version')}, commit {prov.get('git_commit')}, Python {prov.get('python')}, "
         f"NumPy {prov.get('numpy')}, SciPy {prov.get('scipy')}, scikits.odes {prov.get('scikits_odes')}, SUNDIALS "
         f"{prov.get('sundials')}; CPU {prov.get('cpu')}. Written {time.strftime('%Y-%m-%d %H:%M')}.",
         "",
-        *points_provenance(pairs),
+        *points_provenance({**pairs, REFERENCE_LABEL: reference}),
     ]
     text = clean_text("\n".join(parts) + "\n")
     write_atomic(out / "report.md", lambda t: t.write_text(text, encoding="utf-8"))
