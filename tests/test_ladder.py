@@ -188,3 +188,18 @@ def test_a_small_real_ladder_runs_resumes_times_and_reports(tmp_path):
 
 def test_the_report_module_keeps_no_comparison_of_its_own():
     assert not hasattr(dynamics, "COMPARED") and not hasattr(dynamics, "compare_with_reference")
+
+
+def test_the_timing_reports_each_round_after_every_pick_has_run_in_it():
+    seen = []
+    calls = []
+
+    def solve(spec, point):
+        calls.append(spec.key)
+        return 1.0, "ok"
+
+    spec = LadderMethod("cvode-bdf").spec(1e-4, WINDOW)
+    ladder.time_picks([("a", spec), ("b", spec.reversed())], [("up", 0, 0.5, None)], rounds=3, solve=solve,
+                      on_round=lambda done, rounds: seen.append((done, rounds, len(calls))))
+    # before the warm-ups; then after each round, once both picks have solved in it (2 warm-ups + 2 a round)
+    assert seen == [(0, 3, 0), (1, 3, 4), (2, 3, 6), (3, 3, 8)]

@@ -309,6 +309,12 @@ def _step_for(method: str, h: float | None) -> float | None:
     return h
 
 
+def _timing_round(done: int, rounds: int) -> None:
+    """The progress of the comparison's interleaved timing, one line on stderr per round."""
+    what = "warm-up" if done == 0 else f"round {done}/{rounds} done"
+    print(f"{PROG}: timing the comparison's picks interleaved: {what}", file=sys.stderr, flush=True)
+
+
 def dynamics_command(args: argparse.Namespace) -> int:
     """``gear-harness dynamics``: run (or resume) the report's sweeps (side by side with ``--jobs``/``--executor``,
     their progress on stderr as the points end: :class:`PointProgress`) and write results/gear-dynamics/report.md;
@@ -324,7 +330,7 @@ def dynamics_command(args: argparse.Namespace) -> int:
         started = time.monotonic()
         with point_progress() as progress, sweep_progress(progress):  # run_sweeps reports to it
             run_dynamics(args.db or DEFAULT_SWEEP_DB, on_point=progress.point, jobs=args.jobs, executor=executor,
-                         on_unfinished=unfinished.append)
+                         on_unfinished=unfinished.append, on_round=_timing_round)
         if unfinished:  # the report needs every point of every sweep
             return error(f"incomplete: {'; '.join(s.describe() for s in unfinished)}; no report written; run the "
                          "same command again to solve the missing points (the stored ones are kept)", EXIT_FAILED)

@@ -77,14 +77,15 @@ DYNAMICS_SWEEPS: tuple[tuple[str, SweepSpec, SweepSpec], ...] = (
 def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
                  on_point: Callable[[SweepSpec, SweepPoint], None] | None = None, *, jobs: int = 1,
                  executor: Executor | None = None,
-                 on_unfinished: Callable[[Unfinished], None] | None = None) -> dict[str, tuple[list, list]]:
-    """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` and the solver comparison into the sweep store
-    ``db``, side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.studies.sweep.run_sweeps`, which
-    gives ``on_unfinished`` each sweep that ended without all its points): the report's sweeps with the
-    comparison's reference and the first rung of every ladder, then the rest of the comparison
+                 on_unfinished: Callable[[Unfinished], None] | None = None,
+                 on_round: Callable[[int, int], None] | None = None) -> dict[str, tuple[list, list]]:
+    """Run (or resume) every sweep of :data:`DYNAMICS_SWEEPS` and the solver comparison into the sweep store ``db``,
+    side by side when ``jobs > 1`` or on ``executor`` (:func:`gear_harness.studies.sweep.run_sweeps`, which gives
+    ``on_unfinished`` each sweep that ended without all its points): the report's sweeps with the comparison's
+    reference and the first rung of every ladder, then the rest of the comparison
     (:func:`gear_harness.studies.ladder.run_ladder`: the walk up the ladders and the interleaved timing of the
-    picks), unless a sweep of the first ended unfinished. The points of each pair of :data:`DYNAMICS_SWEEPS` and of
-    the reference by label, ``(up, down)``."""
+    picks, its progress to ``on_round(done, rounds)``), unless a sweep of the first ended unfinished. The points of
+    each pair of :data:`DYNAMICS_SWEEPS` and of the reference by label, ``(up, down)``."""
     window = comparison_window()
     firsts = [m.spec(m.settings[0], window) for m in LADDER_METHODS]
     pairs = [*DYNAMICS_SWEEPS, (REFERENCE_LABEL, *reference_specs(window))]
@@ -99,7 +100,8 @@ def run_dynamics(db: str | Path = DEFAULT_SWEEP_DB,
     with SweepStore(db) as store:
         branches = run_sweeps(specs, db=store, on_point=on_point, jobs=jobs, executor=executor, on_unfinished=note)
     if not missed:
-        run_ladder(db, jobs=jobs, executor=executor, on_point=on_point, on_unfinished=note, window=window)
+        run_ladder(db, jobs=jobs, executor=executor, on_point=on_point, on_unfinished=note, window=window,
+                   on_round=on_round)
     return {label: (branches[2 * i], branches[2 * i + 1]) for i, (label, _, _) in enumerate(pairs)}
 
 

@@ -359,27 +359,33 @@ def _timed_solve(spec: SweepSpec, point: tuple) -> tuple[float, str]:
 
 def time_picks(picks: Sequence[tuple[str, SweepSpec]], points: Sequence[tuple], rounds: int = TIMING_ROUNDS,
                thread_limit: int = 1, warm_up: bool = True,
-               solve: Callable[[SweepSpec, tuple], tuple[float, str]] = _timed_solve) -> dict:
+               solve: Callable[[SweepSpec, tuple], tuple[float, str]] = _timed_solve,
+               on_round: Callable[[int, int], None] | None = None) -> dict:
     """Time the ``picks`` (label, up-sweep spec) interleaved, here, serially: a warm-up solve of each pick's first
     point (``warm_up``), then ``rounds`` rounds, each solving every pick's ``points`` (:func:`timing_points`)
     once, pick after pick, before the next round begins; the BLAS/OpenMP pools at ``thread_limit`` threads.
     Gives the stored form (:func:`timing_path`): per label the seconds of each round (its points' solve seconds
-    summed; NaN for a round in which a point did not solve), with the host, the rounds and the points."""
+    summed; NaN for a round in which a point did not solve), with the host, the rounds and the points.
+    ``on_round(done, rounds)``: called with 0 before the warm-up, then after each round (for progress output)."""
     if not (isinstance(rounds, int) and rounds >= 1):
         raise ValueError(f"rounds={rounds!r} must be an integer ≥ 1")
     samples: dict[str, list[float]] = {label: [] for label, _ in picks}
     began = time.perf_counter()
+    if on_round is not None:
+        on_round(0, rounds)
     with limited_threads(thread_limit):
         if warm_up and points:
             for _, spec in picks:
                 solve(spec, points[0])
-        for _ in range(rounds):
+        for done in range(1, rounds + 1):
             for label, spec in picks:
                 total = 0.0
                 for point in points:
                     seconds, status = solve(spec, point)
                     total = total + seconds if status == "ok" else math.nan
                 samples[label].append(total)
+            if on_round is not None:
+                on_round(done, rounds)
     return {"schema": TIMING_SCHEMA, "host": socket.gethostname(), "rounds": rounds, "thread_limit": thread_limit,
             "points": [list(p[:3]) + [list(p[3]) if p[3] is not None else None] for p in points],
             "specs": {label: spec.key for label, spec in picks}, "samples": samples,
@@ -403,11 +409,13 @@ def run_ladder(db: str | Path, *, jobs: int = 1, executor: Executor | None = Non
                on_point: Callable[[SweepSpec, SweepPoint], None] | None = None,
                on_unfinished: Callable[[Unfinished], None] | None = None,
                methods: Sequence[LadderMethod] = LADDER_METHODS, window: SweepSpec | None = None,
-               omegas: Sequence[float] = TIMING_OMEGAS, rounds: int = TIMING_ROUNDS) -> list[Outcome]:
+               omegas: Sequence[float] = TIMING_OMEGAS, rounds: int = TIMING_ROUNDS,
+               on_round: Callable[[int, int], None] | None = None) -> list[Outcome]:
     """Run (or resume) the comparison into the sweep store ``db``: the reference's sweeps, the walk up every
     ladder (:func:`walk_ladders`, rungs side by side with ``jobs``/``executor``), then, when every walk ended, the
     interleaved timing of the picks (:func:`time_picks`, serial), stored at :func:`timing_path` (atomically). The
-    outcomes; nothing is timed when a sweep ended unfinished (given to ``on_unfinished``)."""
+    outcomes; nothing is timed when a sweep ended unfinished (given to ``on_unfinished``). ``on_round``: the
+    timing's progress (:func:`time_picks`)."""
     from ..atomic import write_atomic
 
     window = window or comparison_window()
@@ -420,7 +428,7 @@ def run_ladder(db: str | Path, *, jobs: int = 1, executor: Executor | None = Non
     if any(o.unfinished is not None for o in outcomes):
         return outcomes
     picks = [(o.method.label, o.pick.spec) for o in outcomes if o.pick is not None]
-    timing = time_picks(picks, timing_points(reference, omegas), rounds)
+    timing = time_picks(picks, timing_points(reference, omegas), rounds, on_round=on_round)
     text = json.dumps(timing, indent=1) + "\n"
     write_atomic(timing_path(db), lambda t: t.write_text(text, encoding="utf-8"))
     return outcomes
