@@ -61,8 +61,9 @@ reproduce: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness reproduce wang-wen-2006
 
 ## the gear pair's frequency response swept (jumps, regimes, bifurcations, the solver comparison)
-## -> results/gear-dynamics/report.md (17 minutes on 2 cores, two points at once, from an empty results/sweeps.sqlite;
-## resumes)
+## -> results/gear-dynamics/report.md (about an hour on 2 cores, two points at once, from an empty
+## results/sweeps.sqlite: the report's own sweeps took 17 min, the comparison's ladders 48 min on a loaded machine with
+## its reference stored; resumes)
 dynamics: $(VENV)/.bootstrapped
 	$(VENV)/bin/gear-harness dynamics --jobs 2
 

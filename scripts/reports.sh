@@ -5,7 +5,7 @@
 # set and the gear pair have stores of their own (results/stiff.sqlite, results/gear-pair.sqlite): a report's
 # query names problems, and in the shared store `-p rober` or `-p gear-pair` would also take the reproduction's
 # cells of those problems (its other tolerances, its gear-pair:settle_periods=10).
-# About an hour and a half on 2 cores (the reproduction 12 min, the frequency response 20 min); commit from a clean work tree, so that the reports' provenance names the commit.
+# About two hours on 2 cores (the reproduction 12-15 min, the frequency response with its solver ladders an hour); commit from a clean work tree, so that the reports' provenance names the commit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 GH=.venv/bin/gear-harness
