@@ -305,8 +305,12 @@ NOBODY = 65534
 #: imported after the drop is reported, since that import would fail in such a clone only.
 NOT_ROOT_SCRIPT = textwrap.dedent(
     """
-    import json, os, sys
+    import importlib.util, json, os, sys
     from gear_harness.store import Store, StoreError
+    # pandas >= 3 backs its strings with pyarrow when it is installed (the dev extra installs it for Parquet) and
+    # imports these two on the first frame: loaded here, before the drop, as the harness's own modules are
+    if importlib.util.find_spec("pyarrow") is not None:
+        import pyarrow.pandas_compat, pyarrow.vendored.version
     uid, paths = int(sys.argv[1]), sys.argv[2:]
     if uid != os.geteuid():
         try:

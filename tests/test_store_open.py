@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import sqlite3
 from pathlib import Path
 
@@ -34,7 +35,8 @@ def _digest(path: Path) -> str:
 
 
 def _one_error_line(err: str) -> str:
-    lines = err.strip().splitlines()
+    """The one error line of ``err``, a sweep's `k/N points` progress lines aside (cli.studies.PointProgress)."""
+    lines = [line for line in err.strip().splitlines() if not re.match(r"gear-harness: \d+/\d+ points", line)]
     assert len(lines) == 1, err
     assert lines[0].startswith("gear-harness: error: ") and "internal error" not in lines[0], err
     return lines[0]
