@@ -2,7 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 # The lock files scripts/bootstrap.sh installs from (`make lock` writes them): lock.txt, pyproject.toml's
-# dependencies with the extras dev and distributed; heyoka.txt, the extra heyoka (wheels only, allowed to fail);
+# dependencies with the extras dev, distributed and sundae; heyoka.txt, the extra heyoka (wheels only, allowed to fail);
 # scikits-odes-build.txt, the build environment of the patched CVODE binding
 LOCKS := requirements/lock.txt requirements/heyoka.txt requirements/scikits-odes-build.txt
 
@@ -42,9 +42,9 @@ lock:
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet "uv==$(UV_VERSION)"
 	mkdir -p requirements
-	echo pip | $(UV_COMPILE) pyproject.toml - --extra dev --extra distributed -o requirements/lock.txt
-	$(call lock_header,requirements/lock.txt,the dependencies of pyproject.toml with its extras dev and \
-	distributed (every transitive dependency; pip too))
+	echo pip | $(UV_COMPILE) pyproject.toml - --extra dev --extra distributed --extra sundae -o requirements/lock.txt
+	$(call lock_header,requirements/lock.txt,the dependencies of pyproject.toml with its extras dev + \
+	distributed + sundae (every transitive dependency; pip too))
 	$(PY) -c "import tomllib; extras = tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']; \
 	  print(*extras['heyoka'], sep='\n')" \
 	  | $(UV_COMPILE) - -c requirements/lock.txt -o requirements/heyoka.txt

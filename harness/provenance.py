@@ -115,6 +115,32 @@ def scikits_odes_build() -> str | None:
     return f"{installed} (sunrealtype {realtype})" if realtype else installed
 
 
+@lru_cache(maxsize=1)
+def scikit_sundae_build() -> str | None:
+    """scikit-sundae's version with the SUNDIALS it bundles and that build's precision, for instance
+    ``1.2.0 (SUNDIALS 7.9.0, sunrealtype double)``, read from the wheel's ``py_config.pxi`` (written by its
+    setup.py from the bundled ``sundials_config.h``) without importing it; None when it is not installed."""
+    installed = distribution_version("scikit-sundae")
+    if installed is None:
+        return None
+    try:
+        spec = importlib.util.find_spec("sksundae")
+    except (ImportError, ValueError):
+        spec = None
+    config: dict[str, str] = {}
+    for folder in (spec.submodule_search_locations or []) if spec is not None else []:
+        try:
+            text = (Path(folder) / "py_config.pxi").read_text()
+        except OSError:
+            continue
+        config = dict(re.findall(r'^\s*(SUNDIALS_\w+)\s*=\s*"([^"]*)"', text, re.MULTILINE))
+        break
+    if not config:
+        return installed
+    return (f"{installed} (SUNDIALS {config.get('SUNDIALS_VERSION', '?')}, "
+            f"sunrealtype {config.get('SUNDIALS_FLOAT_TYPE', '?')})")
+
+
 def normalize(name: str) -> str:
     """A distribution name in the normalized form of PEP 503 (``Scikits.ODES`` and ``scikits_odes`` alike
     ``scikits-odes``)."""
@@ -195,6 +221,7 @@ def provenance() -> dict[str, Any]:
         "pandas": distribution_version("pandas"),
         "scikits_odes": scikits_odes_build(),
         "sundials": sundials_version(),
+        "scikit_sundae": scikit_sundae_build(),
         "gear_kernel": gear_kernel(),
         "cpu": _cpu(),
         "cores": os.cpu_count(),

@@ -28,6 +28,11 @@ BUILTIN_STYLES = {
     "scipy-bdf": ("#2ca02c", "^"),
     "scipy-lsoda": ("#9f9328", "p"),
     "scipy-radau": ("#19665e", "h"),
+    # SUNDIALS 7.9 through scikit-sundae (all four implicit: its Adams iterates by Newton)
+    "sundae-cvode-bdf": ("#aa69bf", "v"),
+    "sundae-cvode-adams": ("#bf6986", "<"),
+    "sundae-cvode-bdf-band": ("#a67a5b", ">"),
+    "sundae-cvode-bdf-sparse": ("#6913bf", "8"),
     # explicit (adaptive)
     "gear-adams": ("#bc592f", "^"),
     "gear-adams-python": ("#289f9f", "v"),

@@ -230,8 +230,9 @@ def _failing(kind: str) -> Problem:
             return np.array([np.nan, np.nan])
         return base.rhs(t, y)
 
+    # the full pattern: a method that needs a declared Jacobian pattern (a band or sparse direct solver) runs too
     return Problem(name=f"check-{kind}", rhs=rhs, y0=base.y0, t_span=base.t_span, second_order=None,
-                   reference=base.reference)
+                   reference=base.reference, jac_sparsity=np.ones((2, 2)))
 
 
 def _request_for(method: Method, t_eval: np.ndarray | None, events=()) -> Request:

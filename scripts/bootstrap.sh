@@ -3,7 +3,7 @@
 # versions of the lock files under requirements/ (written by `make lock`; every file checked against its sha256,
 # wheels only, no dependency resolved here), the project itself (editable, built by the locked setuptools), and the
 # CVODE binding, scikits.odes 2.7.0, when SUNDIALS is there. requirements/lock.txt holds the dependencies with the
-# extras dev and distributed; requirements/heyoka.txt the extra heyoka, installed when its wheels install here.
+# extras dev, distributed and sundae; requirements/heyoka.txt the extra heyoka, installed when its wheels install here.
 # An existing .venv is synced to the lock: each version that differs is replaced (packages the lock does not name
 # are left alone). Without SUNDIALS (not root, apt step skipped) everything but the CVODE methods works; they are
 # listed as unavailable with the install hint. In CI (CI=true) a missing SUNDIALS is an error.

@@ -17,7 +17,7 @@ LOCK, HEYOKA_LOCK = INSTALLED_LOCKS
 (BUILD_LOCK,) = BUILD_LOCKS
 #: the lock file that pins each part of pyproject.toml (None: the dependencies); a new extra must be placed here
 #: and in the Makefile's `lock` target
-LOCK_OF_PART = {None: LOCK, "dev": LOCK, "distributed": LOCK, "heyoka": HEYOKA_LOCK}
+LOCK_OF_PART = {None: LOCK, "dev": LOCK, "distributed": LOCK, "sundae": LOCK, "heyoka": HEYOKA_LOCK}
 
 
 def text(relative):
