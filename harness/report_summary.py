@@ -180,26 +180,6 @@ def _geometric(parts: Sequence[tuple[np.ndarray, float]]) -> np.ndarray | None:
     return np.exp(logs)
 
 
-def _bracket(err: np.ndarray, work: np.ndarray, target: float) -> list[tuple[int, float]]:
-    """The points (index, weight) whose costs give the least cost at which the curve reaches ``target``:
-    ``[(i, 1)]`` for a measured point, ``[(i - 1, 1 - f), (i, f)]`` for a log-log interpolation; the same choice
-    as :func:`gear_harness.tables.least_cost` on the points with a usable cost (``[]``: not reached)."""
-    usable = np.flatnonzero(np.isfinite(work) & (work >= 0))
-    best, parts = math.inf, []
-    for j, i in enumerate(usable):
-        e, w = err[i], work[i]
-        if e <= target and w < best:
-            best, parts = float(w), [(int(i), 1.0)]
-        if j:
-            p = usable[j - 1]
-            if (err[p] > target) != (e > target) and err[p] != e and work[p] > 0 and w > 0:
-                f = (math.log10(target) - math.log10(err[p])) / (math.log10(e) - math.log10(err[p]))
-                value = 10.0 ** (math.log10(work[p]) + f * (math.log10(w) - math.log10(work[p])))
-                if value < best:
-                    best, parts = value, [(int(p), 1.0 - f), (int(i), f)]
-    return parts
-
-
 def _target_cost(curve: pd.DataFrame, costs: Sequence[str], target: float, timed: bool) -> Cost | None:
     """One method's :class:`Cost` at ``target`` on its ``curve``, or None when it does not reach it with a
     known first cost."""
@@ -209,13 +189,8 @@ def _target_cost(curve: pd.DataFrame, costs: Sequence[str], target: float, timed
     first = reaches[costs[0]]
     if not math.isfinite(first.cost):
         return None
-    draws = None
-    if timed:
-        work = numeric(curve, costs[0]).to_numpy(float)
-        parts = _bracket(curve["_err"].to_numpy(float), work, target)
-        # the bootstrap follows the points least_cost chose (the same rule; a guard, never expected to differ)
-        if parts and math.isclose(math.prod(work[i] ** w for i, w in parts), first.cost, rel_tol=1e-9):
-            draws = _geometric([(_row_draws(curve.iloc[i]), w) for i, w in parts])
+    # the bootstrap follows the points least_cost made the cost of
+    draws = _geometric([(_row_draws(curve.iloc[i]), w) for i, w in first.points]) if timed else None
     return Cost(first.cost, {c: r.cost for c, r in reaches.items()}, target, first.how, draws)
 
 

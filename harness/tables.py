@@ -93,11 +93,14 @@ class Reach:
     """How one method reaches one error target at one cost: ``cost`` (NaN: not reached, or not known) and
     ``how`` (the measured setting, or the two settings interpolated between; ``"not reached"``);
     ``unrecorded``: the curve reaches the target, but only at settings that do not record this cost (``cost``
-    NaN, ``how`` names them)."""
+    NaN, ``how`` names them). ``points``: the curve's rows (positions) the cost is made of, with their weights in
+    log space, ``cost = Π cost_i ** weight_i``: ``((i, 1.0),)`` for a measured setting, ``((i - 1, 1 - f), (i,
+    f))`` for an interpolation; ``()`` when not reached (the summary's bootstrap follows them)."""
 
     cost: float
     how: str
     unrecorded: bool = False
+    points: tuple[tuple[int, float], ...] = ()
 
 
 def least_cost(points: pd.DataFrame, cost: str, target: float) -> Reach:
@@ -116,22 +119,25 @@ def _reach(err: np.ndarray, work: np.ndarray, settings: list[str], cost: str, ta
     # reached by the error only where this cost is not recorded (no usable point at or below the target, so
     # none to interpolate to either): not known, which is not "not reached"
     unrecorded = [s for s, e, u in zip(settings, err, usable) if e <= target and not u]
+    rows = np.flatnonzero(usable)  # the positions in the curve of the points kept
     err, work, settings = err[usable], work[usable], [s for s, u in zip(settings, usable) if u]
     best = Reach(math.nan, "not reached")
 
-    def better(candidate: float, how: str) -> None:
+    def better(candidate: float, how: str, points: tuple[tuple[int, float], ...]) -> None:
         nonlocal best
         if math.isnan(best.cost) or candidate < best.cost:
-            best = Reach(candidate, how)
+            best = Reach(candidate, how, points=points)
 
     for i, (e, w) in enumerate(zip(err, work)):
         if e <= target:
-            better(float(w), f"measured at {settings[i]}")
+            better(float(w), f"measured at {settings[i]}", ((int(rows[i]), 1.0),))
         if i and (err[i - 1] > target) != (e > target) and err[i - 1] != e and work[i - 1] > 0 and w > 0:
             x0, x1 = math.log10(err[i - 1]), math.log10(e)
             y0, y1 = math.log10(work[i - 1]), math.log10(w)
             y = y0 + (math.log10(target) - x0) * (y1 - y0) / (x1 - x0)
-            better(10.0**y, f"between {settings[i - 1]} and {settings[i]}")
+            f = (math.log10(target) - x0) / (x1 - x0)  # the weight of the second point: y = y0 + f (y1 - y0)
+            better(10.0**y, f"between {settings[i - 1]} and {settings[i]}",
+                   ((int(rows[i - 1]), 1.0 - f), (int(rows[i]), f)))
     if math.isnan(best.cost) and unrecorded:
         there = "not timed there" if cost == "wall_median" else f"no {cost} there"
         return Reach(math.nan, f"reached at {', '.join(unrecorded)}, {there}", unrecorded=True)

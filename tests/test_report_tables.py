@@ -50,6 +50,17 @@ def test_the_cost_is_interpolated_log_log_between_the_neighbours_that_cross_the_
     assert least_cost(A.assign(_err=A["err_traj"]), "wall_median", 10**-2.5).cost == pytest.approx(10**1.25)
 
 
+def test_the_reach_names_the_rows_and_weights_its_cost_is_made_of():
+    """What the summary's bootstrap follows (harness/report_summary.py): cost = prod(cost_i ** weight_i)."""
+    points = A.assign(_err=A["err_traj"])
+    work = points["wall_median"].to_numpy(float)
+    quarter = least_cost(points, "wall_median", 10**-2.5)
+    assert [i for i, _ in quarter.points] == [0, 1] and quarter.points[1][1] == pytest.approx(0.25)
+    assert math.prod(work[i] ** w for i, w in quarter.points) == pytest.approx(quarter.cost, rel=1e-12)
+    assert least_cost(points, "wall_median", 1e-1).points == ((0, 1.0),)
+    assert least_cost(points, "wall_median", 1e-7).points == ()
+
+
 def test_a_target_beyond_the_curve_is_not_reached_and_never_extrapolated():
     points = A.assign(_err=A["err_traj"])
     assert math.isnan(least_cost(points, "wall_median", 1e-7).cost)
